@@ -1,0 +1,1 @@
+//! The analyzer component of refspread.

@@ -1,0 +1,4 @@
+//! The `refspread` launcher.
+pub fn main() -> i32 {
+    0
+}

@@ -1,0 +1,1 @@
+//! refspread functional core.
