@@ -1,1 +1,4 @@
 //! refspread functional core.
+pub mod scenario;
+#[cfg(feature = "plot")]
+pub mod plot;
