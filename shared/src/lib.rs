@@ -1,4 +1,5 @@
 //! refspread functional core.
+pub mod hybrid;
+pub mod math;
+pub mod model;
 pub mod scenario;
-#[cfg(feature = "plot")]
-pub mod plot;

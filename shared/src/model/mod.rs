@@ -1,0 +1,59 @@
+//! Mechanical systems with unilateral constraints, thesis (2.4):
+//!
+//! ```text
+//! M(q) vdot - H(q, v) = S(q) u + W(q) lambda,    0 <= h(q) ⟂ lambda >= 0
+//! ```
+//!
+//! A [`MechanicalSystem`] provides the terms of (2.4) for `NQ` generalized
+//! coordinates, `NC` unilateral contacts and `NU` inputs. Every term is generic
+//! over [`Real`] so that the sensitivity analysis can differentiate it exactly.
+//! The hybrid layer ([`crate::hybrid`]) builds mode vector fields, guards and
+//! jump maps from these terms without knowing which system it is.
+
+mod ground;
+mod plank_block;
+mod plank_block_global;
+mod superfluous;
+
+pub use ground::Ground;
+pub use plank_block::PlankBlock;
+pub use plank_block_global::GlobalPlankBlock;
+pub use superfluous::{SuperfluousCheck, superfluous_contact_angle};
+
+use crate::math::Real;
+use nalgebra::{SMatrix, SVector};
+
+/// The model's validity domain was left (e.g. the block slid off the plank).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct DomainViolation(pub String);
+
+/// The terms of the constrained Euler-Lagrange equations (2.4) of one system.
+pub trait MechanicalSystem<const NQ: usize, const NC: usize, const NU: usize>:
+    Send + Sync + Clone
+{
+    /// Mass matrix `M(q)`, symmetric positive definite.
+    fn mass_matrix<T: Real>(&self, q: &SVector<T, NQ>) -> SMatrix<T, NQ, NQ>;
+    /// Centripetal, Coriolis, damping, spring and gravity terms `H(q, v)`.
+    fn bias_forces<T: Real>(&self, q: &SVector<T, NQ>, v: &SVector<T, NQ>) -> SVector<T, NQ>;
+    /// Generalized force directions of the inputs, `S(q)`.
+    fn input_matrix<T: Real>(&self, q: &SVector<T, NQ>) -> SMatrix<T, NQ, NU>;
+    /// Contact distances `h(q)`; contact `i` is closed when `h_i = 0`.
+    fn contact_distances<T: Real>(&self, q: &SVector<T, NQ>) -> SVector<T, NC>;
+    /// `W(q) = (dh/dq)^T` (2.3); column `i` is the force direction of contact `i`.
+    fn contact_jacobian<T: Real>(&self, q: &SVector<T, NQ>) -> SMatrix<T, NQ, NC>;
+    /// `(d/dt W^T) v`, the velocity-dependent part of the normal contact
+    /// acceleration `xi_dot = W^T vdot + (d/dt W^T) v` (5.12).
+    fn contact_curvature<T: Real>(&self, q: &SVector<T, NQ>, v: &SVector<T, NQ>) -> SVector<T, NC>;
+    /// Total mechanical energy (kinetic plus potential), for conservation checks.
+    fn energy(&self, q: &SVector<f64, NQ>, v: &SVector<f64, NQ>) -> f64;
+    /// Baumgarte parameter `eta` of (F.1), from the system's highest contact
+    /// frequency (F.4).
+    fn baumgarte_eta(&self) -> f64;
+    /// Refuse states outside the model's validity domain.
+    fn validity(&self, q: &SVector<f64, NQ>, v: &SVector<f64, NQ>) -> Result<(), DomainViolation>;
+    /// Coordinate names, in state order.
+    fn coordinate_names(&self) -> [&'static str; NQ];
+    /// Human-readable contact names, in guard order.
+    fn contact_names(&self) -> [&'static str; NC];
+}
