@@ -1,4 +1,4 @@
 //! refspread functional core.
-pub mod scenario;
 #[cfg(feature = "plot")]
 pub mod plot;
+pub mod scenario;
