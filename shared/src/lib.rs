@@ -2,4 +2,6 @@
 pub mod hybrid;
 pub mod math;
 pub mod model;
+#[cfg(feature = "plot")]
+pub mod plot;
 pub mod scenario;
