@@ -5,3 +5,4 @@ pub mod model;
 #[cfg(feature = "plot")]
 pub mod plot;
 pub mod scenario;
+pub mod sim;

@@ -1,0 +1,298 @@
+//! The event-based simulator of the hybrid system (Section 5.2): integrate the
+//! current mode's vector field with [`Dopri5`], locate every guard crossing on
+//! the step's dense output, refine the event time by re-stepping from the start
+//! of the step with Newton's method on the guard, apply the jump map, switch
+//! mode and restart. Guards that cross within `simultaneity` seconds of each
+//! other are closed together (one simultaneous jump, which equals the
+//! sequential ones by associativity, Definition 4.1); others are applied in
+//! time order. Closed contacts stay closed (Assumptions 3.2 and 4.1).
+
+use super::dopri::{DenseStep, Dopri5, IntegrationError, Tolerances};
+use crate::hybrid::{HybridModel, Mode};
+use crate::model::{DomainViolation, MechanicalSystem};
+use nalgebra::SVector;
+
+/// Where the hybrid system is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HybridState<const NX: usize> {
+    /// Time [s].
+    pub t: f64,
+    /// State `x = (q, v)`.
+    pub x: SVector<f64, NX>,
+    /// Current mode.
+    pub mode: Mode,
+}
+
+/// A located event: one or more guards became active at `t`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event<const NX: usize> {
+    /// Event time [s].
+    pub t: f64,
+    /// The guards that became active (several when simultaneous).
+    pub guards: Mode,
+    /// Mode before the event.
+    pub before: Mode,
+    /// Mode entered.
+    pub after: Mode,
+    /// State just before the jump.
+    pub pre: SVector<f64, NX>,
+    /// State just after the jump.
+    pub post: SVector<f64, NX>,
+}
+
+/// The input applied to the plant: a function of `(t, x, mode)` for
+/// continuous control, or a constant (zero-order hold between ticks).
+pub trait InputLaw<const NX: usize, const NU: usize> {
+    /// The input at `(t, x, mode)`.
+    fn input(&self, t: f64, x: &SVector<f64, NX>, mode: Mode) -> SVector<f64, NU>;
+    /// Told about every event, in time order (for event-dependent laws such as (3.19)).
+    fn on_event(&mut self, _event: &Event<NX>) {}
+}
+
+/// A zero-order hold: the same input whatever the state.
+impl<const NX: usize, const NU: usize> InputLaw<NX, NU> for SVector<f64, NU> {
+    fn input(&self, _t: f64, _x: &SVector<f64, NX>, _mode: Mode) -> SVector<f64, NU> {
+        *self
+    }
+}
+
+/// Receives the accepted steps and events (traces, plots, tests).
+pub trait Observer<const NX: usize> {
+    /// An accepted step whose interpolant is valid on `[dense.t0, t_stop]`, in `mode`.
+    fn on_step(&mut self, _dense: &DenseStep<NX>, _t_stop: f64, _mode: Mode) {}
+    /// An event.
+    fn on_event(&mut self, _event: &Event<NX>) {}
+}
+
+impl<const NX: usize> Observer<NX> for () {}
+
+/// Simulator settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Integration tolerances (default `1e-10`).
+    pub tol: Tolerances,
+    /// Guards crossing within this many seconds of the first are closed together.
+    pub simultaneity: f64,
+    /// Refuse states outside the model's validity domain.
+    pub check_domain: bool,
+    /// Track contact forces of closed contacts (minimum per mode).
+    pub track_contact_forces: bool,
+    /// Largest step size [s].
+    pub h_max: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self { tol: Tolerances::default(), simultaneity: 1e-9, check_domain: true, track_contact_forces: true, h_max: 0.05 }
+    }
+}
+
+/// Why a simulation stopped early.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The integrator failed.
+    #[error(transparent)]
+    Integration(#[from] IntegrationError),
+    /// The state left the model's validity domain.
+    #[error("at t = {t:.6} s: {violation}")]
+    Domain {
+        /// When.
+        t: f64,
+        /// What.
+        violation: DomainViolation,
+    },
+}
+
+/// Contact forces seen by the simulator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactForceLog {
+    /// Minimum contact force over the closed contacts, per mode (indexed by
+    /// the mode's bitmask); `+inf` where the mode was never visited.
+    pub min_by_mode: Vec<f64>,
+    /// True when a closed contact pulled (negative force) since the flag was cleared.
+    pub pulled: bool,
+}
+
+/// The event-based hybrid simulator. Owns only its integrator workspace.
+#[derive(Debug, Clone)]
+pub struct EventSimulator<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> {
+    /// The hybrid system.
+    pub model: HybridModel<S, NQ, NX, NC, NU>,
+    /// Settings.
+    pub options: SimOptions,
+    solver: Dopri5<NX>,
+    /// Contact force bookkeeping.
+    pub forces: ContactForceLog,
+}
+
+impl<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> EventSimulator<S, NQ, NX, NC, NU>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    /// A simulator for `model`.
+    pub fn new(model: HybridModel<S, NQ, NX, NC, NU>, options: SimOptions) -> Self {
+        let mut solver = Dopri5::new(options.tol);
+        solver.h_max = options.h_max;
+        Self { model, options, solver, forces: ContactForceLog { min_by_mode: vec![f64::INFINITY; 1 << NC], pulled: false } }
+    }
+
+    /// Integrator work counters.
+    pub fn stats(&self) -> super::dopri::Stats {
+        self.solver.stats
+    }
+
+    /// Advance `state` to `t_end` under `input`, handling every event on the way.
+    pub fn advance<I, O>(&mut self, state: &mut HybridState<NX>, t_end: f64, input: &mut I, observer: &mut O) -> Result<(), SimError>
+    where
+        I: InputLaw<NX, NU>,
+        O: Observer<NX>,
+    {
+        self.solver.reset();
+        while state.t < t_end {
+            let mode = state.mode;
+            let (t0, x0) = (state.t, state.x);
+            let step = {
+                let model = &self.model;
+                let law = &*input;
+                let mut rhs = |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &law.input(t, x, mode));
+                self.solver.step(&mut rhs, t0, &x0, t_end)?
+            };
+            let t1 = step.dense.t1();
+            match self.first_crossing(&step.dense, &x0, &step.x1, mode) {
+                None => {
+                    self.after_step(t1, &step.x1, mode, &*input)?;
+                    observer.on_step(&step.dense, t1, mode);
+                    state.t = if (t1 - t_end).abs() <= 1e-15 * t_end.abs().max(1.0) { t_end } else { t1 };
+                    state.x = step.x1;
+                }
+                Some((t_guess, guards, lead)) => {
+                    let (t_e, x_e) = self.refine(&step.dense, &x0, t_guess, lead, mode, &*input);
+                    self.after_step(t_e, &x_e, mode, &*input)?;
+                    observer.on_step(&step.dense, t_e, mode);
+                    let after = mode.union(guards);
+                    let post = self.model.jump_map(after, &x_e);
+                    let event = Event { t: t_e, guards, before: mode, after, pre: x_e, post };
+                    input.on_event(&event);
+                    observer.on_event(&event);
+                    *state = HybridState { t: t_e, x: post, mode: after };
+                    self.solver.reset();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The earliest guard crossing inside the step, the set of guards crossing
+    /// within `simultaneity` of it, and the guard that leads.
+    fn first_crossing(&self, dense: &DenseStep<NX>, x0: &SVector<f64, NX>, x1: &SVector<f64, NX>, mode: Mode) -> Option<(f64, Mode, usize)> {
+        let g0 = self.model.guard_values(x0);
+        let g1 = self.model.guard_values(x1);
+        let mut roots = [f64::INFINITY; NC];
+        let mut any = false;
+        for i in mode.open_guards(NC) {
+            if g1[i] <= 0.0 {
+                any = true;
+                roots[i] = if g0[i] <= 0.0 {
+                    dense.t0
+                } else {
+                    bracketed_root(|t| self.model.guard_values(&dense.eval(t))[i], dense.t0, dense.t1(), g0[i], g1[i])
+                };
+            }
+        }
+        if !any {
+            return None;
+        }
+        let (lead, t_first) = roots
+            .iter()
+            .enumerate()
+            .fold((0, f64::INFINITY), |acc, (i, &t)| if t < acc.1 { (i, t) } else { acc });
+        let mut guards = Mode::FREE;
+        for (i, &t) in roots.iter().enumerate() {
+            if t.is_finite() && t - t_first <= self.options.simultaneity {
+                guards = guards.union(Mode::guard(i));
+            }
+        }
+        Some((t_first, guards, lead))
+    }
+
+    /// Land exactly on the event: re-step from the start of the step with the
+    /// integrator's own formula and correct the time by Newton's method on the
+    /// leading guard, so the event state is the integrator's, not the interpolant's.
+    fn refine<I: InputLaw<NX, NU>>(&mut self, dense: &DenseStep<NX>, x0: &SVector<f64, NX>, t_guess: f64, lead: usize, mode: Mode, input: &I) -> (f64, SVector<f64, NX>) {
+        let model = &self.model;
+        let mut rhs = |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &input.input(t, x, mode));
+        let (ta, tb) = (dense.t0, dense.t1());
+        let mut t_e = t_guess;
+        let mut x_e = if t_e > ta { self.solver.step_exact(&mut rhs, ta, x0, t_e - ta) } else { *x0 };
+        for _ in 0..4 {
+            let g = model.guard_values(&x_e)[lead];
+            let rate = model.guard_rates(&x_e)[lead];
+            if rate >= 0.0 || !g.is_finite() {
+                break;
+            }
+            let t_new = (t_e - g / rate).clamp(ta, tb);
+            if (t_new - t_e).abs() <= 1e-15 * t_e.abs().max(1.0) {
+                break;
+            }
+            t_e = t_new;
+            x_e = if t_e > ta { self.solver.step_exact(&mut rhs, ta, x0, t_e - ta) } else { *x0 };
+        }
+        (t_e, x_e)
+    }
+
+    fn after_step<I: InputLaw<NX, NU>>(&mut self, t: f64, x: &SVector<f64, NX>, mode: Mode, input: &I) -> Result<(), SimError> {
+        if self.options.check_domain {
+            let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(x);
+            self.model.system.validity(&q, &v).map_err(|violation| SimError::Domain { t, violation })?;
+        }
+        if self.options.track_contact_forces && mode != Mode::FREE {
+            if let Some(d) = self.model.dynamics(mode, x, &input.input(t, x, mode)) {
+                let mut lo = f64::INFINITY;
+                for i in 0..NC {
+                    if mode.is_closed(i) {
+                        lo = lo.min(d.contact_forces[i]);
+                    }
+                }
+                let slot = &mut self.forces.min_by_mode[mode.0 as usize];
+                *slot = slot.min(lo);
+                if lo < 0.0 {
+                    self.forces.pulled = true;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A root of `g` on `[a, b]` with `g(a) > 0 >= g(b)`, by the Illinois variant
+/// of regula falsi, to a relative time accuracy of about `1e-15`.
+fn bracketed_root(mut g: impl FnMut(f64) -> f64, mut a: f64, mut b: f64, mut ga: f64, mut gb: f64) -> f64 {
+    let mut side = 0i8;
+    for _ in 0..200 {
+        if gb == 0.0 {
+            return b;
+        }
+        let t = (a * gb - b * ga) / (gb - ga);
+        let t = if t.is_finite() && t > a.min(b) && t < a.max(b) { t } else { 0.5 * (a + b) };
+        if (b - a).abs() <= 1e-15 * t.abs().max(1.0) {
+            return b;
+        }
+        let gt = g(t);
+        if gt > 0.0 {
+            a = t;
+            ga = gt;
+            if side == -1 {
+                gb *= 0.5;
+            }
+            side = -1;
+        } else {
+            b = t;
+            gb = gt;
+            if side == 1 {
+                ga *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    b
+}

@@ -1,0 +1,15 @@
+//! Simulation: an embedded Runge-Kutta pair with dense output, the
+//! event-based hybrid simulator with exact impact location, and a Moreau-Jean
+//! time-stepping scheme (F.2) to cross-check it.
+
+pub mod dopri;
+
+pub use dopri::{Accepted, DenseStep, Dopri5, IntegrationError, Ode, Tolerances, integrate};
+pub mod event;
+pub mod moreau;
+
+pub use event::{ContactForceLog, Event, EventSimulator, HybridState, InputLaw, Observer, SimError, SimOptions};
+pub use moreau::MoreauJean;
+
+#[cfg(test)]
+mod tests;
