@@ -5,6 +5,7 @@
 //! which makes it the linear counterpart of the plank-block.
 
 use super::{DomainViolation, MechanicalSystem};
+use crate::hybrid::Mode;
 use crate::math::Real;
 use crate::scenario::Scenario;
 use nalgebra::{Matrix3, Matrix3x2, SVector, Vector2, Vector3};
@@ -107,14 +108,19 @@ impl MechanicalSystem<3, 2, 3> for Ground {
         5.0
     }
 
-    fn validity(&self, q: &SVector<f64, 3>, v: &SVector<f64, 3>) -> Result<(), DomainViolation> {
+    fn validity(
+        &self,
+        q: &SVector<f64, 3>,
+        v: &SVector<f64, 3>,
+        mode: Mode,
+    ) -> Result<(), DomainViolation> {
         if !(q.iter().chain(v.iter()).all(|e| e.is_finite())) {
             return Err(DomainViolation("the state is not finite".into()));
         }
         let (lo, hi) = self.x_range();
-        if q[0] < lo || q[0] > hi {
+        if mode != Mode::FREE && (q[0] < lo || q[0] > hi) {
             return Err(DomainViolation(format!(
-                "the block left the floor: x = {:.4} m outside [{lo:.3}, {hi:.3}]",
+                "the block is not on the floor: x = {:.4} m outside [{lo:.3}, {hi:.3}]",
                 q[0]
             )));
         }

@@ -20,6 +20,7 @@ pub use plank_block::PlankBlock;
 pub use plank_block_global::GlobalPlankBlock;
 pub use superfluous::{SuperfluousCheck, superfluous_contact_angle};
 
+use crate::hybrid::Mode;
 use crate::math::Real;
 use nalgebra::{SMatrix, SVector};
 
@@ -50,8 +51,15 @@ pub trait MechanicalSystem<const NQ: usize, const NC: usize, const NU: usize>:
     /// Baumgarte parameter `eta` of (F.1), from the system's highest contact
     /// frequency (F.4).
     fn baumgarte_eta(&self) -> f64;
-    /// Refuse states outside the model's validity domain.
-    fn validity(&self, q: &SVector<f64, NQ>, v: &SVector<f64, NQ>) -> Result<(), DomainViolation>;
+    /// Refuse states outside the model's validity domain; `mode` tells which
+    /// contacts are closed (a block in the air may be anywhere above the
+    /// plank's line, a block in contact must be on the plank).
+    fn validity(
+        &self,
+        q: &SVector<f64, NQ>,
+        v: &SVector<f64, NQ>,
+        mode: Mode,
+    ) -> Result<(), DomainViolation>;
     /// Coordinate names, in state order.
     fn coordinate_names(&self) -> [&'static str; NQ];
     /// Human-readable contact names, in guard order.

@@ -8,6 +8,7 @@
 //! by (C.17), see [`super::GlobalPlankBlock`].
 
 use super::{DomainViolation, MechanicalSystem};
+use crate::hybrid::Mode;
 use crate::math::Real;
 use crate::scenario::Scenario;
 use nalgebra::{Matrix4, Matrix4x2, Matrix4x3, Vector2, Vector4};
@@ -185,14 +186,19 @@ impl MechanicalSystem<4, 2, 3> for PlankBlock {
         (self.stiffness / j).sqrt()
     }
 
-    fn validity(&self, q: &Vector4<f64>, v: &Vector4<f64>) -> Result<(), DomainViolation> {
+    fn validity(
+        &self,
+        q: &Vector4<f64>,
+        v: &Vector4<f64>,
+        mode: Mode,
+    ) -> Result<(), DomainViolation> {
         if !(q.iter().chain(v.iter()).all(|e| e.is_finite())) {
             return Err(DomainViolation("the state is not finite".into()));
         }
         let (lo, hi) = self.x_range();
-        if q[0] < lo || q[0] > hi {
+        if mode != Mode::FREE && (q[0] < lo || q[0] > hi) {
             return Err(DomainViolation(format!(
-                "the block left the plank: x_l = {:.4} m outside [{lo:.3}, {hi:.3}] where the contact model (5.7) holds",
+                "the block is not on the plank: x_l = {:.4} m outside [{lo:.3}, {hi:.3}] where the contact model (5.7) holds",
                 q[0]
             )));
         }
@@ -316,10 +322,19 @@ mod tests {
     fn validity_refuses_a_block_off_the_plank() {
         let pb = thesis();
         let v = Vector4::zeros();
-        assert!(pb.validity(&Vector4::new(1.0, 0.15, 0.0, 0.0), &v).is_ok());
+        let closed = Mode::full(2);
+        assert!(
+            pb.validity(&Vector4::new(1.0, 0.15, 0.0, 0.0), &v, closed)
+                .is_ok()
+        );
         let e = pb
-            .validity(&Vector4::new(2.8, 0.15, 0.0, 0.0), &v)
+            .validity(&Vector4::new(2.8, 0.15, 0.0, 0.0), &v, closed)
             .unwrap_err();
-        assert!(e.0.contains("left the plank"), "{e}");
+        assert!(e.0.contains("not on the plank"), "{e}");
+        // In the air the block may be anywhere.
+        assert!(
+            pb.validity(&Vector4::new(2.8, 1.0, 0.0, 0.0), &v, Mode::FREE)
+                .is_ok()
+        );
     }
 }

@@ -34,7 +34,10 @@ pub struct Tolerances {
 impl Default for Tolerances {
     /// `1e-10` for both, as the thesis's `1e-3` spoils the eps -> 0 validation (ERRATA).
     fn default() -> Self {
-        Self { rtol: 1e-10, atol: 1e-10 }
+        Self {
+            rtol: 1e-10,
+            atol: 1e-10,
+        }
     }
 }
 
@@ -167,7 +170,14 @@ pub struct Dopri5<const N: usize> {
 impl<const N: usize> Dopri5<N> {
     /// A fresh integrator.
     pub fn new(tol: Tolerances) -> Self {
-        Self { tol, h_max: f64::INFINITY, h_next: 0.0, fac_old: 1e-4, fsal: None, stats: Stats::default() }
+        Self {
+            tol,
+            h_max: f64::INFINITY,
+            h_next: 0.0,
+            fac_old: 1e-4,
+            fsal: None,
+            stats: Stats::default(),
+        }
     }
 
     /// Forget the cached first stage: the right-hand side changed
@@ -187,45 +197,89 @@ impl<const N: usize> Dopri5<N> {
     }
 
     /// Hairer's starting step size (`hinit` in dopri5.f).
-    fn initial_step<F: Ode<N>>(&mut self, f: &mut F, t: f64, x: &SVector<f64, N>, k1: &SVector<f64, N>, dir: f64) -> f64 {
+    fn initial_step<F: Ode<N>>(
+        &mut self,
+        f: &mut F,
+        t: f64,
+        x: &SVector<f64, N>,
+        k1: &SVector<f64, N>,
+        dir: f64,
+    ) -> f64 {
         let sk = x.map(|v| self.tol.atol + self.tol.rtol * v.abs());
         let dnf = (k1.component_div(&sk)).norm_squared() / N as f64;
         let dny = (x.component_div(&sk)).norm_squared() / N as f64;
-        let mut h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { (dny / dnf).sqrt() * 0.01 };
+        let mut h = if dnf <= 1e-10 || dny <= 1e-10 {
+            1e-6
+        } else {
+            (dny / dnf).sqrt() * 0.01
+        };
         h = h.min(self.h_max);
         let x1 = x + k1 * (h * dir);
         self.stats.evaluations += 1;
         let k2 = f.rhs(t + h * dir, &x1);
         let der2 = ((k2 - k1).component_div(&sk)).norm() / (N as f64).sqrt() / h;
         let der12 = der2.max(dnf.sqrt());
-        let h1 = if der12 <= 1e-15 { (h * 1e-3).max(1e-6) } else { (0.01 / der12).powf(0.2) };
+        let h1 = if der12 <= 1e-15 {
+            (h * 1e-3).max(1e-6)
+        } else {
+            (0.01 / der12).powf(0.2)
+        };
         (100.0 * h).min(h1).min(self.h_max)
     }
 
     /// The 7 stages of a step of signed size `h` from `(t, x)` with first stage `k1`.
-    fn stages<F: Ode<N>>(&mut self, f: &mut F, t: f64, x: &SVector<f64, N>, k1: &SVector<f64, N>, h: f64) -> ([SVector<f64, N>; 7], SVector<f64, N>) {
+    fn stages<F: Ode<N>>(
+        &mut self,
+        f: &mut F,
+        t: f64,
+        x: &SVector<f64, N>,
+        k1: &SVector<f64, N>,
+        h: f64,
+    ) -> ([SVector<f64, N>; 7], SVector<f64, N>) {
         let k2 = f.rhs(t + C[1] * h, &(x + k1 * (h * A21)));
         let k3 = f.rhs(t + C[2] * h, &(x + (k1 * A31 + k2 * A32) * h));
         let k4 = f.rhs(t + C[3] * h, &(x + (k1 * A41 + k2 * A42 + k3 * A43) * h));
-        let k5 = f.rhs(t + C[4] * h, &(x + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h));
-        let k6 = f.rhs(t + h, &(x + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h));
+        let k5 = f.rhs(
+            t + C[4] * h,
+            &(x + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h),
+        );
+        let k6 = f.rhs(
+            t + h,
+            &(x + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h),
+        );
         let x1 = x + (k1 * A71 + k3 * A73 + k4 * A74 + k5 * A75 + k6 * A76) * h;
         let k7 = f.rhs(t + h, &x1);
         self.stats.evaluations += 6;
         ([*k1, k2, k3, k4, k5, k6, k7], x1)
     }
 
-    fn dense(x0: &SVector<f64, N>, x1: &SVector<f64, N>, k: &[SVector<f64, N>; 7], t0: f64, h: f64) -> DenseStep<N> {
+    fn dense(
+        x0: &SVector<f64, N>,
+        x1: &SVector<f64, N>,
+        k: &[SVector<f64, N>; 7],
+        t0: f64,
+        h: f64,
+    ) -> DenseStep<N> {
         let ydiff = x1 - x0;
         let bspl = k[0] * h - ydiff;
         let r4 = ydiff - k[6] * h - bspl;
         let r5 = (k[0] * D1 + k[2] * D3 + k[3] * D4 + k[4] * D5 + k[5] * D6 + k[6] * D7) * h;
-        DenseStep { t0, h, r: [*x0, ydiff, bspl, r4, r5] }
+        DenseStep {
+            t0,
+            h,
+            r: [*x0, ydiff, bspl, r4, r5],
+        }
     }
 
     /// One accepted step from `(t, x)` towards `t_end` (forward or backward),
     /// never past it. Rejected trial steps are retried internally.
-    pub fn step<F: Ode<N>>(&mut self, f: &mut F, t: f64, x: &SVector<f64, N>, t_end: f64) -> Result<Accepted<N>, IntegrationError> {
+    pub fn step<F: Ode<N>>(
+        &mut self,
+        f: &mut F,
+        t: f64,
+        x: &SVector<f64, N>,
+        t_end: f64,
+    ) -> Result<Accepted<N>, IntegrationError> {
         let dir = if t_end >= t { 1.0 } else { -1.0 };
         let k1 = self.stage1(f, t, x);
         if !k1.iter().all(|v| v.is_finite()) {
@@ -270,7 +324,10 @@ impl<const N: usize> Dopri5<N> {
                 self.stats.accepted += 1;
                 let t1 = if last { t_end } else { t + hs };
                 self.fsal = Some((t1, k[6]));
-                return Ok(Accepted { x1, dense: Self::dense(x, &x1, &k, t, hs) });
+                return Ok(Accepted {
+                    x1,
+                    dense: Self::dense(x, &x1, &k, t, hs),
+                });
             }
             self.stats.rejected += 1;
             h /= (fac11 / 0.9).min(5.0);
@@ -281,12 +338,24 @@ impl<const N: usize> Dopri5<N> {
     /// A single step of exactly signed size `h` from `(t, x)` without error
     /// control, for landing on an event time inside an accepted step (so `|h|`
     /// is no larger than an accepted step and the error stays within tolerance).
-    pub fn step_exact<F: Ode<N>>(&mut self, f: &mut F, t: f64, x: &SVector<f64, N>, h: f64) -> SVector<f64, N> {
+    pub fn step_exact<F: Ode<N>>(
+        &mut self,
+        f: &mut F,
+        t: f64,
+        x: &SVector<f64, N>,
+        h: f64,
+    ) -> SVector<f64, N> {
         let k1 = self.stage1(f, t, x);
         self.stages(f, t, x, &k1, h).1
     }
 
-    fn error_norm(&self, x0: &SVector<f64, N>, x1: &SVector<f64, N>, k: &[SVector<f64, N>; 7], h: f64) -> f64 {
+    fn error_norm(
+        &self,
+        x0: &SVector<f64, N>,
+        x1: &SVector<f64, N>,
+        k: &[SVector<f64, N>; 7],
+        h: f64,
+    ) -> f64 {
         let e = (k[0] * E1 + k[2] * E3 + k[3] * E4 + k[4] * E5 + k[5] * E6 + k[6] * E7) * h;
         let mut s = 0.0;
         for i in 0..N {
@@ -299,7 +368,13 @@ impl<const N: usize> Dopri5<N> {
 
 /// Integrate from `(t0, x0)` to `t1` and return the final state (convenience
 /// for smooth problems without events).
-pub fn integrate<const N: usize, F: Ode<N>>(f: &mut F, t0: f64, x0: &SVector<f64, N>, t1: f64, tol: Tolerances) -> Result<SVector<f64, N>, IntegrationError> {
+pub fn integrate<const N: usize, F: Ode<N>>(
+    f: &mut F,
+    t0: f64,
+    x0: &SVector<f64, N>,
+    t1: f64,
+    tol: Tolerances,
+) -> Result<SVector<f64, N>, IntegrationError> {
     let mut solver = Dopri5::new(tol);
     let (mut t, mut x) = (t0, *x0);
     while t != t1 {
@@ -325,21 +400,44 @@ mod tests {
     #[test]
     fn reaches_the_exact_solution_at_tight_tolerance() {
         let mut f = oscillator;
-        let x = integrate(&mut f, 0.0, &Vector2::new(1.0, 0.0), 10.0, Tolerances { rtol: 1e-12, atol: 1e-12 }).unwrap();
+        let x = integrate(
+            &mut f,
+            0.0,
+            &Vector2::new(1.0, 0.0),
+            10.0,
+            Tolerances {
+                rtol: 1e-12,
+                atol: 1e-12,
+            },
+        )
+        .unwrap();
         assert!((x - Vector2::new(10f64.cos(), -10f64.sin())).amax() < 1e-10);
     }
 
     #[test]
     fn integrates_backward() {
         let mut f = oscillator;
-        let x = integrate(&mut f, 3.0, &Vector2::new(3f64.cos(), -3f64.sin()), 0.5, Tolerances { rtol: 1e-12, atol: 1e-12 }).unwrap();
+        let x = integrate(
+            &mut f,
+            3.0,
+            &Vector2::new(3f64.cos(), -3f64.sin()),
+            0.5,
+            Tolerances {
+                rtol: 1e-12,
+                atol: 1e-12,
+            },
+        )
+        .unwrap();
         assert!((x - Vector2::new(0.5f64.cos(), -0.5f64.sin())).amax() < 1e-10);
     }
 
     #[test]
     fn dense_output_is_accurate_inside_steps() {
         let mut f = oscillator;
-        let mut s = Dopri5::new(Tolerances { rtol: 1e-10, atol: 1e-10 });
+        let mut s = Dopri5::new(Tolerances {
+            rtol: 1e-10,
+            atol: 1e-10,
+        });
         let (mut t, mut x) = (0.0, Vector2::new(1.0, 0.0));
         let mut worst: f64 = 0.0;
         let mut worst_rate: f64 = 0.0;
@@ -349,14 +447,19 @@ mod tests {
                 let tm = st.dense.t0 + st.dense.h * j as f64 / 10.0;
                 let exact = Vector2::new(tm.cos(), -tm.sin());
                 worst = worst.max((st.dense.eval(tm) - exact).amax());
-                worst_rate = worst_rate.max((st.dense.eval_rate(tm) - Vector2::new(-tm.sin(), -tm.cos())).amax());
+                worst_rate = worst_rate
+                    .max((st.dense.eval_rate(tm) - Vector2::new(-tm.sin(), -tm.cos())).amax());
             }
             t = st.dense.t1();
             x = st.x1;
         }
         assert!(worst < 1e-9, "dense output error {worst}");
         assert!(worst_rate < 1e-7, "dense derivative error {worst_rate}");
-        assert!(s.stats.accepted > 5 && s.stats.accepted < 400, "{:?}", s.stats);
+        assert!(
+            s.stats.accepted > 5 && s.stats.accepted < 400,
+            "{:?}",
+            s.stats
+        );
     }
 
     #[test]
@@ -367,17 +470,38 @@ mod tests {
             .iter()
             .map(|&tol| {
                 let mut f = oscillator;
-                (integrate(&mut f, 0.0, &Vector2::new(1.0, 0.0), 10.0, Tolerances { rtol: tol, atol: tol }).unwrap() - exact).amax()
+                (integrate(
+                    &mut f,
+                    0.0,
+                    &Vector2::new(1.0, 0.0),
+                    10.0,
+                    Tolerances {
+                        rtol: tol,
+                        atol: tol,
+                    },
+                )
+                .unwrap()
+                    - exact)
+                    .amax()
             })
             .collect();
-        assert!(errs[1] < errs[0] / 20.0 && errs[2] < errs[1] / 20.0, "{errs:?}");
+        assert!(
+            errs[1] < errs[0] / 20.0 && errs[2] < errs[1] / 20.0,
+            "{errs:?}"
+        );
     }
 
     #[test]
     fn reports_a_non_finite_field() {
         let mut f = |_t: f64, _x: &Vector2<f64>| Vector2::new(f64::NAN, 0.0);
         assert!(matches!(
-            integrate(&mut f, 0.0, &Vector2::new(1.0, 0.0), 1.0, Tolerances::default()),
+            integrate(
+                &mut f,
+                0.0,
+                &Vector2::new(1.0, 0.0),
+                1.0,
+                Tolerances::default()
+            ),
             Err(IntegrationError::NotFinite { .. })
         ));
     }

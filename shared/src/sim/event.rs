@@ -83,7 +83,13 @@ pub struct SimOptions {
 
 impl Default for SimOptions {
     fn default() -> Self {
-        Self { tol: Tolerances::default(), simultaneity: 1e-9, check_domain: true, track_contact_forces: true, h_max: 0.05 }
+        Self {
+            tol: Tolerances::default(),
+            simultaneity: 1e-9,
+            check_domain: true,
+            track_contact_forces: true,
+            h_max: 0.05,
+        }
     }
 }
 
@@ -125,7 +131,8 @@ pub struct EventSimulator<S, const NQ: usize, const NX: usize, const NC: usize, 
     pub forces: ContactForceLog,
 }
 
-impl<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> EventSimulator<S, NQ, NX, NC, NU>
+impl<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+    EventSimulator<S, NQ, NX, NC, NU>
 where
     S: MechanicalSystem<NQ, NC, NU>,
 {
@@ -133,7 +140,15 @@ where
     pub fn new(model: HybridModel<S, NQ, NX, NC, NU>, options: SimOptions) -> Self {
         let mut solver = Dopri5::new(options.tol);
         solver.h_max = options.h_max;
-        Self { model, options, solver, forces: ContactForceLog { min_by_mode: vec![f64::INFINITY; 1 << NC], pulled: false } }
+        Self {
+            model,
+            options,
+            solver,
+            forces: ContactForceLog {
+                min_by_mode: vec![f64::INFINITY; 1 << NC],
+                pulled: false,
+            },
+        }
     }
 
     /// Integrator work counters.
@@ -142,7 +157,13 @@ where
     }
 
     /// Advance `state` to `t_end` under `input`, handling every event on the way.
-    pub fn advance<I, O>(&mut self, state: &mut HybridState<NX>, t_end: f64, input: &mut I, observer: &mut O) -> Result<(), SimError>
+    pub fn advance<I, O>(
+        &mut self,
+        state: &mut HybridState<NX>,
+        t_end: f64,
+        input: &mut I,
+        observer: &mut O,
+    ) -> Result<(), SimError>
     where
         I: InputLaw<NX, NU>,
         O: Observer<NX>,
@@ -154,7 +175,9 @@ where
             let step = {
                 let model = &self.model;
                 let law = &*input;
-                let mut rhs = |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &law.input(t, x, mode));
+                let mut rhs = |t: f64, x: &SVector<f64, NX>| {
+                    model.vector_field(mode, x, &law.input(t, x, mode))
+                };
                 self.solver.step(&mut rhs, t0, &x0, t_end)?
             };
             let t1 = step.dense.t1();
@@ -162,7 +185,11 @@ where
                 None => {
                     self.after_step(t1, &step.x1, mode, &*input)?;
                     observer.on_step(&step.dense, t1, mode);
-                    state.t = if (t1 - t_end).abs() <= 1e-15 * t_end.abs().max(1.0) { t_end } else { t1 };
+                    state.t = if (t1 - t_end).abs() <= 1e-15 * t_end.abs().max(1.0) {
+                        t_end
+                    } else {
+                        t1
+                    };
                     state.x = step.x1;
                 }
                 Some((t_guess, guards, lead)) => {
@@ -171,10 +198,22 @@ where
                     observer.on_step(&step.dense, t_e, mode);
                     let after = mode.union(guards);
                     let post = self.model.jump_map(after, &x_e);
-                    let event = Event { t: t_e, guards, before: mode, after, pre: x_e, post };
+                    self.check_domain(t_e, &post, after)?;
+                    let event = Event {
+                        t: t_e,
+                        guards,
+                        before: mode,
+                        after,
+                        pre: x_e,
+                        post,
+                    };
                     input.on_event(&event);
                     observer.on_event(&event);
-                    *state = HybridState { t: t_e, x: post, mode: after };
+                    *state = HybridState {
+                        t: t_e,
+                        x: post,
+                        mode: after,
+                    };
                     self.solver.reset();
                 }
             }
@@ -184,7 +223,13 @@ where
 
     /// The earliest guard crossing inside the step, the set of guards crossing
     /// within `simultaneity` of it, and the guard that leads.
-    fn first_crossing(&self, dense: &DenseStep<NX>, x0: &SVector<f64, NX>, x1: &SVector<f64, NX>, mode: Mode) -> Option<(f64, Mode, usize)> {
+    fn first_crossing(
+        &self,
+        dense: &DenseStep<NX>,
+        x0: &SVector<f64, NX>,
+        x1: &SVector<f64, NX>,
+        mode: Mode,
+    ) -> Option<(f64, Mode, usize)> {
         let g0 = self.model.guard_values(x0);
         let g1 = self.model.guard_values(x1);
         let mut roots = [f64::INFINITY; NC];
@@ -195,17 +240,24 @@ where
                 roots[i] = if g0[i] <= 0.0 {
                     dense.t0
                 } else {
-                    bracketed_root(|t| self.model.guard_values(&dense.eval(t))[i], dense.t0, dense.t1(), g0[i], g1[i])
+                    bracketed_root(
+                        |t| self.model.guard_values(&dense.eval(t))[i],
+                        dense.t0,
+                        dense.t1(),
+                        g0[i],
+                        g1[i],
+                    )
                 };
             }
         }
         if !any {
             return None;
         }
-        let (lead, t_first) = roots
-            .iter()
-            .enumerate()
-            .fold((0, f64::INFINITY), |acc, (i, &t)| if t < acc.1 { (i, t) } else { acc });
+        let (lead, t_first) =
+            roots.iter().enumerate().fold(
+                (0, f64::INFINITY),
+                |acc, (i, &t)| if t < acc.1 { (i, t) } else { acc },
+            );
         let mut guards = Mode::FREE;
         for (i, &t) in roots.iter().enumerate() {
             if t.is_finite() && t - t_first <= self.options.simultaneity {
@@ -218,12 +270,25 @@ where
     /// Land exactly on the event: re-step from the start of the step with the
     /// integrator's own formula and correct the time by Newton's method on the
     /// leading guard, so the event state is the integrator's, not the interpolant's.
-    fn refine<I: InputLaw<NX, NU>>(&mut self, dense: &DenseStep<NX>, x0: &SVector<f64, NX>, t_guess: f64, lead: usize, mode: Mode, input: &I) -> (f64, SVector<f64, NX>) {
+    fn refine<I: InputLaw<NX, NU>>(
+        &mut self,
+        dense: &DenseStep<NX>,
+        x0: &SVector<f64, NX>,
+        t_guess: f64,
+        lead: usize,
+        mode: Mode,
+        input: &I,
+    ) -> (f64, SVector<f64, NX>) {
         let model = &self.model;
-        let mut rhs = |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &input.input(t, x, mode));
+        let mut rhs =
+            |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &input.input(t, x, mode));
         let (ta, tb) = (dense.t0, dense.t1());
         let mut t_e = t_guess;
-        let mut x_e = if t_e > ta { self.solver.step_exact(&mut rhs, ta, x0, t_e - ta) } else { *x0 };
+        let mut x_e = if t_e > ta {
+            self.solver.step_exact(&mut rhs, ta, x0, t_e - ta)
+        } else {
+            *x0
+        };
         for _ in 0..4 {
             let g = model.guard_values(&x_e)[lead];
             let rate = model.guard_rates(&x_e)[lead];
@@ -235,16 +300,34 @@ where
                 break;
             }
             t_e = t_new;
-            x_e = if t_e > ta { self.solver.step_exact(&mut rhs, ta, x0, t_e - ta) } else { *x0 };
+            x_e = if t_e > ta {
+                self.solver.step_exact(&mut rhs, ta, x0, t_e - ta)
+            } else {
+                *x0
+            };
         }
         (t_e, x_e)
     }
 
-    fn after_step<I: InputLaw<NX, NU>>(&mut self, t: f64, x: &SVector<f64, NX>, mode: Mode, input: &I) -> Result<(), SimError> {
+    fn check_domain(&self, t: f64, x: &SVector<f64, NX>, mode: Mode) -> Result<(), SimError> {
         if self.options.check_domain {
             let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(x);
-            self.model.system.validity(&q, &v).map_err(|violation| SimError::Domain { t, violation })?;
+            self.model
+                .system
+                .validity(&q, &v, mode)
+                .map_err(|violation| SimError::Domain { t, violation })?;
         }
+        Ok(())
+    }
+
+    fn after_step<I: InputLaw<NX, NU>>(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, NX>,
+        mode: Mode,
+        input: &I,
+    ) -> Result<(), SimError> {
+        self.check_domain(t, x, mode)?;
         if self.options.track_contact_forces && mode != Mode::FREE {
             if let Some(d) = self.model.dynamics(mode, x, &input.input(t, x, mode)) {
                 let mut lo = f64::INFINITY;
@@ -266,14 +349,24 @@ where
 
 /// A root of `g` on `[a, b]` with `g(a) > 0 >= g(b)`, by the Illinois variant
 /// of regula falsi, to a relative time accuracy of about `1e-15`.
-fn bracketed_root(mut g: impl FnMut(f64) -> f64, mut a: f64, mut b: f64, mut ga: f64, mut gb: f64) -> f64 {
+fn bracketed_root(
+    mut g: impl FnMut(f64) -> f64,
+    mut a: f64,
+    mut b: f64,
+    mut ga: f64,
+    mut gb: f64,
+) -> f64 {
     let mut side = 0i8;
     for _ in 0..200 {
         if gb == 0.0 {
             return b;
         }
         let t = (a * gb - b * ga) / (gb - ga);
-        let t = if t.is_finite() && t > a.min(b) && t < a.max(b) { t } else { 0.5 * (a + b) };
+        let t = if t.is_finite() && t > a.min(b) && t < a.max(b) {
+            t
+        } else {
+            0.5 * (a + b)
+        };
         if (b - a).abs() <= 1e-15 * t.abs().max(1.0) {
             return b;
         }

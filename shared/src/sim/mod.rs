@@ -2,13 +2,17 @@
 //! event-based hybrid simulator with exact impact location, and a Moreau-Jean
 //! time-stepping scheme (F.2) to cross-check it.
 
+pub mod dense;
 pub mod dopri;
 
+pub use dense::DenseTrajectory;
 pub use dopri::{Accepted, DenseStep, Dopri5, IntegrationError, Ode, Tolerances, integrate};
 pub mod event;
 pub mod moreau;
 
-pub use event::{ContactForceLog, Event, EventSimulator, HybridState, InputLaw, Observer, SimError, SimOptions};
+pub use event::{
+    ContactForceLog, Event, EventSimulator, HybridState, InputLaw, Observer, SimError, SimOptions,
+};
 pub use moreau::MoreauJean;
 
 #[cfg(test)]

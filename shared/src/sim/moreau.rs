@@ -32,21 +32,31 @@ pub struct MoreauJean<S, const NQ: usize, const NX: usize, const NC: usize, cons
     pub h: f64,
 }
 
-impl<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> MoreauJean<S, NQ, NX, NC, NU>
+impl<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+    MoreauJean<S, NQ, NX, NC, NU>
 where
     S: MechanicalSystem<NQ, NC, NU>,
 {
     /// One step from `(t, x)`; returns the new state and the set of contacts
     /// that transmitted an impulse.
-    pub fn step<I: InputLaw<NX, NU>>(&self, t: f64, x: &SVector<f64, NX>, mode: Mode, input: &I) -> (SVector<f64, NX>, Mode) {
+    pub fn step<I: InputLaw<NX, NU>>(
+        &self,
+        t: f64,
+        x: &SVector<f64, NX>,
+        mode: Mode,
+        input: &I,
+    ) -> (SVector<f64, NX>, Mode) {
         let sys = &self.model.system;
         let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(x);
         let qm = q + v * (0.5 * self.h);
         let u = input.input(t + 0.5 * self.h, x, mode);
-        let m = SpdFactor::new(&sys.mass_matrix(&qm)).expect("mass matrix must be positive definite");
+        let m =
+            SpdFactor::new(&sys.mass_matrix(&qm)).expect("mass matrix must be positive definite");
         let v_free = v + m.solve(&(sys.bias_forces(&qm, &v) + sys.input_matrix(&qm) * u)) * self.h;
         let gap = sys.contact_distances(&qm);
-        let active = (0..NC).filter(|&i| gap[i] <= 0.0).fold(Mode::FREE, |a, i| a.union(Mode::guard(i)));
+        let active = (0..NC)
+            .filter(|&i| gap[i] <= 0.0)
+            .fold(Mode::FREE, |a, i| a.union(Mode::guard(i)));
         let w = sys.contact_jacobian(&qm);
         let mut v_next = v_free;
         let mut pushing = Mode::FREE;
@@ -79,14 +89,26 @@ where
                     break;
                 }
             }
-            debug_assert!(found, "the LCP with a positive definite Delassus matrix has a solution");
+            debug_assert!(
+                found,
+                "the LCP with a positive definite Delassus matrix has a solution"
+            );
         }
         let q_next = qm + v_next * (0.5 * self.h);
-        (HybridModel::<S, NQ, NX, NC, NU>::join(&q_next, &v_next), pushing)
+        (
+            HybridModel::<S, NQ, NX, NC, NU>::join(&q_next, &v_next),
+            pushing,
+        )
     }
 
     /// Simulate from `(t0, x0)` to `t1`, returning the state after every step.
-    pub fn simulate<I: InputLaw<NX, NU>>(&self, t0: f64, x0: &SVector<f64, NX>, t1: f64, input: &I) -> Vec<(f64, SVector<f64, NX>)> {
+    pub fn simulate<I: InputLaw<NX, NU>>(
+        &self,
+        t0: f64,
+        x0: &SVector<f64, NX>,
+        t1: f64,
+        input: &I,
+    ) -> Vec<(f64, SVector<f64, NX>)> {
         let n = ((t1 - t0) / self.h).round() as usize;
         let mut out = Vec::with_capacity(n + 1);
         let (mut x, mut mode) = (*x0, Mode::FREE);
