@@ -328,19 +328,17 @@ where
         input: &I,
     ) -> Result<(), SimError> {
         self.check_domain(t, x, mode)?;
-        if self.options.track_contact_forces && mode != Mode::FREE {
-            if let Some(d) = self.model.dynamics(mode, x, &input.input(t, x, mode)) {
-                let mut lo = f64::INFINITY;
-                for i in 0..NC {
-                    if mode.is_closed(i) {
-                        lo = lo.min(d.contact_forces[i]);
-                    }
-                }
-                let slot = &mut self.forces.min_by_mode[mode.0 as usize];
-                *slot = slot.min(lo);
-                if lo < 0.0 {
-                    self.forces.pulled = true;
-                }
+        if self.options.track_contact_forces
+            && mode != Mode::FREE
+            && let Some(d) = self.model.dynamics(mode, x, &input.input(t, x, mode))
+        {
+            let lo = (0..NC)
+                .filter(|&i| mode.is_closed(i))
+                .fold(f64::INFINITY, |lo, i| lo.min(d.contact_forces[i]));
+            let slot = &mut self.forces.min_by_mode[mode.0 as usize];
+            *slot = slot.min(lo);
+            if lo < 0.0 {
+                self.forces.pulled = true;
             }
         }
         Ok(())
