@@ -1,4 +1,6 @@
 //! refspread functional core.
+pub mod control;
+pub mod homogenization;
 pub mod hybrid;
 pub mod math;
 pub mod model;
@@ -7,3 +9,5 @@ pub mod plot;
 pub mod reference;
 pub mod scenario;
 pub mod sim;
+pub mod study;
+pub mod thesis;

@@ -1,0 +1,97 @@
+//! State-transition matrices of the local model's flow over one interval
+//! `[a, b]`: `z(b) = Phi z(a) + Gamma v` for an input `v` held constant on
+//! the interval (zero-order hold), with `d/dt [Phi, Gamma] = A [Phi, Gamma] + [0, B]`.
+//!
+//! Integrated with the classical 4th-order Runge-Kutta method on `m` equal
+//! substeps, `A(t)`, `B(t)` evaluated by automatic differentiation at the
+//! substep nodes. The error per substep is about `(h |A|)^5 / 120`; with
+//! substeps of at most 0.25 ms and `|A|` about 100 1/s in contact this is
+//! below `1e-8` relative per tick.
+
+use crate::hybrid::HybridModel;
+use crate::model::MechanicalSystem;
+use crate::reference::{ExtendedReference, SegmentKey};
+use nalgebra::SMatrix;
+
+/// `Phi` and `Gamma` of one interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickTransition<const NX: usize, const NU: usize> {
+    /// `Phi(b, a)`.
+    pub phi: SMatrix<f64, NX, NX>,
+    /// `int_a^b Phi(b, s) B(s) ds`.
+    pub gamma: SMatrix<f64, NX, NU>,
+}
+
+impl<const NX: usize, const NU: usize> TickTransition<NX, NU> {
+    /// No flow (an empty interval).
+    pub fn identity() -> Self {
+        Self {
+            phi: SMatrix::identity(),
+            gamma: SMatrix::zeros(),
+        }
+    }
+}
+
+/// Largest RK4 substep [s].
+pub const MAX_SUBSTEP: f64 = 2.5e-4;
+
+/// `Phi`, `Gamma` of segment `key` over `[a, b]`.
+pub fn transition<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
+    reference: &ExtendedReference<NX, NU>,
+    key: SegmentKey,
+    a: f64,
+    b: f64,
+) -> TickTransition<NX, NU>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    if b <= a {
+        return TickTransition::identity();
+    }
+    let m = ((b - a) / MAX_SUBSTEP).ceil().max(1.0) as usize;
+    let h = (b - a) / m as f64;
+    let lin = |t: f64| {
+        let l = model.linearize(key.mode, &reference.state(key, t), &reference.input(key, t));
+        (l.a, l.b)
+    };
+    let mut phi = SMatrix::<f64, NX, NX>::identity();
+    let mut gamma = SMatrix::<f64, NX, NU>::zeros();
+    let mut left = lin(a);
+    for j in 0..m {
+        let t = a + j as f64 * h;
+        let mid = lin(t + 0.5 * h);
+        let right = lin(if j + 1 == m { b } else { t + h });
+        // RK4 for X' = A X (Phi) and G' = A G + B (Gamma).
+        let (a0, b0) = left;
+        let (a1, b1) = mid;
+        let (a2, b2) = right;
+        let k1p = a0 * phi;
+        let k1g = a0 * gamma + b0;
+        let k2p = a1 * (phi + k1p * (0.5 * h));
+        let k2g = a1 * (gamma + k1g * (0.5 * h)) + b1;
+        let k3p = a1 * (phi + k2p * (0.5 * h));
+        let k3g = a1 * (gamma + k2g * (0.5 * h)) + b1;
+        let k4p = a2 * (phi + k3p * h);
+        let k4g = a2 * (gamma + k3g * h) + b2;
+        phi += (k1p + (k2p + k3p) * 2.0 + k4p) * (h / 6.0);
+        gamma += (k1g + (k2g + k3g) * 2.0 + k4g) * (h / 6.0);
+        left = right;
+    }
+    TickTransition { phi, gamma }
+}
+
+/// Transitions of segment `key` over consecutive intervals `[t_j, t_{j+1}]` of `grid`.
+pub fn tick_transitions<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
+    reference: &ExtendedReference<NX, NU>,
+    key: SegmentKey,
+    grid: &[f64],
+) -> Vec<TickTransition<NX, NU>>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    grid.windows(2)
+        .map(|w| transition(model, reference, key, w[0], w[1]))
+        .collect()
+}
