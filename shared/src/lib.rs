@@ -1,4 +1,5 @@
 //! refspread functional core.
+pub mod bundle;
 pub mod control;
 pub mod homogenization;
 pub mod hybrid;
@@ -11,3 +12,4 @@ pub mod scenario;
 pub mod sim;
 pub mod study;
 pub mod thesis;
+pub mod wire;

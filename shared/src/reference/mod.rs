@@ -55,6 +55,13 @@ pub trait Segment<const NX: usize, const NU: usize>: Send + Sync {
     fn state(&self, t: f64) -> SVector<f64, NX>;
     /// `mubar(t)`.
     fn input(&self, t: f64) -> SVector<f64, NU>;
+    /// `d/dt mubar(t)`; by default a fourth-order central difference with step 1e-4 s.
+    fn input_rate(&self, t: f64) -> SVector<f64, NU> {
+        let d = 1e-4;
+        (self.input(t - 2.0 * d) - self.input(t - d) * 8.0 + self.input(t + d) * 8.0
+            - self.input(t + 2.0 * d))
+            / (12.0 * d)
+    }
 }
 
 impl<const NX: usize, const NU: usize, T: Segment<NX, NU> + ?Sized> Segment<NX, NU>
@@ -65,6 +72,9 @@ impl<const NX: usize, const NU: usize, T: Segment<NX, NU> + ?Sized> Segment<NX, 
     }
     fn input(&self, t: f64) -> SVector<f64, NU> {
         (**self).input(t)
+    }
+    fn input_rate(&self, t: f64) -> SVector<f64, NU> {
+        (**self).input_rate(t)
     }
 }
 

@@ -58,6 +58,23 @@ impl PlankBlockSetup {
         })
     }
 
+    /// The Bundle of this scenario at its control rate.
+    pub fn bundle(&self) -> crate::bundle::Bundle {
+        let options = crate::bundle::BuildOptions {
+            rate_hz: self.scenario.control.rate_hz,
+            scenario_hash: self.scenario.hash64(),
+            scenario_json: self.scenario.canonical_json(),
+            model: "plank-block".into(),
+        };
+        crate::bundle::build(
+            &self.model,
+            &self.reference,
+            &self.gains,
+            std::slice::from_ref(&self.jump_gains),
+            &options,
+        )
+    }
+
     /// `x(t0) = alpha(t0) + eps * direction` (the perturbed initial state).
     pub fn initial_state(&self, eps: f64, direction: &[f64; 8]) -> nalgebra::SVector<f64, 8> {
         self.reference.nominal_state(self.reference.t0)

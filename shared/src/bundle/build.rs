@@ -1,0 +1,210 @@
+//! Building a Bundle from a prepared model and reference.
+
+use super::{
+    BUNDLE_SCHEMA, Bundle, EventRecord, GainRecord, JumpRecord, SegmentRecord, SequenceRecord,
+    TickRecord,
+};
+use crate::control::GainSchedule;
+use crate::homogenization::{EventGains, TickTransition, transition};
+use crate::hybrid::{HybridModel, Mode};
+use crate::model::MechanicalSystem;
+use crate::reference::{ExtendedReference, SegmentKey};
+use nalgebra::SMatrix;
+
+/// What to build the Bundle for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildOptions {
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// Scenario hash (see `Scenario::hash64`).
+    pub scenario_hash: u64,
+    /// The resolved scenario as JSON.
+    pub scenario_json: String,
+    /// Name of the model.
+    pub model: String,
+}
+
+fn flat<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>, out: &mut Vec<f64>) {
+    for r in 0..R {
+        for c in 0..C {
+            out.push(m[(r, c)]);
+        }
+    }
+}
+
+fn record_tick<const NX: usize, const NU: usize>(
+    event: u32,
+    a: &TickTransition<NX, NU>,
+    b: &TickTransition<NX, NU>,
+) -> TickRecord {
+    let mut r = TickRecord {
+        event,
+        phi_a: Vec::new(),
+        gamma_a: Vec::new(),
+        phi_b: Vec::new(),
+        gamma_b: Vec::new(),
+    };
+    flat(&a.phi, &mut r.phi_a);
+    flat(&a.gamma, &mut r.gamma_a);
+    flat(&b.phi, &mut r.phi_b);
+    flat(&b.gamma, &mut r.gamma_b);
+    r
+}
+
+/// The tick grid: `N` intervals of `1/rate` covering `[t0, tf]`.
+pub(crate) fn tick_count(t0: f64, tf: f64, rate_hz: f64) -> u32 {
+    ((tf - t0) * rate_hz + 1e-9).floor() as u32
+}
+
+/// Build the Bundle of `reference` for `model`, with `gains` and the jump gains of every nominal event.
+pub fn build<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
+    reference: &ExtendedReference<NX, NU>,
+    gains: &dyn GainSchedule<NX, NU>,
+    jumps: &[EventGains<NX>],
+    options: &BuildOptions,
+) -> Bundle
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    let (t0, tf) = (reference.t0, reference.tf);
+    let n = tick_count(t0, tf, options.rate_hz);
+    let h = 1.0 / options.rate_hz;
+    let tick = |k: u32| t0 + k as f64 * h;
+    let per_ms = (h / 1e-3).ceil().max(1.0);
+    let ff_dt = h / per_ms;
+    let m = (n as f64 * per_ms).round() as u32;
+
+    let segments = reference
+        .keys()
+        .into_iter()
+        .map(|key| {
+            let seg = reference.segment(key).expect("listed key");
+            let mut rec = SegmentRecord {
+                macro_index: key.macro_index,
+                mode: key.mode.0,
+                alpha: Vec::new(),
+                mu: Vec::new(),
+                gain: Vec::new(),
+                ff: Vec::new(),
+                ff_rate: Vec::new(),
+            };
+            let mut has_gain = true;
+            let mut gain = Vec::new();
+            for k in 0..=n {
+                let t = tick(k);
+                let a = seg.state(t);
+                rec.alpha.extend(a.iter());
+                rec.mu.extend(seg.input(t).iter());
+                match gains.gain(key, &a) {
+                    Some(g) if has_gain => flat(&g, &mut gain),
+                    _ => has_gain = false,
+                }
+            }
+            if has_gain {
+                rec.gain = gain;
+            }
+            for j in 0..=m {
+                let t = t0 + j as f64 * ff_dt;
+                rec.ff.extend(seg.input(t).iter());
+                rec.ff_rate.extend(seg.input_rate(t).iter());
+            }
+            rec
+        })
+        .collect();
+
+    let jump_records = jumps
+        .iter()
+        .map(|g| JumpRecord {
+            individual: g
+                .individual
+                .iter()
+                .map(|ig| {
+                    let mut gain = Vec::new();
+                    flat(&ig.gain, &mut gain);
+                    GainRecord {
+                        from: ig.from.0,
+                        guard: ig.guard as u32,
+                        to: ig.to.0,
+                        gain,
+                        gamma_dot: ig.gamma_dot,
+                        a: ig.a.iter().copied().collect(),
+                    }
+                })
+                .collect(),
+            sequences: g
+                .sequences
+                .iter()
+                .map(|sg| {
+                    let mut gain = Vec::new();
+                    flat(&sg.gain, &mut gain);
+                    SequenceRecord {
+                        modes: sg.sequence.0.iter().map(|m| m.0).collect(),
+                        gain,
+                    }
+                })
+                .collect(),
+        })
+        .collect();
+
+    // Local-model transitions per tick; the local model flows on segment
+    // (i, after_i) between nominal events i and i+1.
+    let events = &reference.events;
+    let first = events.first().map_or(Mode::FREE, |e| e.before);
+    let local = (0..n)
+        .map(|k| {
+            let (a, b) = (tick(k), tick(k + 1));
+            let done = events.iter().take_while(|e| e.tau <= a).count();
+            let key = SegmentKey {
+                macro_index: done as u32,
+                mode: if done == 0 {
+                    first
+                } else {
+                    events[done - 1].after
+                },
+            };
+            match events.get(done) {
+                Some(e) if e.tau <= b => {
+                    let post = SegmentKey {
+                        macro_index: (done + 1) as u32,
+                        mode: e.after,
+                    };
+                    let pa = transition(model, reference, key, a, e.tau);
+                    let pb = transition(model, reference, post, e.tau, b);
+                    record_tick((done + 1) as u32, &pa, &pb)
+                }
+                _ => record_tick(
+                    0,
+                    &transition(model, reference, key, a, b),
+                    &TickTransition::<NX, NU>::identity(),
+                ),
+            }
+        })
+        .collect();
+
+    Bundle {
+        schema: BUNDLE_SCHEMA,
+        scenario_hash: options.scenario_hash,
+        scenario_json: options.scenario_json.clone(),
+        model: options.model.clone(),
+        nx: NX as u32,
+        nu: NU as u32,
+        nc: NC as u32,
+        t0,
+        tf,
+        rate_hz: options.rate_hz,
+        ticks: n,
+        ff_dt,
+        events: events
+            .iter()
+            .map(|e| EventRecord {
+                tau: e.tau,
+                before: e.before.0,
+                after: e.after.0,
+            })
+            .collect(),
+        segments,
+        jumps: jump_records,
+        local,
+    }
+}

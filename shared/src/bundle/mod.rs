@@ -1,0 +1,149 @@
+//! The Bundle: everything a reference defines, computed once by
+//! `refspread prepare` and archived with rkyv into a file that the plant,
+//! controller and analyzer memory-map and validate, so they never recompute
+//! or disagree (ARCHITECTURE.md).
+//!
+//! Contents, all on the control-tick grid `t_k = t0 + k h` (`h = 1/rate`):
+//! for every reference segment `(i, mode)` the extended reference
+//! `alphabar(t_k)`, feedforward `mubar(t_k)` and feedback gain `K(t_k)`; a
+//! dense feedforward table (value and rate, cubic Hermite, knots at most
+//! 1 ms apart) that the plant's drive evaluates between ticks; the jump
+//! gains of every nominal event (individual gains with their a-vectors, and
+//! sequence gains); and, per tick, the state-transition matrices `Phi`,
+//! `Gamma` of the local model (split at a nominal event inside the tick).
+
+mod build;
+mod error;
+mod file;
+mod view;
+
+pub use build::{BuildOptions, build};
+pub use error::BundleError;
+pub use file::{bundle_file_name, content_hash};
+pub use view::{LoadedBundle, LocalTick};
+
+use rkyv::{Archive, Deserialize, Serialize};
+
+#[cfg(test)]
+mod tests;
+
+/// Bumped whenever the Bundle's layout or meaning changes.
+pub const BUNDLE_SCHEMA: u32 = 1;
+
+/// A nominal event.
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct EventRecord {
+    /// `tau_i`.
+    pub tau: f64,
+    /// `sigma_0(i)` bitmask.
+    pub before: u32,
+    /// `sigma_c(i)` bitmask.
+    pub after: u32,
+}
+
+/// One reference segment `(i, mode)`.
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct SegmentRecord {
+    /// Macro counter `i`.
+    pub macro_index: u32,
+    /// Mode bitmask.
+    pub mode: u32,
+    /// `alphabar(t_k)`, `(N+1) x NX` row-major.
+    pub alpha: Vec<f64>,
+    /// `mubar(t_k)`, `(N+1) x NU`.
+    pub mu: Vec<f64>,
+    /// `K(t_k)`, `(N+1) x NU x NX` row-major per tick; empty without feedback.
+    pub gain: Vec<f64>,
+    /// Dense feedforward values at knots `t0 + j dt_ff`, `(M+1) x NU`.
+    pub ff: Vec<f64>,
+    /// Dense feedforward rates at the same knots.
+    pub ff_rate: Vec<f64>,
+}
+
+/// An individual jump gain (4.46)/(B.25).
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct GainRecord {
+    /// `sigma_{k-1}` bitmask.
+    pub from: u32,
+    /// Guard closed (0-based).
+    pub guard: u32,
+    /// `sigma_k` bitmask.
+    pub to: u32,
+    /// `NX x NX` row-major.
+    pub gain: Vec<f64>,
+    /// `gamma_dot`.
+    pub gamma_dot: f64,
+    /// The a-vector (4.39).
+    pub a: Vec<f64>,
+}
+
+/// A sequence gain (4.49).
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct SequenceRecord {
+    /// `sigma_0 .. sigma_c` bitmasks.
+    pub modes: Vec<u32>,
+    /// `NX x NX` row-major.
+    pub gain: Vec<f64>,
+}
+
+/// Jump gains of one nominal event.
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct JumpRecord {
+    /// Individual gains of the lattice.
+    pub individual: Vec<GainRecord>,
+    /// Sequence gains.
+    pub sequences: Vec<SequenceRecord>,
+}
+
+/// Transitions of the local model over tick `k`: `a` over `[t_k, split]`,
+/// then the jump of nominal event `event` (if any), then `b` over `[split, t_{k+1}]`.
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct TickRecord {
+    /// 1-based nominal event inside `(t_k, t_{k+1}]`, or 0.
+    pub event: u32,
+    /// `Phi` of the first part, `NX x NX`.
+    pub phi_a: Vec<f64>,
+    /// `Gamma` of the first part, `NX x NU`.
+    pub gamma_a: Vec<f64>,
+    /// `Phi` of the second part (identity without an event).
+    pub phi_b: Vec<f64>,
+    /// `Gamma` of the second part (zero without an event).
+    pub gamma_b: Vec<f64>,
+}
+
+/// The archived root.
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct Bundle {
+    /// [`BUNDLE_SCHEMA`].
+    pub schema: u32,
+    /// Hash of the scenario it was built from.
+    pub scenario_hash: u64,
+    /// The fully resolved scenario, as JSON.
+    pub scenario_json: String,
+    /// Name of the mechanical system.
+    pub model: String,
+    /// State dimension.
+    pub nx: u32,
+    /// Input dimension.
+    pub nu: u32,
+    /// Number of guards.
+    pub nc: u32,
+    /// `t0`.
+    pub t0: f64,
+    /// `tf`.
+    pub tf: f64,
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// Number of ticks `N` (samples at `k = 0..=N`).
+    pub ticks: u32,
+    /// Spacing of the dense feedforward knots [s].
+    pub ff_dt: f64,
+    /// Nominal events.
+    pub events: Vec<EventRecord>,
+    /// Reference segments.
+    pub segments: Vec<SegmentRecord>,
+    /// Jump gains, one per nominal event.
+    pub jumps: Vec<JumpRecord>,
+    /// Local-model transitions, `N` of them.
+    pub local: Vec<TickRecord>,
+}

@@ -1,0 +1,164 @@
+use super::*;
+use crate::homogenization::LocalModel;
+use crate::reference::SegmentKey;
+use crate::scenario::{Case, Scenario};
+use crate::sim::Tolerances;
+use crate::study::PlankBlockSetup;
+use nalgebra::SVector;
+use std::sync::OnceLock;
+
+fn setup() -> &'static (PlankBlockSetup, Bundle) {
+    static S: OnceLock<(PlankBlockSetup, Bundle)> = OnceLock::new();
+    S.get_or_init(|| {
+        let s = PlankBlockSetup::new(&Scenario::builtin("thesis").unwrap()).unwrap();
+        let t = std::time::Instant::now();
+        let b = s.bundle();
+        eprintln!("bundle built in {:?}", t.elapsed());
+        (s, b)
+    })
+}
+
+fn loaded() -> LoadedBundle<8, 3> {
+    LoadedBundle::from_bundle(&setup().1).unwrap()
+}
+
+#[test]
+fn tick_tables_are_the_reference_at_tick_times() {
+    let (s, _) = setup();
+    let b = loaded();
+    assert_eq!(b.ticks(), 3000);
+    for key in s.reference.keys() {
+        let seg = b.segment(key).unwrap();
+        for k in [0u64, 1, 999, 1000, 1001, 2999, 3000] {
+            let t = b.tick_time(k);
+            assert_eq!(b.alpha(seg, k), s.reference.state(key, t));
+            assert_eq!(b.mu(seg, k), s.reference.input(key, t));
+        }
+    }
+    let free = b
+        .segment(SegmentKey {
+            macro_index: 0,
+            mode: crate::hybrid::Mode::FREE,
+        })
+        .unwrap();
+    assert!(b.gain(free, 10).is_some());
+    let inter = b
+        .segment(SegmentKey {
+            macro_index: 1,
+            mode: crate::hybrid::Mode(1),
+        })
+        .unwrap();
+    assert!(
+        b.gain(inter, 10).is_none(),
+        "no feedback in unspecified modes"
+    );
+}
+
+#[test]
+fn dense_feedforward_matches_the_reference_between_ticks() {
+    // The free-motion feedforward (used by modes 00, 01, 10) is cubic in t,
+    // so cubic Hermite reproduces it to rounding everywhere. The contact
+    // feedforward is checked where it is used, from 0.2 s before tau on:
+    // extended further back the contact segment reaches x_l = 0 (at about
+    // t = 0.37 s), where the feedforward with tau_rot = 0 is singular (the
+    // determinant of (F.21) is x_l), as it must be.
+    let (s, _) = setup();
+    let b = loaded();
+    for key in s.reference.keys() {
+        let seg = b.segment(key).unwrap();
+        let contact = key.mode == crate::hybrid::Mode(3);
+        let (from, tol) = if contact { (0.8, 1e-9) } else { (0.0, 1e-10) };
+        let mut worst: f64 = 0.0;
+        let mut t = from + 0.00003;
+        while t < 3.0 {
+            worst = worst.max((b.feedforward(seg, t) - s.reference.input(key, t)).amax());
+            t += 0.0001;
+        }
+        assert!(
+            worst < tol,
+            "{key:?}: feedforward interpolation error {worst:e} N"
+        );
+    }
+}
+
+#[test]
+fn per_tick_transitions_reproduce_the_continuous_local_model() {
+    let (s, _) = setup();
+    let b = loaded();
+    for case in [Case::Case1, Case::Case2] {
+        let z0 = SVector::<f64, 8>::from(case.direction());
+        let lm = LocalModel {
+            model: &s.model,
+            reference: &s.reference,
+            gains: std::slice::from_ref(&s.jump_gains),
+            feedback: None,
+        };
+        let traj = lm
+            .simulate(
+                &z0,
+                Tolerances {
+                    rtol: 1e-12,
+                    atol: 1e-12,
+                },
+            )
+            .unwrap();
+        let mut z = z0;
+        for k in 0..b.ticks() as u64 {
+            let tick = b.local_tick(k);
+            z = tick.a.phi * z;
+            if let Some(e) = tick.event {
+                z = b.jump_gains(e).jump(&z).0;
+            }
+            z = tick.b.phi * z;
+            let t = b.tick_time(k + 1);
+            let want = traj.z(t);
+            assert!(
+                (z - want).norm() <= 1e-7 * (1.0 + want.norm()),
+                "{case} at t = {t}: {} vs {}",
+                z.norm(),
+                want.norm()
+            );
+        }
+    }
+}
+
+#[test]
+fn a_bundle_survives_the_file_round_trip() {
+    let (_, bundle) = setup();
+    let dir = std::env::temp_dir().join(format!("refspread-bundle-test-{}", std::process::id()));
+    let path = dir.join(bundle_file_name(bundle.scenario_hash));
+    bundle.write(&path).unwrap();
+    let a = LoadedBundle::<8, 3>::open(&path).unwrap();
+    let b = loaded();
+    assert_eq!(a.content_hash(), b.content_hash());
+    assert_eq!(a.alpha(2, 1234), b.alpha(2, 1234));
+    assert_eq!(a.local_tick(1000), b.local_tick(1000));
+    a.check_scenario(bundle.scenario_hash).unwrap();
+    let err = a
+        .check_scenario(bundle.scenario_hash ^ 1)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("built for scenario hash"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn truncated_or_corrupted_bytes_are_refused() {
+    let bytes = setup().1.to_bytes();
+    for cut in [0, 16, bytes.len() / 2, bytes.len() - 1] {
+        let e = LoadedBundle::<8, 3>::from_bytes(&bytes[..cut], "cut")
+            .err()
+            .expect("refused");
+        assert!(e.to_string().contains("bundle cut"), "{e}");
+    }
+    let mut bad = bytes.to_vec();
+    let n = bad.len();
+    for i in (n - 64)..n {
+        bad[i] ^= 0x5a;
+    }
+    assert!(LoadedBundle::<8, 3>::from_bytes(&bad, "flipped").is_err());
+    assert!(matches!(
+        LoadedBundle::<6, 3>::from_bytes(&bytes, "dims"),
+        Err(BundleError::Dimensions { .. })
+    ));
+}

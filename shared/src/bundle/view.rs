@@ -1,0 +1,357 @@
+//! Reading a Bundle: memory-mapped (or owned) bytes, validated once with
+//! rkyv's bytecheck plus semantic checks, then read zero-copy through typed
+//! accessors.
+
+use super::build::tick_count;
+use super::{ArchivedBundle, BUNDLE_SCHEMA, Bundle, BundleError, content_hash};
+use crate::homogenization::{EventGains, IndividualGain, SequenceGain, TickTransition};
+use crate::hybrid::{Mode, ModeSequence};
+use crate::reference::{NominalEvent, SegmentKey};
+use nalgebra::{SMatrix, SVector};
+use rkyv::rend::f64_le;
+use std::path::Path;
+
+enum Backing {
+    Map(memmap2::Mmap),
+    Owned(rkyv::util::AlignedVec),
+}
+
+impl Backing {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Backing::Map(m) => m,
+            Backing::Owned(v) => v,
+        }
+    }
+}
+
+/// The local model's transitions over one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalTick<const NX: usize, const NU: usize> {
+    /// The 1-based nominal event inside the tick, if any.
+    pub event: Option<usize>,
+    /// Flow before the event (or over the whole tick).
+    pub a: TickTransition<NX, NU>,
+    /// Flow after the event (identity without one).
+    pub b: TickTransition<NX, NU>,
+}
+
+/// A validated Bundle for a system with `NX` states and `NU` inputs.
+pub struct LoadedBundle<const NX: usize, const NU: usize> {
+    backing: Backing,
+    path: String,
+    hash: u64,
+    keys: Vec<SegmentKey>,
+    events: Vec<NominalEvent>,
+    jumps: Vec<EventGains<NX>>,
+    ticks: u32,
+    t0: f64,
+    h: f64,
+    ff_dt: f64,
+    ff_knots: u32,
+}
+
+fn read<const N: usize>(v: &[f64_le], at: usize) -> SVector<f64, N> {
+    SVector::from_fn(|i, _| v[at + i].to_native())
+}
+
+fn read_matrix<const R: usize, const C: usize>(v: &[f64_le], at: usize) -> SMatrix<f64, R, C> {
+    SMatrix::from_fn(|r, c| v[at + r * C + c].to_native())
+}
+
+impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
+    /// Memory-map and validate a Bundle file.
+    pub fn open(path: &Path) -> Result<Self, BundleError> {
+        let name = path.display().to_string();
+        let file = std::fs::File::open(path).map_err(|source| BundleError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        // SAFETY: the file is mapped read-only and private; Bundles are written by
+        // rename (never modified in place), and the bytes are validated below.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| BundleError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        Self::validate(Backing::Map(map), name)
+    }
+
+    /// Validate an in-memory Bundle (the in-process runner's path).
+    pub fn from_bundle(bundle: &Bundle) -> Result<Self, BundleError> {
+        Self::validate(Backing::Owned(bundle.to_bytes()), "<memory>".into())
+    }
+
+    /// Validate raw bytes (copied into aligned memory).
+    pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Self, BundleError> {
+        let mut v = rkyv::util::AlignedVec::<16>::with_capacity(bytes.len());
+        v.extend_from_slice(bytes);
+        Self::validate(Backing::Owned(v), origin.into())
+    }
+
+    fn validate(backing: Backing, path: String) -> Result<Self, BundleError> {
+        let bytes = backing.bytes();
+        let b = rkyv::access::<ArchivedBundle, rkyv::rancor::Error>(bytes).map_err(|e| {
+            BundleError::Corrupt {
+                path: path.clone(),
+                reason: e.to_string(),
+            }
+        })?;
+        let bad = |what: String| BundleError::Inconsistent {
+            path: path.clone(),
+            what,
+        };
+        if b.schema.to_native() != BUNDLE_SCHEMA {
+            return Err(BundleError::Schema {
+                path,
+                got: b.schema.to_native(),
+                expected: BUNDLE_SCHEMA,
+            });
+        }
+        let (nx, nu, nc) = (b.nx.to_native(), b.nu.to_native(), b.nc.to_native());
+        if nx as usize != NX || nu as usize != NU || nc > 32 {
+            return Err(BundleError::Dimensions { path, nx, nu, nc });
+        }
+        let (t0, tf, rate) = (b.t0.to_native(), b.tf.to_native(), b.rate_hz.to_native());
+        if !(t0.is_finite() && tf.is_finite() && t0 < tf && rate.is_finite() && rate > 0.0) {
+            return Err(bad(format!("horizon [{t0}, {tf}] at {rate} Hz")));
+        }
+        let ticks = b.ticks.to_native();
+        if ticks != tick_count(t0, tf, rate) || ticks == 0 {
+            return Err(bad(format!("{ticks} ticks for [{t0}, {tf}] at {rate} Hz")));
+        }
+        let ff_dt = b.ff_dt.to_native();
+        let h = 1.0 / rate;
+        if !(ff_dt > 0.0 && ff_dt <= h * (1.0 + 1e-12)) {
+            return Err(bad(format!("feedforward spacing {ff_dt}")));
+        }
+        let ff_knots = (ticks as f64 * h / ff_dt).round() as u32;
+        let n = ticks as usize + 1;
+        let all_finite = |v: &[f64_le]| v.iter().all(|x| x.to_native().is_finite());
+        let mut keys = Vec::new();
+        for s in b.segments.iter() {
+            let key = SegmentKey {
+                macro_index: s.macro_index.to_native(),
+                mode: Mode(s.mode.to_native()),
+            };
+            let ok = s.alpha.len() == n * NX
+                && s.mu.len() == n * NU
+                && (s.gain.is_empty() || s.gain.len() == n * NU * NX)
+                && s.ff.len() == (ff_knots as usize + 1) * NU
+                && s.ff_rate.len() == s.ff.len();
+            if !ok {
+                return Err(bad(format!(
+                    "table sizes of segment ({}, {:b})",
+                    key.macro_index, key.mode.0
+                )));
+            }
+            for (name, v) in [
+                ("alpha", &s.alpha),
+                ("mu", &s.mu),
+                ("gain", &s.gain),
+                ("ff", &s.ff),
+                ("ff_rate", &s.ff_rate),
+            ] {
+                if !all_finite(v) {
+                    return Err(bad(format!(
+                        "non-finite {name} in segment ({}, {:b})",
+                        key.macro_index, key.mode.0
+                    )));
+                }
+            }
+            keys.push(key);
+        }
+        let events: Vec<NominalEvent> = b
+            .events
+            .iter()
+            .map(|e| NominalEvent {
+                tau: e.tau.to_native(),
+                before: Mode(e.before.to_native()),
+                after: Mode(e.after.to_native()),
+            })
+            .collect();
+        if b.jumps.len() != events.len() || b.local.len() != ticks as usize {
+            return Err(bad("jump or tick table count".into()));
+        }
+        for t in b.local.iter() {
+            let ok = t.phi_a.len() == NX * NX
+                && t.phi_b.len() == NX * NX
+                && t.gamma_a.len() == NX * NU
+                && t.gamma_b.len() == NX * NU
+                && (t.event.to_native() as usize) <= events.len();
+            if !ok
+                || ![&t.phi_a, &t.phi_b, &t.gamma_a, &t.gamma_b]
+                    .iter()
+                    .all(|v| all_finite(v))
+            {
+                return Err(bad("local-model transition table".into()));
+            }
+        }
+        let mut jumps = Vec::new();
+        for (j, e) in b.jumps.iter().zip(&events) {
+            let mut individual = Vec::new();
+            for g in j.individual.iter() {
+                if g.gain.len() != NX * NX
+                    || g.a.len() != NX
+                    || !all_finite(&g.gain)
+                    || !all_finite(&g.a)
+                {
+                    return Err(bad("individual jump gain".into()));
+                }
+                individual.push(IndividualGain {
+                    from: Mode(g.from.to_native()),
+                    guard: g.guard.to_native() as usize,
+                    to: Mode(g.to.to_native()),
+                    gain: read_matrix(&g.gain, 0),
+                    gamma_dot: g.gamma_dot.to_native(),
+                    a: read(&g.a, 0),
+                });
+            }
+            let mut sequences = Vec::new();
+            for s in j.sequences.iter() {
+                if s.gain.len() != NX * NX || !all_finite(&s.gain) {
+                    return Err(bad("sequence jump gain".into()));
+                }
+                sequences.push(SequenceGain {
+                    sequence: ModeSequence(s.modes.iter().map(|m| Mode(m.to_native())).collect()),
+                    gain: read_matrix(&s.gain, 0),
+                });
+            }
+            jumps.push(EventGains {
+                tau: e.tau,
+                before: e.before,
+                after: e.after,
+                guards: nc as usize,
+                individual,
+                sequences,
+            });
+        }
+        let hash = content_hash(bytes);
+        Ok(Self {
+            backing,
+            path,
+            hash,
+            keys,
+            events,
+            jumps,
+            ticks,
+            t0,
+            h,
+            ff_dt,
+            ff_knots,
+        })
+    }
+
+    fn archived(&self) -> &ArchivedBundle {
+        // SAFETY: the same bytes passed rkyv's validation in `validate`, and
+        // the backing is immutable for the lifetime of `self`.
+        unsafe { rkyv::access_unchecked::<ArchivedBundle>(self.backing.bytes()) }
+    }
+
+    /// Refuse a Bundle built for another scenario.
+    pub fn check_scenario(&self, expected: u64) -> Result<(), BundleError> {
+        let got = self.archived().scenario_hash.to_native();
+        if got != expected {
+            return Err(BundleError::Scenario {
+                path: self.path.clone(),
+                got,
+                expected,
+            });
+        }
+        Ok(())
+    }
+
+    /// Where it came from.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+    /// FNV-1a of the file's bytes.
+    pub fn content_hash(&self) -> u64 {
+        self.hash
+    }
+    /// The scenario's hash.
+    pub fn scenario_hash(&self) -> u64 {
+        self.archived().scenario_hash.to_native()
+    }
+    /// The resolved scenario as JSON.
+    pub fn scenario_json(&self) -> &str {
+        self.archived().scenario_json.as_str()
+    }
+    /// Number of ticks `N` (samples `0..=N`).
+    pub fn ticks(&self) -> u32 {
+        self.ticks
+    }
+    /// Control period [s].
+    pub fn period(&self) -> f64 {
+        self.h
+    }
+    /// Control rate [Hz].
+    pub fn rate_hz(&self) -> f64 {
+        1.0 / self.h
+    }
+    /// `t_k`.
+    pub fn tick_time(&self, k: u64) -> f64 {
+        self.t0 + k as f64 * self.h
+    }
+    /// The nominal events.
+    pub fn events(&self) -> &[NominalEvent] {
+        &self.events
+    }
+    /// Jump gains of nominal event `i` (1-based).
+    pub fn jump_gains(&self, i: usize) -> &EventGains<NX> {
+        &self.jumps[i - 1]
+    }
+    /// The index of segment `key`.
+    pub fn segment(&self, key: SegmentKey) -> Option<usize> {
+        self.keys.iter().position(|k| *k == key)
+    }
+    /// `alphabar(t_k)` of segment `seg`.
+    pub fn alpha(&self, seg: usize, k: u64) -> SVector<f64, NX> {
+        read(&self.archived().segments[seg].alpha, k as usize * NX)
+    }
+    /// `mubar(t_k)` of segment `seg`.
+    pub fn mu(&self, seg: usize, k: u64) -> SVector<f64, NU> {
+        read(&self.archived().segments[seg].mu, k as usize * NU)
+    }
+    /// `K(t_k)` of segment `seg`, if it has feedback.
+    pub fn gain(&self, seg: usize, k: u64) -> Option<SMatrix<f64, NU, NX>> {
+        let g = &self.archived().segments[seg].gain;
+        (!g.is_empty()).then(|| read_matrix(g, k as usize * NU * NX))
+    }
+    /// `mubar(t)` of segment `seg` at any `t`, by cubic Hermite interpolation
+    /// of the dense table (exact for the cubic free-motion feedforward).
+    pub fn feedforward(&self, seg: usize, t: f64) -> SVector<f64, NU> {
+        let s = &self.archived().segments[seg];
+        let x = ((t - self.t0) / self.ff_dt).clamp(0.0, self.ff_knots as f64);
+        let j = (x.floor() as u32).min(self.ff_knots - 1) as usize;
+        let u = x - j as f64;
+        let (u2, u3) = (u * u, u * u * u);
+        let (h00, h10, h01, h11) = (
+            2.0 * u3 - 3.0 * u2 + 1.0,
+            u3 - 2.0 * u2 + u,
+            -2.0 * u3 + 3.0 * u2,
+            u3 - u2,
+        );
+        let at = |i: usize| read::<NU>(&s.ff, i * NU);
+        let rate = |i: usize| read::<NU>(&s.ff_rate, i * NU);
+        at(j) * h00
+            + rate(j) * (h10 * self.ff_dt)
+            + at(j + 1) * h01
+            + rate(j + 1) * (h11 * self.ff_dt)
+    }
+    /// The local model's transitions over tick `k` (`[t_k, t_{k+1}]`).
+    pub fn local_tick(&self, k: u64) -> LocalTick<NX, NU> {
+        let r = &self.archived().local[k as usize];
+        let e = r.event.to_native() as usize;
+        LocalTick {
+            event: (e > 0).then_some(e),
+            a: TickTransition {
+                phi: read_matrix(&r.phi_a, 0),
+                gamma: read_matrix(&r.gamma_a, 0),
+            },
+            b: TickTransition {
+                phi: read_matrix(&r.phi_b, 0),
+                gamma: read_matrix(&r.gamma_b, 0),
+            },
+        }
+    }
+}

@@ -1,0 +1,70 @@
+//! Validation of received messages: nothing non-finite or out of order
+//! crosses a component boundary.
+
+use super::{Command, SCHEMA_VERSION, StateSample};
+
+/// Why a received message was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum WireError {
+    /// The sender speaks another schema version.
+    #[error("schema version {got} received, this build speaks {expected}")]
+    Schema {
+        /// Received.
+        got: u32,
+        /// Ours.
+        expected: u32,
+    },
+    /// A number in the message is NaN or infinite.
+    #[error("non-finite value in field {0}")]
+    NonFinite(&'static str),
+    /// The tick is not the expected one.
+    #[error("tick {got} out of order (expected {expected})")]
+    OutOfOrder {
+        /// Received.
+        got: u64,
+        /// Expected.
+        expected: u64,
+    },
+    /// The same tick again.
+    #[error("duplicate tick {0}")]
+    Duplicate(u64),
+}
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|e| e.is_finite())
+}
+
+impl<const NX: usize, const NU: usize> StateSample<NX, NU> {
+    /// Schema and finiteness checks.
+    pub fn check(&self) -> Result<(), WireError> {
+        if self.schema != SCHEMA_VERSION {
+            return Err(WireError::Schema {
+                got: self.schema,
+                expected: SCHEMA_VERSION,
+            });
+        }
+        if !self.t.is_finite() {
+            return Err(WireError::NonFinite("t"));
+        }
+        if !finite(&self.x) {
+            return Err(WireError::NonFinite("x"));
+        }
+        Ok(())
+    }
+}
+
+impl<const NX: usize, const NU: usize> Command<NX, NU> {
+    /// Schema and finiteness checks (`e_r` may be NaN in unspecified modes and is not checked).
+    pub fn check(&self) -> Result<(), WireError> {
+        if self.schema != SCHEMA_VERSION {
+            return Err(WireError::Schema {
+                got: self.schema,
+                expected: SCHEMA_VERSION,
+            });
+        }
+        if !finite(&self.feedback) {
+            return Err(WireError::NonFinite("feedback"));
+        }
+        Ok(())
+    }
+}
