@@ -1,1 +1,118 @@
-//! The controller component of refspread.
+//! The controller component: a pure state machine that answers every
+//! [`StateSample`] with a [`Command`].
+//!
+//! How it works:
+//! 1. From the sample's mode and macro counter `i` it rebuilds the
+//!    multi-scale hybrid time against the Bundle's nominal events
+//!    ([`refspread::control::HybridClock`]); nothing is kept that a restart
+//!    could not rebuild, except the held feedback of (3.19).
+//! 2. In measurable periods (3.15)-(3.16): `e_R = x - alphabar(t_k, i, 1)`
+//!    and feedback `-K(t_k, i, 1) e_R`, with `alphabar` and `K` read from the
+//!    Bundle at the tick.
+//! 3. In unspecified modes: no feedback (3.18), or the feedback of the last
+//!    measurable tick held (the sampled form of (3.19)).
+//! 4. The feedforward `mubar` is added by the plant's drive (see the plant
+//!    crate), so only the feedback travels.
+//!
+//! Refused samples (schema, non-finite, out of order, duplicate) are counted
+//! and produce no command.
+
+use nalgebra::SVector;
+use refspread::bundle::LoadedBundle;
+use refspread::control::{HybridClock, Phase};
+use refspread::hybrid::Mode;
+use refspread::scenario::UnspecifiedStrategy;
+use refspread::wire::{Command, SCHEMA_VERSION, StateSample, WireError};
+
+/// The RS controller.
+pub struct Controller<'b, const NX: usize, const NU: usize> {
+    bundle: &'b LoadedBundle<NX, NU>,
+    strategy: UnspecifiedStrategy,
+    held: SVector<f64, NU>,
+    last_tick: Option<u64>,
+    /// Samples refused.
+    pub rejected: u64,
+}
+
+/// The plank-block controller.
+pub type PlankBlockController<'b> = Controller<'b, 8, 3>;
+
+impl<'b, const NX: usize, const NU: usize> Controller<'b, NX, NU> {
+    /// A controller reading `bundle`.
+    pub fn new(bundle: &'b LoadedBundle<NX, NU>, strategy: UnspecifiedStrategy) -> Self {
+        Self {
+            bundle,
+            strategy,
+            held: SVector::zeros(),
+            last_tick: None,
+            rejected: 0,
+        }
+    }
+
+    fn check(&self, s: &StateSample<NX, NU>) -> Result<(), WireError> {
+        s.check()?;
+        match self.last_tick {
+            Some(last) if s.tick == last => Err(WireError::Duplicate(s.tick)),
+            Some(last) if s.tick < last => Err(WireError::OutOfOrder {
+                got: s.tick,
+                expected: last + 1,
+            }),
+            _ if s.tick > self.bundle.ticks() as u64 => Err(WireError::OutOfOrder {
+                got: s.tick,
+                expected: self.bundle.ticks() as u64,
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// The command for sample `s` (`received_ns`: when it arrived).
+    pub fn on_sample(
+        &mut self,
+        s: &StateSample<NX, NU>,
+        received_ns: u64,
+    ) -> Result<Command<NX, NU>, WireError> {
+        if let Err(e) = self.check(s) {
+            self.rejected += 1;
+            return Err(e);
+        }
+        self.last_tick = Some(s.tick);
+        let clock = HybridClock::rebuild(self.bundle.events(), s.macro_index, Mode(s.mode));
+        let x = SVector::<f64, NX>::from_row_slice(&s.x);
+        let (phase, key, e_r, feedback) = match clock.phase() {
+            Phase::Measurable { key } => {
+                let seg = self
+                    .bundle
+                    .segment(key)
+                    .expect("the Bundle has every segment");
+                let e_r = x - self.bundle.alpha(seg, s.tick);
+                let fb = self
+                    .bundle
+                    .gain(seg, s.tick)
+                    .map_or(SVector::zeros(), |k| -(k * e_r));
+                self.held = fb;
+                (0, key, e_r, fb)
+            }
+            Phase::Unspecified { current, .. } => {
+                let fb = match self.strategy {
+                    UnspecifiedStrategy::Feedforward => SVector::zeros(),
+                    UnspecifiedStrategy::HoldFeedback => self.held,
+                };
+                (1, current, SVector::from_element(f64::NAN), fb)
+            }
+        };
+        let mut cmd = Command {
+            schema: SCHEMA_VERSION,
+            phase,
+            tick: s.tick,
+            feedback: [0.0; NU],
+            e_r: [0.0; NX],
+            macro_index: key.macro_index,
+            mode: key.mode.0,
+            sample_received_ns: received_ns,
+            sent_ns: 0,
+        };
+        cmd.feedback.copy_from_slice(feedback.as_slice());
+        cmd.e_r.copy_from_slice(e_r.as_slice());
+        Ok(cmd)
+    }
+}

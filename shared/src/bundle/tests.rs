@@ -153,8 +153,8 @@ fn truncated_or_corrupted_bytes_are_refused() {
     }
     let mut bad = bytes.to_vec();
     let n = bad.len();
-    for i in (n - 64)..n {
-        bad[i] ^= 0x5a;
+    for b in &mut bad[n - 64..] {
+        *b ^= 0x5a;
     }
     assert!(LoadedBundle::<8, 3>::from_bytes(&bad, "flipped").is_err());
     assert!(matches!(

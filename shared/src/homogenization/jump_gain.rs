@@ -55,14 +55,18 @@ pub struct SequenceGain<const NX: usize> {
     pub gain: SMatrix<f64, NX, NX>,
 }
 
-/// Which cone a pre-event state falls in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which cone a pre-event state falls in, and the predicted event times.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Selection {
     /// Index into [`EventGains::sequences`].
     pub sequence: usize,
     /// True when a first-event comparison was tied (the state lies on a cone
     /// boundary); the lowest guard index was taken.
     pub tie: bool,
+    /// `Delta_1`: the first event is predicted at `tau + eps Delta_1` (4.36), (B.21).
+    pub first_shift: f64,
+    /// `Delta_c`: the event completing the nominal event is predicted at `tau + eps Delta_c`.
+    pub completion_shift: f64,
 }
 
 /// All jump gains of one nominal event `i`.
@@ -220,7 +224,9 @@ impl<const NX: usize> EventGains<NX> {
         let mut mode = self.before;
         let mut zk = *z;
         let mut tie = false;
-        let mut closed = Vec::new();
+        let (mut first_shift, mut completion_shift) = (f64::NAN, f64::NAN);
+        let mut closed = [Mode::FREE; 33];
+        let mut steps = 0;
         while mode != self.after {
             let mut best: Option<(usize, f64)> = None;
             for guard in (0..self.guards).filter(|&i| self.after.is_closed(i) && !mode.is_closed(i))
@@ -238,17 +244,27 @@ impl<const NX: usize> EventGains<NX> {
                     }
                 }
             }
-            let (guard, _) = best.expect("an open guard remains");
+            let (guard, delta) = best.expect("an open guard remains");
+            if steps == 0 {
+                first_shift = delta;
+            }
+            completion_shift = delta;
             zk = self.step(mode, guard).gain * zk;
             mode = mode.union(Mode::guard(guard));
-            closed.push(mode);
+            closed[steps] = mode;
+            steps += 1;
         }
         let sequence = self
             .sequences
             .iter()
-            .position(|s| s.sequence.0[1..] == closed[..])
+            .position(|s| s.sequence.0[1..] == closed[..steps])
             .expect("the selected path is one of the sequences");
-        Selection { sequence, tie }
+        Selection {
+            sequence,
+            tie,
+            first_shift,
+            completion_shift,
+        }
     }
 
     /// The conewise constant jump `z(tau+) = G(tau, z(tau-)) z(tau-)` (4.31), (4.33).

@@ -115,8 +115,18 @@ pub struct ContactForceLog {
     /// Minimum contact force over the closed contacts, per mode (indexed by
     /// the mode's bitmask); `+inf` where the mode was never visited.
     pub min_by_mode: Vec<f64>,
-    /// True when a closed contact pulled (negative force) since the flag was cleared.
+    /// True when a closed contact pulled (negative force) since [`ContactForceLog::clear_recent`].
     pub pulled: bool,
+    /// Minimum contact force of a closed contact since [`ContactForceLog::clear_recent`].
+    pub recent_min: f64,
+}
+
+impl ContactForceLog {
+    /// Start a new observation window (e.g. a control tick).
+    pub fn clear_recent(&mut self) {
+        self.pulled = false;
+        self.recent_min = f64::INFINITY;
+    }
 }
 
 /// The event-based hybrid simulator. Owns only its integrator workspace.
@@ -147,6 +157,7 @@ where
             forces: ContactForceLog {
                 min_by_mode: vec![f64::INFINITY; 1 << NC],
                 pulled: false,
+                recent_min: f64::INFINITY,
             },
         }
     }
@@ -337,6 +348,7 @@ where
                 .fold(f64::INFINITY, |lo, i| lo.min(d.contact_forces[i]));
             let slot = &mut self.forces.min_by_mode[mode.0 as usize];
             *slot = slot.min(lo);
+            self.forces.recent_min = self.forces.recent_min.min(lo);
             if lo < 0.0 {
                 self.forces.pulled = true;
             }

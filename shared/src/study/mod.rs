@@ -6,3 +6,6 @@ mod setup;
 
 pub use episode::{Episode, Sample, run_episode};
 pub use setup::{PlankBlockSetup, SetupError};
+
+#[cfg(test)]
+mod tests;

@@ -68,3 +68,34 @@ impl<const NX: usize, const NU: usize> Command<NX, NU> {
         Ok(())
     }
 }
+
+impl<const NX: usize, const NU: usize> StateSample<NX, NU> {
+    /// FNV-1a over the bits of every field except the timestamps: equal
+    /// digests mean bit-identical plant behaviour (lockstep runs over any
+    /// transport must agree).
+    pub fn science_digest(&self) -> u64 {
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut eat = |v: u64| {
+            for b in v.to_le_bytes() {
+                h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        eat(self.schema as u64 | (self.flags as u64) << 32);
+        eat(self.tick);
+        eat(self.t.to_bits());
+        self.x.iter().for_each(|v| eat(v.to_bits()));
+        eat(self.mode as u64 | (self.macro_index as u64) << 32);
+        eat(self.micro_index as u64 | (self.n_events as u64) << 32);
+        for e in &self.events {
+            eat(e.t.to_bits());
+            eat(e.guards as u64 | (e.mode_after as u64) << 32);
+        }
+        self.u_applied
+            .iter()
+            .chain(&self.feedback_applied)
+            .for_each(|v| eat(v.to_bits()));
+        eat(self.command_tick);
+        eat(self.min_contact_force.to_bits());
+        h
+    }
+}
