@@ -9,6 +9,7 @@
 //! specific to it.
 
 mod extend;
+pub mod ground;
 mod inverse_dynamics;
 pub mod plank_block;
 mod quintic;
