@@ -116,7 +116,7 @@ impl<'b, const NX: usize, const NU: usize> Analyzer<'b, NX, NU> {
     }
 
     fn key_of(&self, s: &StateSample<NX, NU>) -> (Phase, usize) {
-        let phase = HybridClock::rebuild(self.bundle.events(), s.macro_index, Mode(s.mode)).phase();
+        let phase = HybridClock::phase_of(self.bundle.events(), s.macro_index, Mode(s.mode));
         let seg = self
             .bundle
             .segment(phase.reporting_key())

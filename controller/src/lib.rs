@@ -76,30 +76,30 @@ impl<'b, const NX: usize, const NU: usize> Controller<'b, NX, NU> {
             return Err(e);
         }
         self.last_tick = Some(s.tick);
-        let clock = HybridClock::rebuild(self.bundle.events(), s.macro_index, Mode(s.mode));
         let x = SVector::<f64, NX>::from_row_slice(&s.x);
-        let (phase, key, e_r, feedback) = match clock.phase() {
-            Phase::Measurable { key } => {
-                let seg = self
-                    .bundle
-                    .segment(key)
-                    .expect("the Bundle has every segment");
-                let e_r = x - self.bundle.alpha(seg, s.tick);
-                let fb = self
-                    .bundle
-                    .gain(seg, s.tick)
-                    .map_or(SVector::zeros(), |k| -(k * e_r));
-                self.held = fb;
-                (0, key, e_r, fb)
-            }
-            Phase::Unspecified { current, .. } => {
-                let fb = match self.strategy {
-                    UnspecifiedStrategy::Feedforward => SVector::zeros(),
-                    UnspecifiedStrategy::HoldFeedback => self.held,
-                };
-                (1, current, SVector::from_element(f64::NAN), fb)
-            }
-        };
+        let (phase, key, e_r, feedback) =
+            match HybridClock::phase_of(self.bundle.events(), s.macro_index, Mode(s.mode)) {
+                Phase::Measurable { key } => {
+                    let seg = self
+                        .bundle
+                        .segment(key)
+                        .expect("the Bundle has every segment");
+                    let e_r = x - self.bundle.alpha(seg, s.tick);
+                    let fb = self
+                        .bundle
+                        .gain(seg, s.tick)
+                        .map_or(SVector::zeros(), |k| -(k * e_r));
+                    self.held = fb;
+                    (0, key, e_r, fb)
+                }
+                Phase::Unspecified { current, .. } => {
+                    let fb = match self.strategy {
+                        UnspecifiedStrategy::Feedforward => SVector::zeros(),
+                        UnspecifiedStrategy::HoldFeedback => self.held,
+                    };
+                    (1, current, SVector::from_element(f64::NAN), fb)
+                }
+            };
         let mut cmd = Command {
             schema: SCHEMA_VERSION,
             phase,

@@ -108,21 +108,25 @@ impl HybridClock {
 
     /// The phase of the control law.
     pub fn phase(&self) -> Phase {
+        Self::phase_of(&self.events, self.i, self.mode)
+    }
+
+    /// The phase at macro counter `i` in `mode`, without building a clock
+    /// (allocation-free, for per-tick use).
+    pub fn phase_of(events: &[NominalEvent], i: u32, mode: Mode) -> Phase {
         let current = SegmentKey {
-            macro_index: self.i,
-            mode: self.mode,
+            macro_index: i,
+            mode,
         };
-        if self.measurable() {
-            Phase::Measurable { key: current }
-        } else {
-            let e = &self.events[self.i as usize - 1];
-            Phase::Unspecified {
+        match i.checked_sub(1).and_then(|j| events.get(j as usize)) {
+            Some(e) if mode != e.after => Phase::Unspecified {
                 ante: SegmentKey {
-                    macro_index: self.i - 1,
+                    macro_index: i - 1,
                     mode: e.before,
                 },
                 current,
-            }
+            },
+            _ => Phase::Measurable { key: current },
         }
     }
 }
