@@ -5,7 +5,7 @@ use super::{
     TickRecord,
 };
 use crate::control::GainSchedule;
-use crate::homogenization::{EventGains, TickTransition, transition};
+use crate::homogenization::{EventGains, TickTransition, grid_transitions, transition};
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::MechanicalSystem;
 use crate::reference::{ExtendedReference, SegmentKey};
@@ -147,40 +147,40 @@ where
         })
         .collect();
 
-    // Local-model transitions per tick; the local model flows on segment
-    // (i, after_i) between nominal events i and i+1.
+    // Local-model transitions per tick. The local model flows on segment
+    // (i, after_i) between nominal events i and i+1; a tick containing an
+    // event is split there. Runs of ticks on one segment share nodes.
     let events = &reference.events;
     let first = events.first().map_or(Mode::FREE, |e| e.before);
-    let local = (0..n)
-        .map(|k| {
-            let (a, b) = (tick(k), tick(k + 1));
-            let done = events.iter().take_while(|e| e.tau <= a).count();
-            let key = SegmentKey {
-                macro_index: done as u32,
-                mode: if done == 0 {
-                    first
-                } else {
-                    events[done - 1].after
-                },
-            };
-            match events.get(done) {
-                Some(e) if e.tau <= b => {
-                    let post = SegmentKey {
-                        macro_index: (done + 1) as u32,
-                        mode: e.after,
-                    };
-                    let pa = transition(model, reference, key, a, e.tau);
-                    let pb = transition(model, reference, post, e.tau, b);
-                    record_tick((done + 1) as u32, &pa, &pb)
-                }
-                _ => record_tick(
-                    0,
-                    &transition(model, reference, key, a, b),
-                    &TickTransition::<NX, NU>::identity(),
-                ),
-            }
-        })
-        .collect();
+    let key_after = |done: usize| SegmentKey {
+        macro_index: done as u32,
+        mode: if done == 0 {
+            first
+        } else {
+            events[done - 1].after
+        },
+    };
+    let event_tick = |e: &crate::reference::NominalEvent| {
+        ((e.tau - t0) * options.rate_hz - 1e-9).ceil().max(1.0) as u32 - 1
+    };
+    let mut local = Vec::with_capacity(n as usize);
+    let mut k = 0u32;
+    for done in 0..=events.len() {
+        let key = key_after(done);
+        let end = events.get(done).map_or(n, |e| event_tick(e).min(n));
+        local.extend(
+            grid_transitions(model, reference, key, tick(k), h, (end - k) as usize)
+                .iter()
+                .map(|t| record_tick(0, t, &TickTransition::<NX, NU>::identity())),
+        );
+        k = end;
+        if let Some(e) = events.get(done).filter(|_| k < n) {
+            let pa = transition(model, reference, key, tick(k), e.tau);
+            let pb = transition(model, reference, key_after(done + 1), e.tau, tick(k + 1));
+            local.push(record_tick((done + 1) as u32, &pa, &pb));
+            k += 1;
+        }
+    }
 
     Bundle {
         schema: BUNDLE_SCHEMA,

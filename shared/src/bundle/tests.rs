@@ -31,7 +31,12 @@ fn tick_tables_are_the_reference_at_tick_times() {
         let seg = b.segment(key).unwrap();
         for k in [0u64, 1, 999, 1000, 1001, 2999, 3000] {
             let t = b.tick_time(k);
-            assert_eq!(b.alpha(seg, k), s.reference.state(key, t));
+            let same = b
+                .alpha(seg, k)
+                .iter()
+                .zip(s.reference.state(key, t).iter())
+                .all(|(p, q)| p.to_bits() == q.to_bits());
+            assert!(same, "{key:?} tick {k}");
             assert_eq!(b.mu(seg, k), s.reference.input(key, t));
         }
     }

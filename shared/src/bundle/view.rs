@@ -144,6 +144,9 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
                     key.macro_index, key.mode.0
                 )));
             }
+            // Segments without feedback (the unspecified modes) are only
+            // defined on a window around tau; their alpha is NaN elsewhere.
+            let alpha_checked = !s.gain.is_empty();
             for (name, v) in [
                 ("alpha", &s.alpha),
                 ("mu", &s.mu),
@@ -151,7 +154,7 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
                 ("ff", &s.ff),
                 ("ff_rate", &s.ff_rate),
             ] {
-                if !all_finite(v) {
+                if (name != "alpha" || alpha_checked) && !all_finite(v) {
                     return Err(bad(format!(
                         "non-finite {name} in segment ({}, {:b})",
                         key.macro_index, key.mode.0

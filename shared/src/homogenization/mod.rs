@@ -17,7 +17,7 @@ mod transition;
 
 pub use jump_gain::{EventGains, HomogenizationError, IndividualGain, Selection, SequenceGain};
 pub use local_model::{LocalModel, LocalTrajectory};
-pub use transition::{MAX_SUBSTEP, TickTransition, tick_transitions, transition};
+pub use transition::{MAX_SUBSTEP, TickTransition, grid_transitions, tick_transitions, transition};
 
 #[cfg(test)]
 mod tests;

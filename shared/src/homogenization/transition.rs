@@ -95,3 +95,62 @@ where
         .map(|w| transition(model, reference, key, w[0], w[1]))
         .collect()
 }
+
+/// Transitions of segment `key` over the `n` consecutive intervals
+/// `[a + k h, a + (k+1) h]`, sharing the linearization nodes of adjacent
+/// intervals and evaluating them on two threads (the machines have two cores).
+pub fn grid_transitions<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
+    reference: &ExtendedReference<NX, NU>,
+    key: SegmentKey,
+    a: f64,
+    h: f64,
+    n: usize,
+) -> Vec<TickTransition<NX, NU>>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    if n == 0 {
+        return Vec::new();
+    }
+    let m = (h / MAX_SUBSTEP).ceil().max(1.0) as usize;
+    let nodes = 2 * m * n + 1;
+    let node_time =
+        |j: usize| a + (j / (2 * m)) as f64 * h + (j % (2 * m)) as f64 * h / (2 * m) as f64;
+    let lin = |j: usize| {
+        let t = node_time(j);
+        let l = model.linearize(key.mode, &reference.state(key, t), &reference.input(key, t));
+        (l.a, l.b)
+    };
+    let half = nodes / 2;
+    let (mut left, right) = std::thread::scope(|s| {
+        let second = s.spawn(|| (half..nodes).map(lin).collect::<Vec<_>>());
+        let first: Vec<_> = (0..half).map(lin).collect();
+        (first, second.join().expect("linearization thread"))
+    });
+    left.extend(right);
+    let hs = h / m as f64;
+    (0..n)
+        .map(|k| {
+            let mut phi = SMatrix::<f64, NX, NX>::identity();
+            let mut gamma = SMatrix::<f64, NX, NU>::zeros();
+            for j in 0..m {
+                let base = 2 * m * k + 2 * j;
+                let (a0, b0) = &left[base];
+                let (a1, b1) = &left[base + 1];
+                let (a2, b2) = &left[base + 2];
+                let k1p = a0 * phi;
+                let k1g = a0 * gamma + b0;
+                let k2p = a1 * (phi + k1p * (0.5 * hs));
+                let k2g = a1 * (gamma + k1g * (0.5 * hs)) + b1;
+                let k3p = a1 * (phi + k2p * (0.5 * hs));
+                let k3g = a1 * (gamma + k2g * (0.5 * hs)) + b1;
+                let k4p = a2 * (phi + k3p * hs);
+                let k4g = a2 * (gamma + k3g * hs) + b2;
+                phi += (k1p + (k2p + k3p) * 2.0 + k4p) * (hs / 6.0);
+                gamma += (k1g + (k2g + k3g) * 2.0 + k4g) * (hs / 6.0);
+            }
+            TickTransition { phi, gamma }
+        })
+        .collect()
+}

@@ -2,7 +2,9 @@
 //! field with a continuous extended input (Section 3.1.2): used for the
 //! unspecified (intermediate) modes of a nominal event, whose reference
 //! point `alpha^{sigma_k}(tau) = g(alpha^{sigma_{k-1}}(tau))` exists only at
-//! `tau` (Figure 4.4, Assumption 4.1).
+//! `tau` (Figure 4.4, Assumption 4.1). Such segments live on a window around
+//! `tau`: far from it the ante-event feedforward, designed for free flight,
+//! drives the single-contact motion far from anything physical.
 
 use super::Segment;
 use crate::hybrid::{HybridModel, Mode};
@@ -18,8 +20,15 @@ pub struct NumericSegment<const NX: usize, const NU: usize> {
 }
 
 impl<const NX: usize, const NU: usize> Segment<NX, NU> for NumericSegment<NX, NU> {
+    /// The integrated state on the segment's window; NaN outside it (the
+    /// unspecified modes are short-lived, so the window covers `tau +- 0.5 s`).
     fn state(&self, t: f64) -> SVector<f64, NX> {
-        self.trajectory.eval(t)
+        let (lo, hi) = self.trajectory.interval();
+        if (lo..=hi).contains(&t) {
+            self.trajectory.eval(t)
+        } else {
+            SVector::from_element(f64::NAN)
+        }
     }
     fn input(&self, t: f64) -> SVector<f64, NU> {
         (self.input)(t)

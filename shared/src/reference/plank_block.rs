@@ -36,6 +36,12 @@ pub type State = SVector<f64, 8>;
 /// Plank-block input `(F_1, F_2, tau_rot)` (5.6).
 pub type Input = Vector3<f64>;
 
+/// Half-width of the window around `tau` on which the unspecified modes'
+/// extended segments are integrated [s]: perturbed events happen within a few
+/// tenths of a second of `tau` (0.84-0.90 s for case2 and 1.05-1.12 s for
+/// case3 at eps = 1).
+pub const UNSPECIFIED_WINDOW: f64 = 0.5;
+
 /// Why the reference could not be designed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ReferenceError {
@@ -287,7 +293,18 @@ pub fn design(
     );
     for mode in [Mode::guard(0), Mode::guard(1)] {
         let x_tau = model.jump_map(mode, &pre);
-        let seg = extend_by_integration(model, mode, tau, &x_tau, (t0, tf), ante.clone(), tol)?;
+        let seg = extend_by_integration(
+            model,
+            mode,
+            tau,
+            &x_tau,
+            (
+                (tau - UNSPECIFIED_WINDOW).max(t0),
+                (tau + UNSPECIFIED_WINDOW).min(tf),
+            ),
+            ante.clone(),
+            tol,
+        )?;
         reference.insert(
             SegmentKey {
                 macro_index: 1,
