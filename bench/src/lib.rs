@@ -1,4 +1,121 @@
-//! The `refspread` launcher.
+//! The `refspread` launcher: in-process studies of the thesis "Tracking
+//! control for mechanical systems experiencing simultaneous impacts".
+//!
+//! Each subcommand lives in its own module; this file holds the command line
+//! ([`Cli`]), the dispatch and the exit codes (0 success, 1 internal
+//! failure, 2 refused input; see [`error`]).
+
+pub mod common;
+pub mod compare_timestep;
+pub mod error;
+pub mod jump_gains;
+pub mod output;
+pub mod reference;
+pub mod simulate;
+pub mod sweep;
+
+use clap::{Parser, Subcommand};
+
+use crate::error::{CliError, EXIT_INTERNAL};
+
+/// Reference spreading for the plank-block with simultaneous impacts.
+#[derive(Debug, Parser)]
+#[command(
+    name = "refspread",
+    version,
+    about = "Reference spreading control and positive homogenization for the plank-block with simultaneous impacts",
+    long_about = "refspread implements the thesis \"Tracking control for mechanical systems \
+experiencing simultaneous impacts\" for its benchmark: a rigid block (Table 5.1) landing flat \
+on a hinged, spring-damped plank (Table 5.2) so that both lower corners hit at the same \
+nominal time tau (Table 5.3). A small perturbation eps * direction of the initial state \
+makes one corner hit first (mode 01: left corner C_L, guard 1; mode 10: right corner C_R, \
+guard 2) and the other shortly after (mode 11). The commands design the reference, simulate \
+the hybrid plant open or closed loop with the reference spreading (RS) law, compute the jump \
+gains of the positive homogenization and check its first-order prediction eps z against the \
+plant.\n\n\
+Scenarios are TOML files (SCENARIO.md); the built-in `thesis` is Tables 5.1-5.3 with the \
+gains of Section 5.4. State order (5.19): (x_l, y_l, theta_l, phi, xdot_l, ydot_l, \
+thetadot_l, phidot); input (5.6): (F_1, F_2, tau_rot).\n\n\
+Exit codes: 0 success; 2 refused input (unknown scenario/case/key, missing file, \
+non-physical value, psi < pi/2 (2.19), plant left the validity domain); 1 internal failure.",
+    after_help = "Examples:\n  \
+refspread reference\n  \
+refspread simulate --case case3 --eps 1 --loop closed\n  \
+refspread jump-gains --compare-thesis\n  \
+refspread sweep --case case1 --eps-range 1e-4:1:25 --out out/sweep\n  \
+refspread compare-timestep\n\n\
+Run `refspread help <command>` for the equations and flags of each command."
+)]
+pub struct Cli {
+    /// The study to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// The nominal impact of the reference and psi (2.19)/(E.1).
+    Reference(reference::ReferenceCmd),
+    /// One perturbed run, open or closed loop, vs the local model.
+    Simulate(simulate::SimulateCmd),
+    /// Jump gains (4.49), a-vectors (4.39), shaping (5.26), (E.5)/(E.6).
+    JumpGains(jump_gains::JumpGainsCmd),
+    /// eps sweep of the first-order accuracy (Figures 5.12-5.24).
+    Sweep(sweep::SweepCmd),
+    /// Moreau-Jean (F.2) convergence on the drop (F.5).
+    CompareTimestep(compare_timestep::CompareTimestepCmd),
+}
+
+impl Cli {
+    /// Run the parsed command.
+    pub fn run(&self) -> Result<(), CliError> {
+        match &self.command {
+            Command::Reference(c) => c.run(),
+            Command::Simulate(c) => c.run(),
+            Command::JumpGains(c) => c.run(),
+            Command::Sweep(c) => c.run(),
+            Command::CompareTimestep(c) => c.run(),
+        }
+    }
+}
+
+/// Parse the command line, run, print a one-line error on failure and
+/// return the exit code. A panic is caught and reported as an internal
+/// failure (exit code 1), never as a crash.
 pub fn main() -> i32 {
-    0
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // clap prints usage errors (exit code 2) and --help/--version (0) itself.
+        Err(e) => {
+            let _ = e.print();
+            return e.exit_code();
+        }
+    };
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_owned())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".to_owned());
+        let at = info
+            .location()
+            .map_or(String::new(), |l| format!(" at {}:{}", l.file(), l.line()));
+        eprintln!(
+            "error: internal failure: {}{at} (this is a bug in refspread; please report it with the command line)",
+            msg.replace('\n', " ")
+        );
+    }));
+    let result = std::panic::catch_unwind(|| cli.run());
+    std::panic::set_hook(default_hook);
+    match result {
+        Ok(Ok(())) => 0,
+        Ok(Err(e)) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+        Err(_) => EXIT_INTERNAL,
+    }
 }

@@ -1,0 +1,216 @@
+//! What every study command shares: loading the scenario, applying `--case`
+//! and `--eps`, preparing the setup, and the perturbed initial state.
+
+use clap::{Args, ValueEnum};
+use nalgebra::SVector;
+use refspread::control::RsLaw;
+use refspread::homogenization::{LocalModel, LocalTrajectory};
+use refspread::hybrid::Mode;
+use refspread::model::MechanicalSystem;
+use refspread::reference::plank_block::PlankBlockModel;
+use refspread::scenario::{Case, Scenario};
+use refspread::sim::{SimOptions, Tolerances};
+use refspread::study::PlankBlockSetup;
+
+use crate::error::CliError;
+
+/// The sample times of Figures 5.12, 5.16, 5.20 and 5.24 [s].
+pub const THESIS_TIMES: [f64; 4] = [0.8, 1.2, 1.8, 3.0];
+
+/// `--scenario`.
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArg {
+    /// Scenario: a built-in name (`thesis` = Tables 5.1-5.3, `ground`) or a
+    /// path to a TOML file following SCENARIO.md.
+    #[arg(long, short = 's', value_name = "NAME|PATH", default_value = "thesis")]
+    pub scenario: String,
+}
+
+/// A perturbation case of Section 5.2, overriding `perturbation.direction`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CaseArg {
+    /// (5.27): (0, 0, 0.3, 0, 0, 0, 0, 0), a block rotation; left corner first.
+    Case1,
+    /// (5.28): -(0.0216, 0.1384, 0.1538, 0.1551, 0.0166, 0.0473, 0.1074,
+    /// 0.0929); right corner first.
+    Case2,
+    /// (5.32): (0.1, 0.2, 0.3, 0, 0.05, 0.1, 0.2, 0); left corner first.
+    Case3,
+}
+
+impl From<CaseArg> for Case {
+    fn from(c: CaseArg) -> Case {
+        match c {
+            CaseArg::Case1 => Case::Case1,
+            CaseArg::Case2 => Case::Case2,
+            CaseArg::Case3 => Case::Case3,
+        }
+    }
+}
+
+/// Open loop (feedforward only) or closed loop (RS feedback).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LoopArg {
+    /// Extended feedforward only: mubar of the current segment, (3.18) in the
+    /// unspecified modes (Figures 5.9-5.16).
+    Open,
+    /// RS law (3.15)-(3.19) with the scenario's `[control]` gains, (5.29),
+    /// (F.16), (F.22), (F.25) (Figures 5.17-5.26).
+    Closed,
+}
+
+impl LoopArg {
+    /// `"open"` / `"closed"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LoopArg::Open => "open",
+            LoopArg::Closed => "closed",
+        }
+    }
+}
+
+/// Load a scenario and apply `--case`.
+pub fn load_scenario(name: &str, case: Option<CaseArg>) -> Result<Scenario, CliError> {
+    let s = Scenario::load(name)?;
+    Ok(match case {
+        Some(c) => s.with_case(c.into()),
+        None => s,
+    })
+}
+
+/// Design everything (reference, gains, jump gains) for a scenario.
+pub fn prepare(s: &Scenario) -> Result<PlankBlockSetup, CliError> {
+    Ok(PlankBlockSetup::new(s)?)
+}
+
+/// Refuse a non-finite or negative eps.
+pub fn check_eps(flag: &str, eps: f64) -> Result<(), CliError> {
+    if !eps.is_finite() {
+        return Err(CliError::bad(format!(
+            "{flag}: eps must be a finite number (got {eps})"
+        )));
+    }
+    if eps < 0.0 {
+        return Err(CliError::bad(format!(
+            "{flag}: eps must be >= 0 (got {eps}); the positive homogenization is one-sided, flip the perturbation direction instead"
+        )));
+    }
+    Ok(())
+}
+
+/// Check sample times against the horizon; times outside `(t0, tf]` are refused.
+pub fn check_times(times: &[f64], t0: f64, tf: f64) -> Result<Vec<f64>, CliError> {
+    let mut out = Vec::with_capacity(times.len());
+    for &t in times {
+        if !t.is_finite() || t <= t0 || t > tf {
+            return Err(CliError::bad(format!(
+                "--times: {t} is outside the scenario's horizon (t0, tf] = ({t0}, {tf}]"
+            )));
+        }
+        out.push(t);
+    }
+    out.sort_by(f64::total_cmp);
+    out.dedup();
+    Ok(out)
+}
+
+/// The thesis times that lie inside the horizon (for custom scenarios).
+pub fn default_times(t0: f64, tf: f64) -> Vec<f64> {
+    THESIS_TIMES
+        .iter()
+        .copied()
+        .filter(|&t| t > t0 && t <= tf)
+        .collect()
+}
+
+/// `x(t0) = alpha(t0) + eps * direction`, refused when outside the validity domain.
+pub fn initial_state(setup: &PlankBlockSetup, eps: f64) -> Result<SVector<f64, 8>, CliError> {
+    let x0 = setup.initial_state(eps, &setup.scenario.perturbation.direction);
+    let (q, v) = PlankBlockModel::split(&x0);
+    setup
+        .model
+        .system
+        .validity(&q, &v, Mode::FREE)
+        .map_err(|e| {
+            CliError::bad(format!(
+                "the perturbed initial state x(t0) = alpha(t0) + eps * direction (eps = {eps}) is outside the validity domain: {e}"
+            ))
+        })?;
+    let gap = setup.model.guard_values(&x0);
+    if gap.iter().any(|&h| h <= 0.0) {
+        return Err(CliError::bad(format!(
+            "the perturbed initial state (eps = {eps}) starts with a corner on or below the plank (h = ({:.4}, {:.4})); use a smaller eps",
+            gap[0], gap[1]
+        )));
+    }
+    Ok(x0)
+}
+
+/// Simulator settings: tolerance 1e-10 (ERRATA: not the thesis's 1e-3),
+/// guards closing within 1e-12 s are simultaneous (a looser threshold would
+/// merge the two impacts of tiny eps and spoil the first-order validation).
+pub fn sim_options(check_domain: bool) -> SimOptions {
+    SimOptions {
+        tol: Tolerances {
+            rtol: 1e-10,
+            atol: 1e-10,
+        },
+        simultaneity: 1e-12,
+        check_domain,
+        ..SimOptions::default()
+    }
+}
+
+/// Tolerance of the local model integration.
+pub const LOCAL_TOL: Tolerances = Tolerances {
+    rtol: 1e-12,
+    atol: 1e-12,
+};
+
+/// The local model z of the positive homogenization (4.31) started from
+/// `z(t0) = direction`, open loop (`v = 0`) or closed loop (`v = -K z`).
+pub fn local_trajectory(
+    setup: &PlankBlockSetup,
+    closed: bool,
+) -> Result<LocalTrajectory<8>, CliError> {
+    let lm = LocalModel {
+        model: &setup.model,
+        reference: &setup.reference,
+        gains: std::slice::from_ref(&setup.jump_gains),
+        feedback: if closed { Some(&setup.gains) } else { None },
+    };
+    Ok(lm.simulate(&SVector::from(setup.scenario.perturbation.direction), LOCAL_TOL)?)
+}
+
+/// The control law of `--loop`.
+pub fn law(setup: &PlankBlockSetup, l: LoopArg) -> RsLaw<'_, 8, 3> {
+    match l {
+        LoopArg::Open => RsLaw::open_loop(&setup.reference),
+        LoopArg::Closed => RsLaw::new(
+            &setup.reference,
+            &setup.gains,
+            setup.scenario.control.unspecified,
+        ),
+    }
+}
+
+/// `eps z` matched to the plant's segment: the local model's extended
+/// `z̄` of the same segment when it has one, else `z(t)`.
+pub fn eps_z(
+    traj: &LocalTrajectory<8>,
+    key: refspread::reference::SegmentKey,
+    t: f64,
+    eps: f64,
+) -> SVector<f64, 8> {
+    traj.extended(key, t).unwrap_or_else(|| traj.z(t)) * eps
+}
+
+/// Mode label for the plank-block's two guards.
+pub fn label(m: Mode) -> String {
+    m.label(2)
+}
+
+/// `"case1"` etc.
+pub fn case_name(c: CaseArg) -> &'static str {
+    Case::from(c).as_str()
+}

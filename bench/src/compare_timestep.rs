@@ -1,0 +1,142 @@
+//! `refspread compare-timestep`: Moreau-Jean time-stepping (F.2) against the
+//! event-based simulator on the open-loop drop (F.5).
+
+use clap::Args;
+use nalgebra::{SVector, Vector3};
+use refspread::hybrid::Mode;
+use refspread::sim::{Event, EventSimulator, HybridState, MoreauJean, Observer, SimOptions, Tolerances};
+use serde_json::json;
+
+use crate::common::{ScenarioArg, load_scenario, prepare};
+use crate::error::{CliError, sim_error};
+use crate::output::{g, num, print_json, table};
+
+/// The initial state of (F.5): the block dropped from rest, rotated by 0.4 rad.
+pub const F5_X0: [f64; 8] = [0.8, 2.0, 0.4, -0.2, 0.0, 0.0, 0.0, 0.0];
+/// The horizon of the comparison [s].
+pub const F5_T_END: f64 = 1.5;
+
+/// `refspread compare-timestep`.
+#[derive(Debug, Clone, Args)]
+#[command(
+    about = "Moreau-Jean (F.2) vs event-based on the open-loop drop (F.5): convergence in h",
+    long_about = "Drops the block open loop (mu = 0) from x0 = (0.8, 2, 0.4, -0.2, 0, 0, 0, 0) \
+as in (F.5) and compares Moreau-Jean time-stepping (F.2) (midpoint scheme, inelastic impact \
+law at velocity level, contact LCP solved exactly) with the event-based simulator at \
+tolerance 1e-12: the largest position error over [0, 1.5] s on a 10 ms grid, for each step \
+size. It also prints the event-based impact sequence: with (5.7) and theta_l = 0.4 > 0 the \
+left corner C_L (guard 1) hits first, then both close (mode 01, then 11), although the text \
+at (F.5) says the right corner hits first.",
+    after_help = "Examples:\n  refspread compare-timestep\n  refspread compare-timestep --dt 1e-2,1e-3,5e-4,1e-4 --json"
+)]
+pub struct CompareTimestepCmd {
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    /// Step sizes [s], comma separated.
+    #[arg(long, value_delimiter = ',', value_name = "H,H,...", default_value = "1e-2,1e-3,5e-4,1e-4")]
+    dt: Vec<f64>,
+    /// Print one JSON object: events (event-based) and errors [{h, max_position_error}].
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Default)]
+struct Events(Vec<Event<8>>);
+impl Observer<8> for Events {
+    fn on_event(&mut self, e: &Event<8>) {
+        self.0.push(*e);
+    }
+}
+
+impl CompareTimestepCmd {
+    /// Run the command.
+    pub fn run(&self) -> Result<(), CliError> {
+        for &h in &self.dt {
+            if !h.is_finite() || h <= 0.0 || h > 0.01 {
+                return Err(CliError::bad(format!(
+                    "--dt: each step must be in (0, 0.01] s (got {h})"
+                )));
+            }
+            if h < 1e-6 {
+                return Err(CliError::bad(format!(
+                    "--dt {h}: more than 1.5e6 steps; use steps >= 1e-6 s"
+                )));
+            }
+        }
+        let scenario = load_scenario(&self.scenario.scenario, None)?;
+        let setup = prepare(&scenario)?;
+        let x0 = SVector::<f64, 8>::from(F5_X0);
+        let grid: Vec<f64> = (1..=150).map(|k| k as f64 * 0.01).collect();
+
+        let options = SimOptions {
+            tol: Tolerances {
+                rtol: 1e-12,
+                atol: 1e-12,
+            },
+            ..SimOptions::default()
+        };
+        let mut sim = EventSimulator::new(setup.model.clone(), options);
+        let mut st = HybridState {
+            t: 0.0,
+            x: x0,
+            mode: Mode::FREE,
+        };
+        let mut events = Events::default();
+        let mut reference = Vec::with_capacity(grid.len());
+        for &t in &grid {
+            sim.advance(&mut st, t, &mut Vector3::zeros(), &mut events)
+                .map_err(|e| sim_error(&e))?;
+            reference.push(st.x);
+        }
+        let errors: Vec<(f64, f64)> = self
+            .dt
+            .iter()
+            .map(|&h| {
+                let ts = MoreauJean {
+                    model: setup.model.clone(),
+                    h,
+                };
+                let traj = ts.simulate(0.0, &x0, F5_T_END, &Vector3::zeros());
+                let err = grid
+                    .iter()
+                    .zip(&reference)
+                    .map(|(&t, xr)| {
+                        let k = ((t / h).round() as usize).min(traj.len() - 1);
+                        (traj[k].1.fixed_rows::<4>(0) - xr.fixed_rows::<4>(0)).amax()
+                    })
+                    .fold(0.0, f64::max);
+                (h, err)
+            })
+            .collect();
+        let rows = crate::simulate::event_rows(&events.0);
+        if self.json {
+            return print_json(&json!({
+                "scenario": scenario.name,
+                "x0": F5_X0,
+                "t_end": F5_T_END,
+                "events": rows.iter().map(|e| json!({"t": num(e.t), "guard": e.guard, "mode": e.mode})).collect::<Vec<_>>(),
+                "errors": errors.iter().map(|&(h, e)| json!({"h": h, "max_position_error": num(e)})).collect::<Vec<_>>(),
+            }));
+        }
+        println!(
+            "(F.5): open-loop drop from x0 = (0.8, 2, 0.4, -0.2, 0, 0, 0, 0), scenario `{}`",
+            scenario.name
+        );
+        println!("event-based (tolerance 1e-12) impacts:");
+        let ev: Vec<Vec<String>> = rows
+            .iter()
+            .map(|e| vec![format!("{:.6}", e.t), e.guard.to_string(), e.mode.clone()])
+            .collect();
+        print!("{}", table(&["t [s]", "guard", "mode entered"], &ev));
+        if rows.first().is_some_and(|e| e.guard == 1) {
+            println!(
+                "the left corner C_L (guard 1, h_l,1) hits first: theta_l > 0 lowers C_L in (5.7); the text at (F.5) says the right corner"
+            );
+        }
+        println!();
+        println!("Moreau-Jean (F.2) vs event-based, largest position error on a 10 ms grid over [0, 1.5] s:");
+        let er: Vec<Vec<String>> = errors.iter().map(|&(h, e)| vec![g(h), g(e)]).collect();
+        print!("{}", table(&["h [s]", "max |q_MJ - q_event|"], &er));
+        Ok(())
+    }
+}

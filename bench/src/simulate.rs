@@ -1,0 +1,607 @@
+//! `refspread simulate`: one perturbed run of the plank-block under the
+//! open-loop feedforward or the RS law, compared with the local model of
+//! the positive homogenization (Sections 5.2-5.4).
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use nalgebra::SVector;
+use refspread::control::RsLaw;
+use refspread::hybrid::Mode;
+use refspread::model::{DomainViolation, MechanicalSystem};
+use refspread::reference::plank_block::PlankBlockModel;
+use refspread::sim::{
+    ContactForceLog, Event, EventSimulator, InputLaw, IntegrationError, MoreauJean, SimError,
+};
+use refspread::study::{Episode, PlankBlockSetup, Sample, run_episode};
+use refspread::thesis::{IMPACT_TIMES_CASE2, IMPACT_TIMES_CASE3};
+use serde_json::{Value, json};
+
+use crate::common::{
+    CaseArg, LoopArg, ScenarioArg, check_eps, check_times, default_times, eps_z, initial_state,
+    label, law, load_scenario, local_trajectory, prepare, sim_options,
+};
+use crate::error::{CliError, sim_error};
+use crate::output::{Csv, ensure_dir, f, g, num, print_json, table, vec_json};
+
+/// Which simulator integrates the plant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EngineArg {
+    /// Event-based: Dormand-Prince 5(4) at tolerance 1e-10 with every impact
+    /// located exactly, Baumgarte-stabilized contacts (F.1), closed contacts
+    /// held closed (Assumption 3.2), as in Section 5.2.
+    Event,
+    /// Moreau-Jean time-stepping (F.2) with a fixed step --dt: contacts may
+    /// open, impacts are impulses inside a step. Open loop only.
+    Timestep,
+}
+
+/// `refspread simulate`.
+#[derive(Debug, Clone, Args)]
+#[command(
+    about = "Simulate one perturbed run and compare it with the local model eps z (Figures 5.9-5.26)",
+    long_about = "Simulates the plank-block from x(t0) = alpha(t0) + eps * direction \
+(the perturbation of Section 5.2; --case picks the direction (5.27), (5.28) or (5.32)) to tf, \
+open loop (the extended feedforward only, (3.18) in the unspecified modes 01 and 10) or closed \
+loop (the RS law (3.15)-(3.19) applied continuously with the scenario's gains (5.29), (F.25)). \
+It reports every impact (guard 1 = left corner C_L = h_{l,1}, guard 2 = right corner C_R = \
+h_{l,2}, (5.7), (5.14)), the state at tf, and at t = 0.8, 1.2, 1.8, 3.0 s the Euclidean error \
+|x - alpha| (3.2), the mode-matched error e_R = x - alphabar (3.16), the local model's \
+prediction eps z(t) of the positive homogenization (4.31) (open or closed loop, as --loop) \
+started from z(t0) = direction, the prediction error |e_R - eps z|, and the input u. It also \
+reports the smallest contact force per mode: with Assumption 3.2 a held corner can pull \
+(negative force, flagged `pulled`; ERRATA), which is reported, not refused.\n\n\
+If the plant leaves the model's validity domain (the block slides off the plank or lands off \
+it, (5.7) holds only for x_l in [L_B/2, L_P - L_B/2]), the reason is printed on stderr and the \
+exit code is 2; with --json the JSON object is still printed, with what was computed so far \
+and an `error` key. --ignore-domain treats the plank as unbounded, as the thesis's \
+simulations did.",
+    after_help = "Examples:\n  \
+refspread simulate --case case3 --eps 1 --loop closed\n  \
+refspread simulate --case case2 --eps 1 --json            # impact times; exits 2: slides off after both impacts\n  \
+refspread simulate --case case2 --eps 1 --ignore-domain   # run to tf on an unbounded plank\n  \
+refspread simulate --case case1 --eps 0.01 --out out/case1   # 1 ms CSV trace + events CSV\n  \
+refspread simulate --case case1 --engine timestep --dt 1e-4  # Moreau-Jean (F.2)"
+)]
+pub struct SimulateCmd {
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    /// Perturbation direction of Section 5.2 (default: the scenario's
+    /// `perturbation.direction`, which for `thesis` is case1 (5.27)).
+    #[arg(long, value_enum)]
+    case: Option<CaseArg>,
+    /// Perturbation size eps >= 0 in x(t0) = alpha(t0) + eps * direction
+    /// (default: the scenario's `perturbation.eps`, 0.01 for `thesis`).
+    #[arg(long, value_name = "E", allow_negative_numbers = true)]
+    eps: Option<f64>,
+    /// Plant integrator: event-based (Section 5.2) or Moreau-Jean time-stepping (F.2).
+    #[arg(long, value_enum, default_value = "event")]
+    engine: EngineArg,
+    /// Time step of --engine timestep [s] (Appendix F.2 uses 1e-3 ... 1e-4).
+    #[arg(long, value_name = "H", default_value_t = 1e-4, allow_negative_numbers = true)]
+    dt: f64,
+    /// open: feedforward only; closed: RS feedback (3.15)-(3.19).
+    #[arg(long = "loop", value_enum, default_value = "open", value_name = "open|closed")]
+    loop_: LoopArg,
+    /// Treat the plank as unbounded: do not stop when the block leaves
+    /// [L_B/2, L_P - L_B/2] (the thesis's simulations did not check it).
+    #[arg(long)]
+    ignore_domain: bool,
+    /// Sample times [s], comma separated (default 0.8,1.2,1.8,3.0 as in Figures 5.12-5.24).
+    #[arg(long, value_delimiter = ',', value_name = "T,T,...")]
+    times: Option<Vec<f64>>,
+    /// Write DIR/trace.csv (1 ms resolution: t, mode, x, e_R, |e_R|, |e_C|, u, ...) and DIR/events.csv.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Print one JSON object: events, final, samples, min_contact_force, pulled (and error).
+    #[arg(long)]
+    json: bool,
+}
+
+/// The trace resolution of `--out` [s].
+const TRACE_DT: f64 = 1e-3;
+
+/// What one run produced.
+struct Run {
+    episode: Episode<8, 3>,
+    /// `eps z` at every sample, mode-matched.
+    eps_z: Vec<SVector<f64, 8>>,
+    /// Whether contact forces were tracked (event-based engine).
+    forces_tracked: bool,
+}
+
+impl SimulateCmd {
+    /// Run the command.
+    pub fn run(&self) -> Result<(), CliError> {
+        let scenario = load_scenario(&self.scenario.scenario, self.case)?;
+        let eps = self.eps.unwrap_or(scenario.perturbation.eps);
+        check_eps("--eps", eps)?;
+        if self.engine == EngineArg::Timestep {
+            if self.loop_ == LoopArg::Closed {
+                return Err(CliError::bad(
+                    "--engine timestep runs open loop only (the thesis's cross-check (F.5)); drop --loop closed or use --engine event",
+                ));
+            }
+            check_dt(self.dt, scenario.reference.tf - scenario.reference.t0)?;
+        }
+        let setup = prepare(&scenario)?;
+        let (t0, tf) = (setup.reference.t0, setup.reference.tf);
+        let samples_at = match &self.times {
+            Some(t) => check_times(t, t0, tf)?,
+            None => default_times(t0, tf),
+        };
+        let x0 = initial_state(&setup, eps)?;
+        if let Some(dir) = &self.out {
+            ensure_dir(dir)?;
+        }
+        let mut times: Vec<f64> = samples_at.clone();
+        times.push(tf);
+        if self.out.is_some() {
+            let n = ((tf - t0) / TRACE_DT).floor() as usize;
+            times.extend((0..=n).map(|k| t0 + k as f64 / 1000.0).filter(|&t| t > t0));
+        }
+        times.sort_by(f64::total_cmp);
+        times.dedup();
+
+        let closed = self.loop_ == LoopArg::Closed;
+        let traj = local_trajectory(&setup, closed)?;
+        let mut run = match self.engine {
+            EngineArg::Event => {
+                let mut sim =
+                    EventSimulator::new(setup.model.clone(), sim_options(!self.ignore_domain));
+                let mut law = law(&setup, self.loop_);
+                let episode = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
+                Run {
+                    episode,
+                    eps_z: Vec::new(),
+                    forces_tracked: true,
+                }
+            }
+            EngineArg::Timestep => Run {
+                episode: timestep_episode(&setup, &x0, self.dt, &times, !self.ignore_domain),
+                eps_z: Vec::new(),
+                forces_tracked: false,
+            },
+        };
+        run.eps_z = run
+            .episode
+            .samples
+            .iter()
+            .map(|s| eps_z(&traj, s.key, s.t, eps))
+            .collect();
+
+        if let Some(dir) = &self.out {
+            write_trace(dir, &run)?;
+        }
+        let report = Report {
+            cmd: self,
+            setup: &setup,
+            eps,
+            samples_at: &samples_at,
+            tf,
+            run: &run,
+        };
+        if self.json {
+            print_json(&report.json())?;
+        } else {
+            report.print();
+        }
+        match &run.episode.stopped {
+            Some(e) => Err(sim_error(e)),
+            None => Ok(()),
+        }
+    }
+}
+
+fn check_dt(dt: f64, horizon: f64) -> Result<(), CliError> {
+    if !dt.is_finite() || dt <= 0.0 || dt > 0.1 {
+        return Err(CliError::bad(format!(
+            "--dt: the time step must be in (0, 0.1] s (got {dt})"
+        )));
+    }
+    if horizon / dt > 2e7 {
+        return Err(CliError::bad(format!(
+            "--dt {dt}: {:.0} steps over the horizon is more than the 2e7 allowed; use --dt >= {:.1e}",
+            horizon / dt,
+            horizon / 2e7
+        )));
+    }
+    Ok(())
+}
+
+/// Moreau-Jean (F.2) under the open-loop law; an event is the first step in
+/// which a contact transmits an impulse (reported at the step's midpoint,
+/// where the scheme evaluates the contact distances).
+fn timestep_episode(
+    setup: &PlankBlockSetup,
+    x0: &SVector<f64, 8>,
+    h: f64,
+    times: &[f64],
+    check_domain: bool,
+) -> Episode<8, 3> {
+    let mj = MoreauJean {
+        model: setup.model.clone(),
+        h,
+    };
+    let reference = &setup.reference;
+    let mut law = RsLaw::open_loop(reference);
+    let t0 = reference.t0;
+    let mut x = *x0;
+    let mut seen = Mode::FREE;
+    let mut events = Vec::new();
+    let mut samples = Vec::with_capacity(times.len());
+    let mut stopped = None;
+    let mut next = 0;
+    let last = times
+        .last()
+        .map_or(0, |&t| ((t - t0) / h).round() as usize);
+    for k in 0..=last {
+        let t = t0 + k as f64 * h;
+        while next < times.len() && ((times[next] - t0) / h).round() as usize == k {
+            samples.push(sample(&law, reference, times[next], &x, seen));
+            next += 1;
+        }
+        if k == last {
+            break;
+        }
+        let (xn, pushing) = mj.step(t, &x, seen, &law);
+        if !xn.iter().all(|v| v.is_finite()) {
+            stopped = Some(SimError::Integration(IntegrationError::NotFinite { t }));
+            break;
+        }
+        let new = Mode(pushing.0 & !seen.0);
+        if new != Mode::FREE {
+            let event = Event {
+                t: t + 0.5 * h,
+                guards: new,
+                before: seen,
+                after: seen.union(new),
+                pre: x,
+                post: xn,
+            };
+            law.on_event(&event);
+            events.push(event);
+            seen = event.after;
+        }
+        x = xn;
+        if check_domain {
+            let (q, v) = PlankBlockModel::split(&x);
+            if let Err(violation) = setup.model.system.validity(&q, &v, seen) {
+                stopped = Some(SimError::Domain {
+                    t: t + h,
+                    violation: DomainViolation(violation.0),
+                });
+                break;
+            }
+        }
+    }
+    Episode {
+        samples,
+        events,
+        forces: ContactForceLog {
+            min_by_mode: vec![f64::INFINITY; 4],
+            pulled: false,
+        },
+        stopped,
+    }
+}
+
+fn sample(
+    law: &RsLaw<'_, 8, 3>,
+    reference: &refspread::reference::ExtendedReference<8, 3>,
+    t: f64,
+    x: &SVector<f64, 8>,
+    mode: Mode,
+) -> Sample<8, 3> {
+    let key = law.clock().phase().reporting_key();
+    let alpha_bar = reference.segment(key).map(|s| s.state(t));
+    Sample {
+        t,
+        x: *x,
+        mode,
+        key,
+        e_r: alpha_bar.map_or(SVector::from_element(f64::NAN), |a| x - a),
+        e_euclid: x - reference.nominal_state(t),
+        u: law.input(t, x, mode),
+        unspecified: !law.clock().measurable(),
+    }
+}
+
+const STATE_NAMES: [&str; 8] = [
+    "x_l",
+    "y_l",
+    "theta_l",
+    "phi",
+    "xdot_l",
+    "ydot_l",
+    "thetadot_l",
+    "phidot",
+];
+
+fn write_trace(dir: &std::path::Path, run: &Run) -> Result<(), CliError> {
+    let mut header: Vec<String> = vec!["t".into(), "mode".into()];
+    header.extend(STATE_NAMES.iter().map(|s| (*s).to_owned()));
+    header.extend(STATE_NAMES.iter().map(|s| format!("e_R_{s}")));
+    header.extend(
+        ["abs_e_R", "abs_e_C", "F_1", "F_2", "tau_rot", "unspecified", "abs_eps_z"]
+            .iter()
+            .map(|s| (*s).to_owned()),
+    );
+    let h: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut csv = Csv::create(&dir.join("trace.csv"), &h)?;
+    for (s, ez) in run.episode.samples.iter().zip(&run.eps_z) {
+        let mut row = vec![f(s.t), label(s.mode)];
+        row.extend(s.x.iter().map(|&v| f(v)));
+        row.extend(s.e_r.iter().map(|&v| f(v)));
+        row.push(f(s.e_r.norm()));
+        row.push(f(s.e_euclid.norm()));
+        row.extend(s.u.iter().map(|&v| f(v)));
+        row.push(if s.unspecified { "1" } else { "0" }.to_owned());
+        row.push(f(ez.norm()));
+        csv.row(&row)?;
+    }
+    csv.finish()?;
+    let mut ev = Csv::create(&dir.join("events.csv"), &["t", "guard", "contact", "mode"])?;
+    for e in event_rows(&run.episode.events) {
+        ev.row(&[
+            f(e.t),
+            e.guard.to_string(),
+            contact_name(e.guard).to_owned(),
+            e.mode.clone(),
+        ])?;
+    }
+    ev.finish()
+}
+
+/// One guard closing.
+pub struct EventRow {
+    /// Time [s].
+    pub t: f64,
+    /// 1 = left corner C_L (h_{l,1}), 2 = right corner C_R (h_{l,2}).
+    pub guard: usize,
+    /// The mode entered.
+    pub mode: String,
+}
+
+/// One row per guard; simultaneous closings share `t` and the mode entered.
+pub fn event_rows(events: &[Event<8>]) -> Vec<EventRow> {
+    let mut out = Vec::new();
+    for e in events {
+        for i in (0..2).filter(|&i| e.guards.is_closed(i)) {
+            out.push(EventRow {
+                t: e.t,
+                guard: i + 1,
+                mode: label(e.after),
+            });
+        }
+    }
+    out
+}
+
+fn contact_name(guard: usize) -> &'static str {
+    if guard == 1 {
+        "left corner C_L"
+    } else {
+        "right corner C_R"
+    }
+}
+
+struct Report<'a> {
+    cmd: &'a SimulateCmd,
+    setup: &'a PlankBlockSetup,
+    eps: f64,
+    samples_at: &'a [f64],
+    tf: f64,
+    run: &'a Run,
+}
+
+impl Report<'_> {
+    fn picked(&self) -> impl Iterator<Item = (&Sample<8, 3>, &SVector<f64, 8>)> {
+        self.run
+            .episode
+            .samples
+            .iter()
+            .zip(&self.run.eps_z)
+            .filter(|(s, _)| self.samples_at.contains(&s.t))
+    }
+
+    fn final_sample(&self) -> Option<&Sample<8, 3>> {
+        self.run.episode.samples.iter().find(|s| s.t == self.tf)
+    }
+
+    fn min_forces(&self) -> Vec<(String, f64)> {
+        self.run
+            .episode
+            .forces
+            .min_by_mode
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .map(|(m, &v)| (label(Mode(m as u32)), v))
+            .collect()
+    }
+
+    fn thesis_times(&self) -> Option<[f64; 2]> {
+        if self.eps != 1.0 || self.cmd.scenario.scenario != "thesis" {
+            return None;
+        }
+        match self.cmd.case {
+            Some(CaseArg::Case2) => Some(IMPACT_TIMES_CASE2),
+            Some(CaseArg::Case3) => Some(IMPACT_TIMES_CASE3),
+            _ => None,
+        }
+    }
+
+    fn json(&self) -> Value {
+        let ep = &self.run.episode;
+        let events: Vec<Value> = event_rows(&ep.events)
+            .iter()
+            .map(|e| json!({"t": num(e.t), "guard": e.guard, "mode": e.mode}))
+            .collect();
+        let samples: Vec<Value> = self
+            .picked()
+            .map(|(s, ez)| {
+                json!({
+                    "t": num(s.t),
+                    "mode": label(s.mode),
+                    "unspecified": s.unspecified,
+                    "x": vec_json(&s.x),
+                    "e_euclid": num(s.e_euclid.norm()),
+                    "e_R": vec_json(&s.e_r),
+                    "e_R_norm": num(s.e_r.norm()),
+                    "eps_z": vec_json(ez),
+                    "eps_z_norm": num(ez.norm()),
+                    "pred_err": num((s.e_r - ez).norm()),
+                    "u": vec_json(&s.u),
+                })
+            })
+            .collect();
+        let final_ = self.final_sample().map_or(Value::Null, |s| {
+            json!({"t": num(s.t), "mode": label(s.mode), "x": vec_json(&s.x)})
+        });
+        let mut forces = serde_json::Map::new();
+        for (m, v) in self.min_forces() {
+            forces.insert(m, num(v));
+        }
+        let mut obj = json!({
+            "scenario": self.setup.scenario.name,
+            "case": self.cmd.case.map(|c| crate::common::case_name(c)),
+            "eps": num(self.eps),
+            "engine": match self.cmd.engine { EngineArg::Event => "event", EngineArg::Timestep => "timestep" },
+            "loop": self.cmd.loop_.as_str(),
+            "ignore_domain": self.cmd.ignore_domain,
+            "events": events,
+            "final": final_,
+            "samples": samples,
+            "min_contact_force": if self.run.forces_tracked { Value::Object(forces) } else { Value::Null },
+            "pulled": ep.forces.pulled,
+        });
+        if self.cmd.engine == EngineArg::Timestep {
+            obj["dt"] = num(self.cmd.dt);
+        }
+        if let Some(e) = &ep.stopped {
+            obj["error"] = Value::String(sim_error(e).to_string());
+        }
+        obj
+    }
+
+    fn print(&self) {
+        let ep = &self.run.episode;
+        let sc = &self.setup.scenario;
+        let d = sc.perturbation.direction;
+        println!(
+            "simulate: scenario `{}`, {}, eps = {}, {} loop, {} engine{}",
+            sc.name,
+            self.cmd
+                .case
+                .map_or("direction from the scenario".to_owned(), |c| {
+                    format!("{}", crate::common::case_name(c))
+                }),
+            self.eps,
+            self.cmd.loop_.as_str(),
+            match self.cmd.engine {
+                EngineArg::Event => "event-based".to_owned(),
+                EngineArg::Timestep => format!("Moreau-Jean h = {}", self.cmd.dt),
+            },
+            if self.cmd.ignore_domain {
+                ", plank unbounded (--ignore-domain)"
+            } else {
+                ""
+            }
+        );
+        println!(
+            "direction (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot) = ({})",
+            d.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", ")
+        );
+        println!();
+        let rows: Vec<Vec<String>> = event_rows(&ep.events)
+            .iter()
+            .map(|e| {
+                vec![
+                    format!("{:.6}", e.t),
+                    e.guard.to_string(),
+                    contact_name(e.guard).to_owned(),
+                    e.mode.clone(),
+                ]
+            })
+            .collect();
+        if rows.is_empty() {
+            println!("events: none");
+        } else {
+            println!("events:");
+            print!("{}", table(&["t [s]", "guard", "contact", "mode entered"], &rows));
+        }
+        if let Some(th) = self.thesis_times() {
+            println!(
+                "thesis (ode45 at 1e-3): {:.4} s then {:.4} s; a tolerance of 1e-10 moves them by a few ms (ERRATA)",
+                th[0], th[1]
+            );
+        }
+        println!();
+        let rows: Vec<Vec<String>> = self
+            .picked()
+            .map(|(s, ez)| {
+                vec![
+                    format!("{}", s.t),
+                    label(s.mode) + if s.unspecified { "*" } else { "" },
+                    g(s.e_euclid.norm()),
+                    g(s.e_r.norm()),
+                    g(ez.norm()),
+                    g((s.e_r - ez).norm()),
+                    format!("({:.3}, {:.3}, {:.3})", s.u[0], s.u[1], s.u[2]),
+                ]
+            })
+            .collect();
+        print!(
+            "{}",
+            table(
+                &[
+                    "t [s]",
+                    "mode",
+                    "|x - alpha|",
+                    "|e_R|",
+                    "|eps z|",
+                    "|e_R - eps z|",
+                    "u = (F1, F2, tau_rot)"
+                ],
+                &rows
+            )
+        );
+        if self.picked().any(|(s, _)| s.unspecified) {
+            println!("* inside the unspecified modes (event initiated, not completed)");
+        }
+        println!();
+        if let Some(s) = self.final_sample() {
+            println!(
+                "final state at tf = {} s (mode {}): {}",
+                s.t,
+                label(s.mode),
+                crate::output::vec_text(&s.x, 4)
+            );
+        }
+        if self.run.forces_tracked {
+            let forces: Vec<String> = self
+                .min_forces()
+                .iter()
+                .map(|(m, v)| format!("{m}: {v:.3} N"))
+                .collect();
+            if !forces.is_empty() {
+                println!("minimum contact force per mode: {}", forces.join(", "));
+            }
+            if ep.forces.pulled {
+                println!(
+                    "note: a held contact pulled (negative force): the model holds closed contacts closed until the event completes (Assumption 3.2; ERRATA). Reported, not an error."
+                );
+            }
+        }
+        if self.cmd.out.is_some() {
+            if let Some(dir) = &self.cmd.out {
+                println!(
+                    "wrote {} and {}",
+                    dir.join("trace.csv").display(),
+                    dir.join("events.csv").display()
+                );
+            }
+        }
+    }
+}
