@@ -135,7 +135,7 @@ impl CompareTimestepCmd {
         }
         println!();
         println!("Moreau-Jean (F.2) vs event-based, largest position error on a 10 ms grid over [0, 1.5] s:");
-        let er: Vec<Vec<String>> = errors.iter().map(|&(h, e)| vec![g(h), g(e)]).collect();
+        let er: Vec<Vec<String>> = errors.iter().map(|&(h, e)| vec![g(h), format!("{e:.3e}")]).collect();
         print!("{}", table(&["h [s]", "max |q_MJ - q_event|"], &er));
         Ok(())
     }

@@ -86,11 +86,7 @@ impl Cli {
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
-        // clap prints usage errors (exit code 2) and --help/--version (0) itself.
-        Err(e) => {
-            let _ = e.print();
-            return e.exit_code();
-        }
+        Err(e) => return clap_error(&e),
     };
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|info| {
@@ -118,4 +114,34 @@ pub fn main() -> i32 {
         }
         Err(_) => EXIT_INTERNAL,
     }
+}
+
+/// `--help` and `--version` print as clap renders them; a usage error is
+/// folded into one line on stderr (exit code 2), keeping clap's tips.
+fn clap_error(e: &clap::Error) -> i32 {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+        }
+        _ => {
+            let text = e.render().to_string();
+            let parts: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .collect();
+            let mut line = String::new();
+            for p in parts {
+                if !line.is_empty() {
+                    line.push_str(if line.ends_with(':') { " " } else { "; " });
+                }
+                line.push_str(p);
+            }
+            eprintln!("{line} (see --help)");
+        }
+    }
+    e.exit_code()
 }

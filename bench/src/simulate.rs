@@ -567,6 +567,9 @@ impl Report<'_> {
                 &rows
             )
         );
+        if let Some(SimError::Domain { t, .. }) = &ep.stopped {
+            println!("stopped at t = {t:.6} s (validity domain, reason on stderr): later samples are missing");
+        }
         if self.picked().any(|(s, _)| s.unspecified) {
             println!("* inside the unspecified modes (event initiated, not completed)");
         }
@@ -594,14 +597,12 @@ impl Report<'_> {
                 );
             }
         }
-        if self.cmd.out.is_some() {
-            if let Some(dir) = &self.cmd.out {
-                println!(
-                    "wrote {} and {}",
-                    dir.join("trace.csv").display(),
-                    dir.join("events.csv").display()
-                );
-            }
+        if let Some(dir) = &self.cmd.out {
+            println!(
+                "wrote {} and {}",
+                dir.join("trace.csv").display(),
+                dir.join("events.csv").display()
+            );
         }
     }
 }

@@ -77,13 +77,15 @@ impl EpsRange {
         if self.n == 1 {
             return vec![self.lo];
         }
-        let (a, b) = (self.lo.ln(), self.hi.ln());
+        let (a, b) = (self.lo.log10(), self.hi.log10());
         (0..self.n)
             .map(|k| {
                 if k == self.n - 1 {
                     self.hi
+                } else if k == 0 {
+                    self.lo
                 } else {
-                    (a + (b - a) * k as f64 / (self.n - 1) as f64).exp()
+                    10f64.powf(a + (b - a) * k as f64 / (self.n - 1) as f64)
                 }
             })
             .collect()
@@ -336,7 +338,7 @@ impl SweepCmd {
             }));
         }
         println!(
-            "sweep: scenario `{}`, {} ({}), {} loop, {} eps values in [{}, {}]{}",
+            "sweep: scenario `{}`, {} {}, {} loop, {} eps values in [{}, {}]{}",
             setup.scenario.name,
             case_name(self.case),
             refspread::scenario::Case::from(self.case).source(),
@@ -393,6 +395,7 @@ impl SweepCmd {
                 .position(|&x| x == t)
                 .map_or(Color::THESIS[j % 4], |k| Color::THESIS[k])
         };
+        let mut left: Vec<(f64, f64)> = Vec::new();
         {
             let p = fig.panel_mut(0, 0);
             p.title("(a) error and first-order prediction")
@@ -406,18 +409,22 @@ impl SweepCmd {
                         .filter_map(|r| r[j].value.as_ref().ok().map(|v| (r[j].eps, sel(v))))
                         .collect()
                 };
+                let (solid, dashed) = (pts(|v| v.e_r), pts(|v| v.eps_z));
+                left.extend(solid.iter().chain(&dashed));
                 p.add(Series::new(
-                    format!("|x - ᾱ|, t = {t} s"),
-                    pts(|v| v.e_r),
+                    format!("t = {t} s"),
+                    solid,
                     Style::solid(color(j, t)).width(2),
                 ));
-                p.add(Series::new(
-                    format!("|ε z|, t = {t} s"),
-                    pts(|v| v.eps_z),
-                    Style::dashed(color(j, t)).width(2),
-                ));
+                p.add(Series::new("", dashed, Style::dashed(color(j, t)).width(2)));
+            }
+            p.add(Series::new("|x - ᾱ|", Vec::new(), Style::solid(Color::BLACK)));
+            p.add(Series::new("|ε z|", Vec::new(), Style::dashed(Color::BLACK)));
+            if let Some((lo, hi)) = headroom(&left) {
+                p.y_range(lo, hi);
             }
         }
+        let mut right: Vec<(f64, f64)> = vec![(self.eps_range.lo, BREAKDOWN)];
         {
             let p = fig.panel_mut(0, 1);
             p.title("(b) relative first-order error |e_R - ε z| / |ε z|")
@@ -430,6 +437,7 @@ impl SweepCmd {
                     .iter()
                     .filter_map(|r| r[j].value.as_ref().ok().map(|v| (r[j].eps, v.rel())))
                     .collect();
+                right.extend(&pts);
                 p.add(Series::new(
                     format!("t = {t} s"),
                     pts,
@@ -440,9 +448,29 @@ impl SweepCmd {
             p.add(Series::new(
                 "10 %",
                 vec![(lo, BREAKDOWN), (hi, BREAKDOWN)],
-                Style::dotted(Color::GREY),
+                Style::dotted(Color::GREY).width(2),
             ));
+            if let Some((lo, hi)) = headroom(&right) {
+                p.y_range(lo, hi);
+            }
         }
         fig
     }
+}
+
+/// A log-scale y range with room above the data for the legend (upper right).
+fn headroom(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let ys: Vec<f64> = points
+        .iter()
+        .map(|p| p.1)
+        .filter(|y| y.is_finite() && *y > 0.0)
+        .collect();
+    let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = ys.iter().copied().fold(0.0, f64::max);
+    if !(lo.is_finite() && hi > 0.0) {
+        return None;
+    }
+    let (a, b) = (lo.log10(), hi.log10());
+    let span = (b - a).max(1.0);
+    Some((10f64.powf(a - 0.05 * span), 10f64.powf(b + 1.0 * span)))
 }
