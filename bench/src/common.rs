@@ -146,16 +146,24 @@ pub fn initial_state(setup: &PlankBlockSetup, eps: f64) -> Result<SVector<f64, 8
     Ok(x0)
 }
 
-/// Simulator settings: tolerance 1e-10 (ERRATA: not the thesis's 1e-3),
-/// guards closing within 1e-12 s are simultaneous (a looser threshold would
-/// merge the two impacts of tiny eps and spoil the first-order validation).
-pub fn sim_options(check_domain: bool) -> SimOptions {
+/// Guards closing within this many seconds are one simultaneous impact in
+/// `simulate` (the core's default; at eps = 0 the two corners' computed
+/// roots differ by about 1e-13 s).
+pub const SIMULTANEITY: f64 = 1e-9;
+
+/// The simultaneity window of `sweep`: the impacts of a perturbed run are
+/// O(eps) apart (about 0.06 eps s for case1), so a window of 1e-9 s would
+/// merge them below eps ~ 1e-8 and spoil the first-order validation.
+pub const SWEEP_SIMULTANEITY: f64 = 1e-12;
+
+/// Simulator settings: tolerance 1e-10 (ERRATA: not the thesis's 1e-3).
+pub fn sim_options(check_domain: bool, simultaneity: f64) -> SimOptions {
     SimOptions {
         tol: Tolerances {
             rtol: 1e-10,
             atol: 1e-10,
         },
-        simultaneity: 1e-12,
+        simultaneity,
         check_domain,
         ..SimOptions::default()
     }

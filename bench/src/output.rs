@@ -94,10 +94,13 @@ impl Csv {
     }
 }
 
-/// A number for CSV: shortest round-trip form, `nan` when not finite.
+/// A number for CSV: shortest round-trip form (scientific when tiny or
+/// huge), `nan` when not finite.
 pub fn f(x: f64) -> String {
-    if x.is_finite() {
+    if x == 0.0 || (x.is_finite() && (1e-4..1e6).contains(&x.abs())) {
         format!("{x}")
+    } else if x.is_finite() {
+        format!("{x:e}")
     } else {
         "nan".to_owned()
     }

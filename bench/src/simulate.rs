@@ -87,6 +87,10 @@ pub struct SimulateCmd {
     /// [L_B/2, L_P - L_B/2] (the thesis's simulations did not check it).
     #[arg(long)]
     ignore_domain: bool,
+    /// Guards closing within S seconds of each other are one simultaneous
+    /// impact (one jump (5.17); event entries share t). Event-based engine.
+    #[arg(long, value_name = "S", default_value_t = crate::common::SIMULTANEITY)]
+    simultaneity: f64,
     /// Sample times [s], comma separated (default 0.8,1.2,1.8,3.0 as in Figures 5.12-5.24).
     #[arg(long, value_delimiter = ',', value_name = "T,T,...")]
     times: Option<Vec<f64>>,
@@ -124,6 +128,12 @@ impl SimulateCmd {
             }
             check_dt(self.dt, scenario.reference.tf - scenario.reference.t0)?;
         }
+        if !(self.simultaneity.is_finite() && (0.0..=1e-3).contains(&self.simultaneity)) {
+            return Err(CliError::bad(format!(
+                "--simultaneity: must be in [0, 1e-3] s (got {})",
+                self.simultaneity
+            )));
+        }
         let setup = prepare(&scenario)?;
         let (t0, tf) = (setup.reference.t0, setup.reference.tf);
         let samples_at = match &self.times {
@@ -138,7 +148,7 @@ impl SimulateCmd {
         times.push(tf);
         if self.out.is_some() {
             let n = ((tf - t0) / TRACE_DT).floor() as usize;
-            times.extend((0..=n).map(|k| t0 + k as f64 / 1000.0).filter(|&t| t > t0));
+            times.extend((0..=n).map(|k| t0 + k as f64 / 1000.0));
         }
         times.sort_by(f64::total_cmp);
         times.dedup();
@@ -148,7 +158,7 @@ impl SimulateCmd {
         let mut run = match self.engine {
             EngineArg::Event => {
                 let mut sim =
-                    EventSimulator::new(setup.model.clone(), sim_options(!self.ignore_domain));
+                    EventSimulator::new(setup.model.clone(), sim_options(!self.ignore_domain, self.simultaneity));
                 let mut law = law(&setup, self.loop_);
                 let episode = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
                 Run {

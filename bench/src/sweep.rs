@@ -15,7 +15,7 @@ use serde_json::json;
 
 use crate::common::{
     CaseArg, LoopArg, ScenarioArg, THESIS_TIMES, case_name, check_times, default_times, eps_z,
-    initial_state, label, law, load_scenario, local_trajectory, prepare, sim_options,
+    initial_state, label, law, load_scenario, local_trajectory, prepare, sim_options, SWEEP_SIMULTANEITY,
 };
 use crate::error::{CliError, sim_error};
 use crate::output::{Csv, ensure_dir, f, g, num, print_json, table};
@@ -224,7 +224,7 @@ impl SweepCmd {
                             })
                             .collect(),
                         Ok(x0) => {
-                            let mut sim = EventSimulator::new(setup.model.clone(), sim_options(check));
+                            let mut sim = EventSimulator::new(setup.model.clone(), sim_options(check, SWEEP_SIMULTANEITY));
                             let mut law = law(&setup, self.loop_);
                             let ep = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
                             let reason = ep.stopped.as_ref().map(|e| sim_error(e).to_string());
