@@ -52,18 +52,14 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// The subcommands.
+/// The subcommands (each documented on its own `*Cmd` struct, which is
+/// where `--help` takes its text from).
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// The nominal impact of the reference and psi (2.19)/(E.1).
     Reference(reference::ReferenceCmd),
-    /// One perturbed run, open or closed loop, vs the local model.
     Simulate(simulate::SimulateCmd),
-    /// Jump gains (4.49), a-vectors (4.39), shaping (5.26), (E.5)/(E.6).
     JumpGains(jump_gains::JumpGainsCmd),
-    /// eps sweep of the first-order accuracy (Figures 5.12-5.24).
     Sweep(sweep::SweepCmd),
-    /// Moreau-Jean (F.2) convergence on the drop (F.5).
     CompareTimestep(compare_timestep::CompareTimestepCmd),
 }
 

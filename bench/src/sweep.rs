@@ -85,7 +85,9 @@ impl EpsRange {
                 } else if k == 0 {
                     self.lo
                 } else {
-                    10f64.powf(a + (b - a) * k as f64 / (self.n - 1) as f64)
+                    // 12 significant digits, so decades land on round numbers.
+                    let v = 10f64.powf(a + (b - a) * k as f64 / (self.n - 1) as f64);
+                    format!("{v:.11e}").parse().unwrap_or(v)
                 }
             })
             .collect()
