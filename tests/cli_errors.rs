@@ -5,8 +5,11 @@ use crate::util::{refspread, scenario_file, scratch};
 
 #[test]
 fn a_missing_scenario_file_names_the_path_and_the_built_ins() {
-    refspread(&["simulate", "--scenario", "no/such/file.toml"])
-        .refused(&["no/such/file.toml", "no such file", "thesis"]);
+    refspread(&["simulate", "--scenario", "no/such/file.toml"]).refused(&[
+        "no/such/file.toml",
+        "no such file",
+        "thesis",
+    ]);
     refspread(&["reference", "--scenario", "thesys"]).refused(&["thesys", "built-in"]);
 }
 
@@ -32,7 +35,14 @@ fn non_physical_values_name_the_key() {
 fn a_tall_block_violates_2_19_and_is_refused() {
     // psi < pi/2: for a block alone psi > pi/2 only when l_B < sqrt(2) L_B.
     let dir = scratch("err-psi");
-    let f = scenario_file(&dir, "tall", &[("length = 0.6", "length = 0.3"), ("height = 0.2", "height = 1.0")]);
+    let f = scenario_file(
+        &dir,
+        "tall",
+        &[
+            ("length = 0.6", "length = 0.3"),
+            ("height = 0.2", "height = 1.0"),
+        ],
+    );
     refspread(&["reference", "--scenario", &f]).refused(&["psi", "pi/2", "(2.19)"]);
     refspread(&["simulate", "--scenario", &f]).refused(&["superfluous"]);
 }
@@ -43,14 +53,25 @@ fn a_perturbation_that_misses_the_plank_is_a_validity_domain_error() {
     let f = scenario_file(
         &dir,
         "miss",
-        &[("direction = ", "direction = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"), ("eps = ", "eps = 1.0")],
+        &[
+            (
+                "direction = ",
+                "direction = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            ),
+            ("eps = ", "eps = 1.0"),
+        ],
     );
-    refspread(&["simulate", "--scenario", &f]).refused(&["not on the plank", "x_l", "--ignore-domain"]);
+    refspread(&["simulate", "--scenario", &f]).refused(&[
+        "not on the plank",
+        "x_l",
+        "--ignore-domain",
+    ]);
 }
 
 #[test]
 fn a_perturbation_that_turns_the_block_over_is_refused_at_t0() {
-    refspread(&["simulate", "--case", "case1", "--eps", "10"]).refused(&["initial state", "turned over"]);
+    refspread(&["simulate", "--case", "case1", "--eps", "10"])
+        .refused(&["initial state", "turned over"]);
 }
 
 #[test]

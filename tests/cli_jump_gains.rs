@@ -36,11 +36,27 @@ fn jump_gains_json_has_sequences_a_vectors_and_the_shaping_of_5_26() {
 #[test]
 fn compare_thesis_prints_all_128_entries_with_verdicts() {
     let r = refspread(&["jump-gains", "--compare-thesis"]).ok();
-    let rows: Vec<&str> = r.stdout.lines().filter(|l| l.starts_with("| (E.")).collect();
+    let rows: Vec<&str> = r
+        .stdout
+        .lines()
+        .filter(|l| l.starts_with("| (E."))
+        .collect();
     assert_eq!(rows.len(), 128);
-    assert!(rows.iter().all(|l| !l.ends_with("| mismatch |")), "unexplained mismatch");
-    assert_eq!(rows.iter().filter(|l| l.contains("typo (ERRATA)")).count(), 1);
-    let unstated = rows.iter().filter(|l| l.contains("unstated contact-phase")).count();
+    assert!(
+        rows.iter().all(|l| !l.ends_with("| mismatch |")),
+        "unexplained mismatch"
+    );
+    assert_eq!(
+        rows.iter().filter(|l| l.contains("typo (ERRATA)")).count(),
+        1
+    );
+    let unstated = rows
+        .iter()
+        .filter(|l| l.contains("unstated contact-phase"))
+        .count();
     assert!(unstated > 0 && unstated <= 8, "{unstated}");
-    assert!(r.stdout.contains("| matrix | row | col | printed | computed | difference | verdict |"));
+    assert!(
+        r.stdout
+            .contains("| matrix | row | col | printed | computed | difference | verdict |")
+    );
 }

@@ -6,7 +6,13 @@ use crate::util::{nums, refspread};
 fn reference_json_has_every_key_and_psi_from_the_models_mass_matrix() {
     let v = refspread(&["reference", "--json"]).ok().json();
     assert_eq!(v["tau"].as_f64(), Some(1.0));
-    for (key, n) in [("pre", 8), ("post", 8), ("mu_pre", 3), ("mu_post", 3), ("psi_gradient", 8)] {
+    for (key, n) in [
+        ("pre", 8),
+        ("post", 8),
+        ("mu_pre", 3),
+        ("mu_post", 3),
+        ("psi_gradient", 8),
+    ] {
         assert_eq!(nums(&v[key]).len(), n, "{key}");
     }
     let psi = v["psi"].as_f64().unwrap();
@@ -14,7 +20,9 @@ fn reference_json_has_every_key_and_psi_from_the_models_mass_matrix() {
     assert!(psi > std::f64::consts::FRAC_PI_2);
     let pre = nums(&v["pre"]);
     // Table 5.3 at tau-: x_l = 0.8, y_l = (l_P + l_B)/2 = 0.15, ydot_l = -3.
-    assert!((pre[0] - 0.8).abs() < 1e-9 && (pre[1] - 0.15).abs() < 1e-9 && (pre[5] + 3.0).abs() < 1e-9);
+    assert!(
+        (pre[0] - 0.8).abs() < 1e-9 && (pre[1] - 0.15).abs() < 1e-9 && (pre[5] + 3.0).abs() < 1e-9
+    );
     assert_eq!(v["phi_tau"].as_f64(), Some(pre[3]));
     assert_eq!(v["phidot_tau"].as_f64(), Some(pre[7]));
     // After the simultaneous impact both corners rest: ydot_l = thetadot_l = 0.

@@ -33,23 +33,42 @@ fn case3_at_eps_1_hits_the_left_corner_first_then_both_near_the_thesis_times() {
     assert!(v["error"].as_str().unwrap().contains("not on the plank"));
     let ev = events(&v);
     assert_eq!(ev.len(), 2, "{ev:?}");
-    assert_eq!((ev[0].0, ev[0].1.as_str()), (1, "01"), "left corner C_L first");
+    assert_eq!(
+        (ev[0].0, ev[0].1.as_str()),
+        (1, "01"),
+        "left corner C_L first"
+    );
     assert_eq!((ev[1].0, ev[1].1.as_str()), (2, "11"));
     // Thesis (ode45 at 1e-3): 1.0515 s and 1.1253 s.
     assert!((ev[0].2 - 1.0515).abs() < 0.01, "{}", ev[0].2);
     assert!((ev[1].2 - 1.1253).abs() < 0.01, "{}", ev[1].2);
-    assert!(v["pulled"].as_bool().unwrap(), "the held left corner pulls (ERRATA)");
+    assert!(
+        v["pulled"].as_bool().unwrap(),
+        "the held left corner pulls (ERRATA)"
+    );
     assert!(v["min_contact_force"]["01"].as_f64().unwrap() < 0.0);
 }
 
 #[test]
 fn case2_at_eps_1_hits_the_right_corner_first_near_the_thesis_times() {
-    let v = refspread(&["simulate", "--case", "case2", "--eps", "1", "--ignore-domain", "--json"])
-        .ok()
-        .json();
+    let v = refspread(&[
+        "simulate",
+        "--case",
+        "case2",
+        "--eps",
+        "1",
+        "--ignore-domain",
+        "--json",
+    ])
+    .ok()
+    .json();
     let ev = events(&v);
     assert_eq!(ev.len(), 2, "{ev:?}");
-    assert_eq!((ev[0].0, ev[0].1.as_str()), (2, "10"), "right corner C_R first");
+    assert_eq!(
+        (ev[0].0, ev[0].1.as_str()),
+        (2, "10"),
+        "right corner C_R first"
+    );
     assert_eq!((ev[1].0, ev[1].1.as_str()), (1, "11"));
     assert!((ev[0].2 - 0.8439).abs() < 0.01, "{}", ev[0].2);
     assert!((ev[1].2 - 0.8981).abs() < 0.01, "{}", ev[1].2);
@@ -59,9 +78,11 @@ fn case2_at_eps_1_hits_the_right_corner_first_near_the_thesis_times() {
 
 #[test]
 fn closed_loop_case3_tracks_and_samples_carry_every_key() {
-    let v = refspread(&["simulate", "--case", "case3", "--eps", "1", "--loop", "closed", "--json"])
-        .ok()
-        .json();
+    let v = refspread(&[
+        "simulate", "--case", "case3", "--eps", "1", "--loop", "closed", "--json",
+    ])
+    .ok()
+    .json();
     let samples = v["samples"].as_array().unwrap();
     let times: Vec<f64> = samples.iter().map(|s| s["t"].as_f64().unwrap()).collect();
     assert_eq!(times, vec![0.8, 1.2, 1.8, 3.0]);
@@ -71,7 +92,12 @@ fn closed_loop_case3_tracks_and_samples_carry_every_key() {
         assert_eq!(nums(&s["eps_z"]).len(), 8);
         assert_eq!(nums(&s["u"]).len(), 3);
         let (e_r, ez) = (nums(&s["e_R"]), nums(&s["eps_z"]));
-        let diff: f64 = e_r.iter().zip(&ez).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        let diff: f64 = e_r
+            .iter()
+            .zip(&ez)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
         assert!((diff - s["pred_err"].as_f64().unwrap()).abs() < 1e-9);
         assert!(s["e_euclid"].as_f64().unwrap() >= 0.0);
     }
@@ -121,7 +147,10 @@ fn out_writes_a_1ms_trace_and_the_events() {
 
 #[test]
 fn human_output_names_the_corners_and_the_thesis_times() {
-    let r = refspread(&["simulate", "--case", "case3", "--eps", "1", "--loop", "closed"]).ok();
+    let r = refspread(&[
+        "simulate", "--case", "case3", "--eps", "1", "--loop", "closed",
+    ])
+    .ok();
     assert!(r.stdout.contains("left corner C_L"));
     assert!(r.stdout.contains("1.0515"), "{}", r.stdout);
     assert!(r.stdout.contains("pulled"));

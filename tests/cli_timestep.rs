@@ -6,11 +6,14 @@ use crate::util::{nums, refspread};
 #[test]
 fn timestep_engine_sees_the_same_impact_order_as_the_event_based_one() {
     let ts = refspread(&[
-        "simulate", "--case", "case1", "--eps", "0.01", "--engine", "timestep", "--dt", "1e-4", "--json",
+        "simulate", "--case", "case1", "--eps", "0.01", "--engine", "timestep", "--dt", "1e-4",
+        "--json",
     ])
     .ok()
     .json();
-    let ev = refspread(&["simulate", "--case", "case1", "--eps", "0.01", "--json"]).ok().json();
+    let ev = refspread(&["simulate", "--case", "case1", "--eps", "0.01", "--json"])
+        .ok()
+        .json();
     assert_eq!(ts["engine"].as_str(), Some("timestep"));
     let a = ts["events"].as_array().unwrap();
     let b = ev["events"].as_array().unwrap();
@@ -29,7 +32,8 @@ fn timestep_engine_sees_the_same_impact_order_as_the_event_based_one() {
 
 #[test]
 fn timestep_engine_is_open_loop_only() {
-    refspread(&["simulate", "--engine", "timestep", "--loop", "closed"]).refused(&["open loop only"]);
+    refspread(&["simulate", "--engine", "timestep", "--loop", "closed"])
+        .refused(&["open loop only"]);
     refspread(&["simulate", "--engine", "timestep", "--dt", "0"]).refused(&["--dt"]);
 }
 

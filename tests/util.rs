@@ -28,7 +28,11 @@ impl Run {
 
     /// Assert success.
     pub fn ok(self) -> Self {
-        assert_eq!(self.code, 0, "exit code {}; stderr:\n{}", self.code, self.stderr);
+        assert_eq!(
+            self.code, 0,
+            "exit code {}; stderr:\n{}",
+            self.code, self.stderr
+        );
         self
     }
 

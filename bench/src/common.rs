@@ -187,7 +187,10 @@ pub fn local_trajectory(
         gains: std::slice::from_ref(&setup.jump_gains),
         feedback: if closed { Some(&setup.gains) } else { None },
     };
-    Ok(lm.simulate(&SVector::from(setup.scenario.perturbation.direction), LOCAL_TOL)?)
+    Ok(lm.simulate(
+        &SVector::from(setup.scenario.perturbation.direction),
+        LOCAL_TOL,
+    )?)
 }
 
 /// The control law of `--loop`.

@@ -4,7 +4,9 @@
 use clap::Args;
 use nalgebra::{SVector, Vector3};
 use refspread::hybrid::Mode;
-use refspread::sim::{Event, EventSimulator, HybridState, MoreauJean, Observer, SimOptions, Tolerances};
+use refspread::sim::{
+    Event, EventSimulator, HybridState, MoreauJean, Observer, SimOptions, Tolerances,
+};
 use serde_json::json;
 
 use crate::common::{ScenarioArg, load_scenario, prepare};
@@ -33,7 +35,12 @@ pub struct CompareTimestepCmd {
     #[command(flatten)]
     scenario: ScenarioArg,
     /// Step sizes [s], comma separated.
-    #[arg(long, value_delimiter = ',', value_name = "H,H,...", default_value = "1e-2,1e-3,5e-4,1e-4")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "H,H,...",
+        default_value = "1e-2,1e-3,5e-4,1e-4"
+    )]
     dt: Vec<f64>,
     /// Print one JSON object: events (event-based) and errors [{h, max_position_error}].
     #[arg(long)]
@@ -134,8 +141,13 @@ impl CompareTimestepCmd {
             );
         }
         println!();
-        println!("Moreau-Jean (F.2) vs event-based, largest position error on a 10 ms grid over [0, 1.5] s:");
-        let er: Vec<Vec<String>> = errors.iter().map(|&(h, e)| vec![g(h), format!("{e:.3e}")]).collect();
+        println!(
+            "Moreau-Jean (F.2) vs event-based, largest position error on a 10 ms grid over [0, 1.5] s:"
+        );
+        let er: Vec<Vec<String>> = errors
+            .iter()
+            .map(|&(h, e)| vec![g(h), format!("{e:.3e}")])
+            .collect();
         print!("{}", table(&["h [s]", "max |q_MJ - q_event|"], &er));
         Ok(())
     }

@@ -126,7 +126,9 @@ impl JumpGainsCmd {
             jg.tau,
             scenario.name
         );
-        println!("state order (5.19): (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot)");
+        println!(
+            "state order (5.19): (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot)"
+        );
         for s in &jg.sequences {
             println!();
             println!("G of {} (4.49):", s.sequence.notation(2));

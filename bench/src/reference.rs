@@ -59,8 +59,13 @@ impl ReferenceCmd {
                 "psi_hinge_inertia_doubled": num(thesis_psi.psi),
             }));
         }
-        println!("Reference of scenario `{}` (Table 5.3, Appendix D)", scenario.name);
-        println!("state order (5.19): (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot)");
+        println!(
+            "Reference of scenario `{}` (Table 5.3, Appendix D)",
+            scenario.name
+        );
+        println!(
+            "state order (5.19): (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot)"
+        );
         println!();
         println!("tau                 = {:.6} s", imp.tau);
         println!("alpha(tau-)         = {}", vec_text(&imp.pre, 4));
@@ -80,7 +85,11 @@ impl ReferenceCmd {
             } else {
                 "SUPERFLUOUS CONTACTS"
             },
-            if imp.psi >= std::f64::consts::FRAC_PI_2 { ">=" } else { "<" },
+            if imp.psi >= std::f64::consts::FRAC_PI_2 {
+                ">="
+            } else {
+                "<"
+            },
             std::f64::consts::FRAC_PI_2
         );
         println!("d psi / dx (E.3)    = {}", vec_text(&imp.psi_gradient, 4));

@@ -78,10 +78,20 @@ pub struct SimulateCmd {
     #[arg(long, value_enum, default_value = "event")]
     engine: EngineArg,
     /// Time step of --engine timestep [s] (Appendix F.2 uses 1e-3 ... 1e-4).
-    #[arg(long, value_name = "H", default_value_t = 1e-4, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "H",
+        default_value_t = 1e-4,
+        allow_negative_numbers = true
+    )]
     dt: f64,
     /// open: feedforward only; closed: RS feedback (3.15)-(3.19).
-    #[arg(long = "loop", value_enum, default_value = "open", value_name = "open|closed")]
+    #[arg(
+        long = "loop",
+        value_enum,
+        default_value = "open",
+        value_name = "open|closed"
+    )]
     loop_: LoopArg,
     /// Treat the plank as unbounded: do not stop when the block leaves
     /// [L_B/2, L_P - L_B/2] (the thesis's simulations did not check it).
@@ -157,8 +167,10 @@ impl SimulateCmd {
         let traj = local_trajectory(&setup, closed)?;
         let mut run = match self.engine {
             EngineArg::Event => {
-                let mut sim =
-                    EventSimulator::new(setup.model.clone(), sim_options(!self.ignore_domain, self.simultaneity));
+                let mut sim = EventSimulator::new(
+                    setup.model.clone(),
+                    sim_options(!self.ignore_domain, self.simultaneity),
+                );
                 let mut law = law(&setup, self.loop_);
                 let episode = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
                 Run {
@@ -242,9 +254,7 @@ fn timestep_episode(
     let mut samples = Vec::with_capacity(times.len());
     let mut stopped = None;
     let mut next = 0;
-    let last = times
-        .last()
-        .map_or(0, |&t| ((t - t0) / h).round() as usize);
+    let last = times.last().map_or(0, |&t| ((t - t0) / h).round() as usize);
     for k in 0..=last {
         let t = t0 + k as f64 * h;
         while next < times.len() && ((times[next] - t0) / h).round() as usize == k {
@@ -333,9 +343,17 @@ fn write_trace(dir: &std::path::Path, run: &Run) -> Result<(), CliError> {
     header.extend(STATE_NAMES.iter().map(|s| (*s).to_owned()));
     header.extend(STATE_NAMES.iter().map(|s| format!("e_R_{s}")));
     header.extend(
-        ["abs_e_R", "abs_e_C", "F_1", "F_2", "tau_rot", "unspecified", "abs_eps_z"]
-            .iter()
-            .map(|s| (*s).to_owned()),
+        [
+            "abs_e_R",
+            "abs_e_C",
+            "F_1",
+            "F_2",
+            "tau_rot",
+            "unspecified",
+            "abs_eps_z",
+        ]
+        .iter()
+        .map(|s| (*s).to_owned()),
     );
     let h: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut csv = Csv::create(&dir.join("trace.csv"), &h)?;
@@ -466,16 +484,17 @@ impl Report<'_> {
                 })
             })
             .collect();
-        let final_ = self.final_sample().map_or(Value::Null, |s| {
-            json!({"t": num(s.t), "mode": label(s.mode), "x": vec_json(&s.x)})
-        });
+        let final_ = self.final_sample().map_or(
+            Value::Null,
+            |s| json!({"t": num(s.t), "mode": label(s.mode), "x": vec_json(&s.x)}),
+        );
         let mut forces = serde_json::Map::new();
         for (m, v) in self.min_forces() {
             forces.insert(m, num(v));
         }
         let mut obj = json!({
             "scenario": self.setup.scenario.name,
-            "case": self.cmd.case.map(|c| crate::common::case_name(c)),
+            "case": self.cmd.case.map(crate::common::case_name),
             "eps": num(self.eps),
             "engine": match self.cmd.engine { EngineArg::Event => "event", EngineArg::Timestep => "timestep" },
             "loop": self.cmd.loop_.as_str(),
@@ -505,7 +524,7 @@ impl Report<'_> {
             self.cmd
                 .case
                 .map_or("direction from the scenario".to_owned(), |c| {
-                    format!("{}", crate::common::case_name(c))
+                    crate::common::case_name(c).to_string()
                 }),
             self.eps,
             self.cmd.loop_.as_str(),
@@ -521,7 +540,10 @@ impl Report<'_> {
         );
         println!(
             "direction (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot) = ({})",
-            d.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", ")
+            d.iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
         println!();
         let rows: Vec<Vec<String>> = event_rows(&ep.events)
@@ -539,7 +561,10 @@ impl Report<'_> {
             println!("events: none");
         } else {
             println!("events:");
-            print!("{}", table(&["t [s]", "guard", "contact", "mode entered"], &rows));
+            print!(
+                "{}",
+                table(&["t [s]", "guard", "contact", "mode entered"], &rows)
+            );
         }
         if let Some(th) = self.thesis_times() {
             println!(
@@ -578,7 +603,9 @@ impl Report<'_> {
             )
         );
         if let Some(SimError::Domain { t, .. }) = &ep.stopped {
-            println!("stopped at t = {t:.6} s (validity domain, reason on stderr): later samples are missing");
+            println!(
+                "stopped at t = {t:.6} s (validity domain, reason on stderr): later samples are missing"
+            );
         }
         if self.picked().any(|(s, _)| s.unspecified) {
             println!("* inside the unspecified modes (event initiated, not completed)");

@@ -14,8 +14,9 @@ use refspread::study::run_episode;
 use serde_json::json;
 
 use crate::common::{
-    CaseArg, LoopArg, ScenarioArg, THESIS_TIMES, case_name, check_times, default_times, eps_z,
-    initial_state, label, law, load_scenario, local_trajectory, prepare, sim_options, SWEEP_SIMULTANEITY,
+    CaseArg, LoopArg, SWEEP_SIMULTANEITY, ScenarioArg, THESIS_TIMES, case_name, check_times,
+    default_times, eps_z, initial_state, label, law, load_scenario, local_trajectory, prepare,
+    sim_options,
 };
 use crate::error::{CliError, sim_error};
 use crate::output::{Csv, ensure_dir, f, g, num, print_json, table};
@@ -40,20 +41,17 @@ impl FromStr for EpsRange {
     fn from_str(s: &str) -> Result<Self, String> {
         let parts: Vec<&str> = s.split(':').collect();
         let [lo, hi, n] = parts[..] else {
-            return Err(format!(
-                "expected LO:HI:N, e.g. 1e-4:1:25 (got `{s}`)"
-            ));
+            return Err(format!("expected LO:HI:N, e.g. 1e-4:1:25 (got `{s}`)"));
         };
         let num = |x: &str, what: &str| {
-            x.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("{what} `{x}` is not a number (expected LO:HI:N, e.g. 1e-4:1:25)"))
+            x.trim().parse::<f64>().map_err(|_| {
+                format!("{what} `{x}` is not a number (expected LO:HI:N, e.g. 1e-4:1:25)")
+            })
         };
         let (lo, hi) = (num(lo, "LO")?, num(hi, "HI")?);
-        let n: usize = n
-            .trim()
-            .parse()
-            .map_err(|_| format!("N `{n}` is not a whole number (expected LO:HI:N, e.g. 1e-4:1:25)"))?;
+        let n: usize = n.trim().parse().map_err(|_| {
+            format!("N `{n}` is not a whole number (expected LO:HI:N, e.g. 1e-4:1:25)")
+        })?;
         if !(lo.is_finite() && hi.is_finite()) || lo <= 0.0 || hi <= 0.0 {
             return Err(format!(
                 "LO and HI must be finite and > 0 for log spacing (got {lo}:{hi})"
@@ -128,7 +126,12 @@ pub struct SweepCmd {
     #[arg(long, value_name = "LO:HI:N")]
     eps_range: EpsRange,
     /// open: feedforward only; closed: RS feedback (3.15)-(3.19); the local model matches.
-    #[arg(long = "loop", value_enum, default_value = "open", value_name = "open|closed")]
+    #[arg(
+        long = "loop",
+        value_enum,
+        default_value = "open",
+        value_name = "open|closed"
+    )]
     loop_: LoopArg,
     /// Treat the plank as unbounded (no validity-domain stop).
     #[arg(long)]
@@ -197,9 +200,9 @@ impl SweepCmd {
 
         let bar = if std::io::stderr().is_terminal() {
             let b = ProgressBar::new(eps_values.len() as u64);
-            if let Ok(style) =
-                ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} eps  {elapsed_precise} (eta {eta})")
-            {
+            if let Ok(style) = ProgressStyle::with_template(
+                "{prefix} [{bar:40}] {pos}/{len} eps  {elapsed_precise} (eta {eta})",
+            ) {
                 b.set_style(style.progress_chars("=> "));
             }
             b.set_prefix("sweep");
@@ -226,7 +229,10 @@ impl SweepCmd {
                             })
                             .collect(),
                         Ok(x0) => {
-                            let mut sim = EventSimulator::new(setup.model.clone(), sim_options(check, SWEEP_SIMULTANEITY));
+                            let mut sim = EventSimulator::new(
+                                setup.model.clone(),
+                                sim_options(check, SWEEP_SIMULTANEITY),
+                            );
                             let mut law = law(&setup, self.loop_);
                             let ep = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
                             let reason = ep.stopped.as_ref().map(|e| sim_error(e).to_string());
@@ -244,7 +250,9 @@ impl SweepCmd {
                                                 unspecified: s.unspecified,
                                             })
                                         }
-                                        None => Err(reason.clone().unwrap_or_else(|| "no sample".into())),
+                                        None => Err(reason
+                                            .clone()
+                                            .unwrap_or_else(|| "no sample".into())),
                                     };
                                     Point { eps, t, value }
                                 })
@@ -348,7 +356,11 @@ impl SweepCmd {
             eps_values.len(),
             self.eps_range.lo,
             self.eps_range.hi,
-            if self.ignore_domain { ", plank unbounded (--ignore-domain)" } else { "" }
+            if self.ignore_domain {
+                ", plank unbounded (--ignore-domain)"
+            } else {
+                ""
+            }
         );
         let table_rows: Vec<Vec<String>> = breakdown
             .iter()
@@ -420,8 +432,16 @@ impl SweepCmd {
                 ));
                 p.add(Series::new("", dashed, Style::dashed(color(j, t)).width(2)));
             }
-            p.add(Series::new("|x - ᾱ|", Vec::new(), Style::solid(Color::BLACK)));
-            p.add(Series::new("|ε z|", Vec::new(), Style::dashed(Color::BLACK)));
+            p.add(Series::new(
+                "|x - ᾱ|",
+                Vec::new(),
+                Style::solid(Color::BLACK),
+            ));
+            p.add(Series::new(
+                "|ε z|",
+                Vec::new(),
+                Style::dashed(Color::BLACK),
+            ));
             if let Some((lo, hi)) = headroom(&left) {
                 p.y_range(lo, hi);
             }
