@@ -375,7 +375,7 @@ impl SweepCmd {
         print!("{}", table(&["t [s]", "breakdown eps"], &table_rows));
         if invalid > 0 {
             println!(
-                "{invalid} of {} points invalid (plant left the validity domain; left out of the plot){}",
+                "{invalid} of {} points invalid (the run stopped before that time; marked in the CSV, left out of the plot){}",
                 rows.len() * times.len(),
                 first_reason.map_or(String::new(), |(e, r)| format!(
                     "; first at eps = {}: {r}",
