@@ -8,7 +8,7 @@ use serde_json::{Map, Value, json};
 
 use crate::common::{ScenarioArg, label, load_scenario, prepare};
 use crate::error::CliError;
-use crate::output::{mat_json, num, print_json, vec_json, vec_text};
+use crate::output::{fixed, mat_json, num, print_json, vec_json, vec_text};
 
 /// `refspread jump-gains`.
 #[derive(Debug, Clone, Args)]
@@ -133,7 +133,9 @@ impl JumpGainsCmd {
             println!();
             println!("G of {} (4.49):", s.sequence.notation(2));
             for r in 0..8 {
-                let row: Vec<String> = (0..8).map(|c| format!("{:9.4}", s.gain[(r, c)])).collect();
+                let row: Vec<String> = (0..8)
+                    .map(|c| format!("{:>9}", fixed(s.gain[(r, c)], 4)))
+                    .collect();
                 println!("  {}", row.join(" "));
             }
         }
@@ -164,13 +166,13 @@ fn print_comparison(rows: &[GainComparison]) {
     println!("|---|---:|---:|---:|---:|---:|---|");
     for r in rows {
         println!(
-            "| ({}) | {} | {} | {} | {:.4} | {:+.4} | {} |",
+            "| ({}) | {} | {} | {} | {} | {} | {} |",
             r.matrix,
             r.row,
             r.col,
             r.printed,
-            r.computed,
-            r.difference,
+            fixed(r.computed, 4),
+            signed(r.difference),
             verdict(r.agreement)
         );
     }
@@ -184,4 +186,14 @@ fn print_comparison(rows: &[GainComparison]) {
         count(Agreement::UnstatedChoice),
         count(Agreement::Mismatch)
     );
+}
+
+/// `+0.1234` / `-0.1234` / `0.0000`.
+fn signed(x: f64) -> String {
+    let s = fixed(x, 4);
+    if s.starts_with('-') || s.chars().all(|c| c == '0' || c == '.') {
+        s
+    } else {
+        format!("+{s}")
+    }
 }

@@ -137,9 +137,18 @@ pub fn table(header: &[&str], rows: &[Vec<String>]) -> String {
     out
 }
 
-/// A vector as `(a, b, c)` with `digits` significant decimals.
+/// `x` with `digits` decimals, without the sign of a value that rounds to zero.
+pub fn fixed(x: f64, digits: usize) -> String {
+    let s = format!("{x:.digits$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_owned(),
+        _ => s,
+    }
+}
+
+/// A vector as `(a, b, c)` with `digits` decimals.
 pub fn vec_text<const N: usize>(v: &SVector<f64, N>, digits: usize) -> String {
-    let items: Vec<String> = v.iter().map(|x| format!("{x:.digits$}")).collect();
+    let items: Vec<String> = v.iter().map(|&x| fixed(x, digits)).collect();
     format!("({})", items.join(", "))
 }
 
