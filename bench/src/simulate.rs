@@ -298,10 +298,7 @@ fn timestep_episode(
     Episode {
         samples,
         events,
-        forces: ContactForceLog {
-            min_by_mode: vec![f64::INFINITY; 4],
-            pulled: false,
-        },
+        forces: ContactForceLog::new(2),
         stopped,
     }
 }

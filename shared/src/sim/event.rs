@@ -122,6 +122,15 @@ pub struct ContactForceLog {
 }
 
 impl ContactForceLog {
+    /// Nothing seen yet, for a system with `guards` contacts.
+    pub fn new(guards: usize) -> Self {
+        Self {
+            min_by_mode: vec![f64::INFINITY; 1 << guards],
+            pulled: false,
+            recent_min: f64::INFINITY,
+        }
+    }
+
     /// Start a new observation window (e.g. a control tick).
     pub fn clear_recent(&mut self) {
         self.pulled = false;
@@ -154,11 +163,7 @@ where
             model,
             options,
             solver,
-            forces: ContactForceLog {
-                min_by_mode: vec![f64::INFINITY; 1 << NC],
-                pulled: false,
-                recent_min: f64::INFINITY,
-            },
+            forces: ContactForceLog::new(NC),
         }
     }
 
