@@ -264,7 +264,7 @@ fn timestep_episode(
         if k == last {
             break;
         }
-        let (xn, pushing) = mj.step(t, &x, seen, &law);
+        let (xn, pushing, _) = mj.step(t, &x, seen, &law);
         if !xn.iter().all(|v| v.is_finite()) {
             stopped = Some(SimError::Integration(IntegrationError::NotFinite { t }));
             break;

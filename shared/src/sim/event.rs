@@ -275,8 +275,16 @@ where
                 |acc, (i, &t)| if t < acc.1 { (i, t) } else { acc },
             );
         let mut guards = Mode::FREE;
-        for (i, &t) in roots.iter().enumerate() {
-            if t.is_finite() && t - t_first <= self.options.simultaneity {
+        let horizon = t_first + self.options.simultaneity;
+        for i in mode.open_guards(NC) {
+            let t = roots[i];
+            // A guard whose root falls just past the end of the step, within
+            // the simultaneity window, closes with the others: judged on the
+            // step's interpolant extended to the end of the window.
+            let late = !t.is_finite()
+                && horizon > dense.t1()
+                && self.model.guard_values(&dense.eval(horizon))[i] <= 0.0;
+            if (t.is_finite() && t <= horizon) || late {
                 guards = guards.union(Mode::guard(i));
             }
         }
@@ -356,6 +364,19 @@ where
             self.forces.recent_min = self.forces.recent_min.min(lo);
             if lo < 0.0 {
                 self.forces.pulled = true;
+                // A held contact may pull during the short single-contact
+                // phase (ERRATA: the thesis's model holds it, Assumption 3.2);
+                // with every contact closed (the nominal event completed) a
+                // pulling contact means the block would lift off: the model
+                // no longer describes the motion.
+                if self.options.check_domain && mode == Mode::full(NC) {
+                    return Err(SimError::Domain {
+                        t,
+                        violation: DomainViolation(format!(
+                            "a closed contact pulls (force {lo:.3} N) after the nominal event completed: the block would lift off, outside the inelastic contact model (Assumption 3.2)"
+                        )),
+                    });
+                }
             }
         }
         Ok(())

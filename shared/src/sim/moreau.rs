@@ -37,15 +37,16 @@ impl<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
 where
     S: MechanicalSystem<NQ, NC, NU>,
 {
-    /// One step from `(t, x)`; returns the new state and the set of contacts
-    /// that transmitted an impulse.
+    /// One step from `(t, x)`; returns the new state, the set of contacts
+    /// that transmitted an impulse and the contact impulses `Lambda` over the
+    /// step (divide by `h` for the mean contact force).
     pub fn step<I: InputLaw<NX, NU>>(
         &self,
         t: f64,
         x: &SVector<f64, NX>,
         mode: Mode,
         input: &I,
-    ) -> (SVector<f64, NX>, Mode) {
+    ) -> (SVector<f64, NX>, Mode, SVector<f64, NC>) {
         let sys = &self.model.system;
         let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(x);
         let qm = q + v * (0.5 * self.h);
@@ -60,6 +61,7 @@ where
         let w = sys.contact_jacobian(&qm);
         let mut v_next = v_free;
         let mut pushing = Mode::FREE;
+        let mut impulses = SVector::<f64, NC>::zeros();
         if active != Mode::FREE {
             // Enumerate the subsets B of the active set: project onto
             // {W_i^T v = 0, i in B} and accept the first complementary solution.
@@ -85,6 +87,7 @@ where
                 if ok {
                     v_next = cand;
                     pushing = b;
+                    impulses = lambda;
                     found = true;
                     break;
                 }
@@ -98,6 +101,7 @@ where
         (
             HybridModel::<S, NQ, NX, NC, NU>::join(&q_next, &v_next),
             pushing,
+            impulses,
         )
     }
 
@@ -115,7 +119,7 @@ where
         out.push((t0, x));
         for k in 0..n {
             let t = t0 + k as f64 * self.h;
-            let (xn, m) = self.step(t, &x, mode, input);
+            let (xn, m, _) = self.step(t, &x, mode, input);
             x = xn;
             mode = m;
             out.push((t0 + (k + 1) as f64 * self.h, x));

@@ -219,3 +219,40 @@ fn time_stepping_converges_to_the_event_based_solution() {
         "first-order convergence expected: {errs:?}"
     );
 }
+
+#[test]
+fn a_pulling_contact_after_completion_leaves_the_model() {
+    // Both corners closed and the block lifted with 100 N: the contacts would pull.
+    let m = plank_block(500.0);
+    let x0 = m.jump_map(
+        Mode::full(2),
+        &SVector::<f64, 8>::from([1.0, 0.15, 0.0, -0.05, 0.0, 0.0, 0.0, 0.0]),
+    );
+    let mut sim = EventSimulator::new(m, SimOptions::default());
+    let mut st = HybridState {
+        t: 0.0,
+        x: x0,
+        mode: Mode::full(2),
+    };
+    let err = sim
+        .advance(&mut st, 0.1, &mut Vector3::new(0.0, 100.0, 0.0), &mut ())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("pulls") && err.contains("lift off"), "{err}");
+    // Without the domain check the mathematical model holds the contact and goes on.
+    let mut sim = EventSimulator::new(
+        plank_block(500.0),
+        SimOptions {
+            check_domain: false,
+            ..SimOptions::default()
+        },
+    );
+    let mut st = HybridState {
+        t: 0.0,
+        x: x0,
+        mode: Mode::full(2),
+    };
+    sim.advance(&mut st, 0.1, &mut Vector3::new(0.0, 100.0, 0.0), &mut ())
+        .unwrap();
+    assert!(sim.forces.pulled);
+}

@@ -200,3 +200,35 @@ fn psi_from_the_models_mass_matrix_and_the_thesis_value() {
         c.gradient
     );
 }
+
+#[test]
+fn the_nominal_impact_is_one_simultaneous_event() {
+    // With the default simultaneity window (1e-9 s) both corners close in one
+    // jump, even when the second root falls just past the end of the step.
+    let (m, r, _) = setup();
+    for tol in [1e-10, 1e-12] {
+        let opts = SimOptions {
+            tol: Tolerances {
+                rtol: tol,
+                atol: tol,
+            },
+            ..SimOptions::default()
+        };
+        let mut sim = EventSimulator::new(m.clone(), opts);
+        let mut st = HybridState {
+            t: 0.0,
+            x: r.state(FREE, 0.0),
+            mode: Mode::FREE,
+        };
+        let mut ev = Events::default();
+        sim.advance(&mut st, 1.5, &mut Feedforward(&r), &mut ev)
+            .unwrap();
+        assert_eq!(
+            ev.0.len(),
+            1,
+            "tol {tol}: {:?}",
+            ev.0.iter().map(|e| (e.t, e.guards)).collect::<Vec<_>>()
+        );
+        assert_eq!(ev.0[0].guards, Mode(3));
+    }
+}
