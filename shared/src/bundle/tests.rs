@@ -167,3 +167,63 @@ fn truncated_or_corrupted_bytes_are_refused() {
         Err(BundleError::Dimensions { .. })
     ));
 }
+
+mod robustness {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn small() -> &'static Vec<u8> {
+        static B: OnceLock<Vec<u8>> = OnceLock::new();
+        B.get_or_init(|| {
+            let mut sc = Scenario::builtin("thesis").unwrap();
+            sc.control.rate_hz = 20.0;
+            PlankBlockSetup::new(&sc)
+                .unwrap()
+                .bundle()
+                .to_bytes()
+                .to_vec()
+        })
+    }
+
+    fn exercise(b: &LoadedBundle<8, 3>) {
+        // Everything a component reads must work on an accepted Bundle.
+        for k in 0..b.ticks() as u64 {
+            let t = b.local_tick(k);
+            if let Some(e) = t.event {
+                let _ = b.jump_gains(e).jump(&SVector::from_element(0.1));
+            }
+            for seg in 0..4 {
+                let _ = (
+                    b.alpha(seg, k),
+                    b.mu(seg, k),
+                    b.gain(seg, k),
+                    b.feedforward(seg, b.tick_time(k) + 1e-3),
+                );
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..4096)) {
+            let _ = LoadedBundle::<8, 3>::from_bytes(&bytes, "random");
+        }
+
+        #[test]
+        fn corrupted_bundles_are_refused_or_usable(flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8), cut in any::<prop::sample::Index>(), truncate in any::<bool>()) {
+            let mut bytes = small().clone();
+            for (i, v) in &flips {
+                let i = i.index(bytes.len());
+                bytes[i] ^= v | 1;
+            }
+            if truncate {
+                bytes.truncate(cut.index(bytes.len()));
+            }
+            if let Ok(b) = LoadedBundle::<8, 3>::from_bytes(&bytes, "flipped") {
+                exercise(&b);
+            }
+        }
+    }
+}

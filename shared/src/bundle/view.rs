@@ -175,6 +175,39 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
         if b.jumps.len() != events.len() || b.local.len() != ticks as usize {
             return Err(bad("jump or tick table count".into()));
         }
+        // Every segment the plant can be in must exist: the initial mode and,
+        // for each nominal event, every mode of its lattice.
+        let first = events.first().map_or(Mode::FREE, |e| e.before);
+        let mut needed = vec![SegmentKey {
+            macro_index: 0,
+            mode: first,
+        }];
+        for (i, e) in events.iter().enumerate() {
+            let sane = e.tau.is_finite()
+                && e.tau > t0
+                && e.tau <= tf
+                && e.before.is_subset_of(e.after)
+                && e.before != e.after
+                && (nc == 32 || e.after.0 >> nc == 0);
+            if !sane {
+                return Err(bad(format!("nominal event {}", i + 1)));
+            }
+            for m in (0..(1u64 << nc))
+                .map(|m| Mode(m as u32))
+                .filter(|m| e.before.is_subset_of(*m) && m.is_subset_of(e.after) && *m != e.before)
+            {
+                needed.push(SegmentKey {
+                    macro_index: (i + 1) as u32,
+                    mode: m,
+                });
+            }
+        }
+        if let Some(k) = needed.iter().find(|k| !keys.contains(k)) {
+            return Err(bad(format!(
+                "missing reference segment ({}, {:b})",
+                k.macro_index, k.mode.0
+            )));
+        }
         for t in b.local.iter() {
             let ok = t.phi_a.len() == NX * NX
                 && t.phi_b.len() == NX * NX
@@ -219,14 +252,18 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
                     gain: read_matrix(&s.gain, 0),
                 });
             }
-            jumps.push(EventGains {
+            let gains = EventGains {
                 tau: e.tau,
                 before: e.before,
                 after: e.after,
                 guards: nc as usize,
                 individual,
                 sequences,
-            });
+            };
+            if !gains.is_complete() {
+                return Err(bad("incomplete jump gains".into()));
+            }
+            jumps.push(gains);
         }
         let hash = content_hash(bytes);
         Ok(Self {

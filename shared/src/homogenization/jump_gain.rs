@@ -210,6 +210,52 @@ impl<const NX: usize> EventGains<NX> {
         })
     }
 
+    /// True when every step of the lattice between `before` and `after` has
+    /// exactly one individual gain and every one of the `c!` sequences is
+    /// present, so [`EventGains::select`] and [`EventGains::jump`] cannot fail
+    /// (checked on data read from a Bundle file).
+    pub fn is_complete(&self) -> bool {
+        let guards = Mode(self.after.0 & !self.before.0);
+        if self.guards > 32
+            || !self.before.is_subset_of(self.after)
+            || self.before == self.after
+            || self.after.0 >> self.guards.min(31) > 1
+        {
+            return false;
+        }
+        let c = guards.count() as usize;
+        let lattice = (0..(1u64 << self.guards))
+            .map(|m| Mode(m as u32))
+            .filter(|m| {
+                self.before.is_subset_of(*m) && m.is_subset_of(self.after) && *m != self.after
+            });
+        for from in lattice {
+            for guard in (0..self.guards).filter(|&i| guards.is_closed(i) && !from.is_closed(i)) {
+                let n = self
+                    .individual
+                    .iter()
+                    .filter(|g| {
+                        g.from == from && g.guard == guard && g.to == from.union(Mode::guard(guard))
+                    })
+                    .count();
+                if n != 1 {
+                    return false;
+                }
+            }
+        }
+        let factorial: usize = (1..=c).product();
+        self.sequences.len() == factorial
+            && self.sequences.iter().enumerate().all(|(i, s)| {
+                let m = &s.sequence.0;
+                m.len() == c + 1
+                    && m[0] == self.before
+                    && m[c] == self.after
+                    && m.windows(2)
+                        .all(|w| w[0].is_subset_of(w[1]) && w[1].count() == w[0].count() + 1)
+                    && self.sequences[..i].iter().all(|o| o.sequence != s.sequence)
+            })
+    }
+
     fn step(&self, from: Mode, guard: usize) -> &IndividualGain<NX> {
         self.individual
             .iter()
