@@ -8,6 +8,7 @@ use refspread::sim::{Event, InputLaw};
 use refspread::wire::{MAX_EVENTS_PER_TICK, TickEvent};
 
 /// `u(t) = mubar(t, segment(i, mode)) + feedback`, switching segment at events.
+#[derive(Clone)]
 pub struct Drive<'a, const NX: usize, const NU: usize> {
     bundle: &'a LoadedBundle<NX, NU>,
     /// The hybrid time, advanced at every event.

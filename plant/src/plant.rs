@@ -22,6 +22,7 @@ pub enum PlantError {
 }
 
 /// The plant of a system with `NQ` coordinates, `NC` contacts, `NU` inputs.
+#[derive(Clone)]
 pub struct Plant<'b, S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> {
     sim: EventSimulator<S, NQ, NX, NC, NU>,
     bundle: &'b LoadedBundle<NX, NU>,
