@@ -5,8 +5,9 @@
 //! Integrated with the classical 4th-order Runge-Kutta method on `m` equal
 //! substeps, `A(t)`, `B(t)` evaluated by automatic differentiation at the
 //! substep nodes. The error per substep is about `(h |A|)^5 / 120`; with
-//! substeps of at most 0.25 ms and `|A|` about 100 1/s in contact this is
-//! below `1e-8` relative per tick.
+//! substeps of at most 0.5 ms and `|A|` about 100 1/s in contact this is
+//! about `3e-9` relative per substep (the Bundle test checks the per-tick
+//! model against the continuous one to `1e-7` over the whole horizon).
 
 use crate::hybrid::HybridModel;
 use crate::model::MechanicalSystem;
@@ -33,7 +34,7 @@ impl<const NX: usize, const NU: usize> TickTransition<NX, NU> {
 }
 
 /// Largest RK4 substep [s].
-pub const MAX_SUBSTEP: f64 = 2.5e-4;
+pub const MAX_SUBSTEP: f64 = 5e-4;
 
 /// `Phi`, `Gamma` of segment `key` over `[a, b]`.
 pub fn transition<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
