@@ -30,18 +30,36 @@ fn model(c: &mut Criterion, w: &World) {
     let x = w.setup.reference.nominal_state(0.5);
     let u = w.setup.reference.nominal_input(0.5);
     let m = &w.setup.model;
-    c.bench_function("vector_field mode 11", |b| b.iter(|| black_box(m.vector_field(Mode(3), black_box(&x), &u))));
-    c.bench_function("vector_field + jacobian (AD) mode 11", |b| b.iter(|| black_box(m.linearize(Mode(3), black_box(&x), &u))));
-    let mut f = |_t: f64, x: &SVector<f64, 8>| m.vector_field(Mode::FREE, x, &Vector3::new(0.0, 19.62, 0.0));
+    c.bench_function("vector_field mode 11", |b| {
+        b.iter(|| black_box(m.vector_field(Mode(3), black_box(&x), &u)))
+    });
+    c.bench_function("vector_field + jacobian (AD) mode 11", |b| {
+        b.iter(|| black_box(m.linearize(Mode(3), black_box(&x), &u)))
+    });
+    let mut f = |_t: f64, x: &SVector<f64, 8>| {
+        m.vector_field(Mode::FREE, x, &Vector3::new(0.0, 19.62, 0.0))
+    };
     c.bench_function("dopri5 step (1 ms, mode 00)", |b| {
-        b.iter_batched(|| Dopri5::<8>::new(Default::default()), |mut s| black_box(s.step(&mut f, 0.0, &x, 1e-3).unwrap()), BatchSize::SmallInput)
+        b.iter_batched(
+            || Dopri5::<8>::new(Default::default()),
+            |mut s| black_box(s.step(&mut f, 0.0, &x, 1e-3).unwrap()),
+            BatchSize::SmallInput,
+        )
     });
 }
 
 /// A closed-loop case3 episode advanced to `tick` (case3's impacts are at about 1.051 s and 1.119 s).
-fn plant_at(w: &World, tick: u64) -> (PlankBlockPlant<'_>, PlankBlockController<'_>, refspread::wire::StateSample<8, 3>) {
+fn plant_at(
+    w: &World,
+    tick: u64,
+) -> (
+    PlankBlockPlant<'_>,
+    PlankBlockController<'_>,
+    refspread::wire::StateSample<8, 3>,
+) {
     let x0 = w.setup.initial_state(1.0, &Case::Case3.direction());
-    let mut plant = PlankBlockPlant::new(w.setup.model.clone(), SimOptions::default(), &w.bundle, x0);
+    let mut plant =
+        PlankBlockPlant::new(w.setup.model.clone(), SimOptions::default(), &w.bundle, x0);
     let mut controller = PlankBlockController::new(&w.bundle, UnspecifiedStrategy::Feedforward);
     let mut s = plant.initial_sample();
     while s.tick < tick {
@@ -52,18 +70,36 @@ fn plant_at(w: &World, tick: u64) -> (PlankBlockPlant<'_>, PlankBlockController<
 }
 
 fn components(c: &mut Criterion, w: &World) {
-    for (name, tick) in [("plant tick without impact", 500), ("plant tick with an impact", 1051)] {
+    for (name, tick) in [
+        ("plant tick without impact", 500),
+        ("plant tick with an impact", 1051),
+    ] {
         let (plant, mut controller, s) = plant_at(w, tick);
         let cmd = controller.on_sample(&s, 0).unwrap();
-        c.bench_function(name, |b| b.iter_batched(|| plant.clone(), |mut p| black_box(p.step(Some(&cmd), 0, 0).unwrap()), BatchSize::SmallInput));
+        c.bench_function(name, |b| {
+            b.iter_batched(
+                || plant.clone(),
+                |mut p| black_box(p.step(Some(&cmd), 0, 0).unwrap()),
+                BatchSize::SmallInput,
+            )
+        });
     }
     let (_, _, s) = plant_at(w, 1500);
     c.bench_function("controller tick", |b| {
-        b.iter_batched(|| PlankBlockController::new(&w.bundle, UnspecifiedStrategy::Feedforward), |mut ctl| black_box(ctl.on_sample(&s, 0).unwrap()), BatchSize::SmallInput)
+        b.iter_batched(
+            || PlankBlockController::new(&w.bundle, UnspecifiedStrategy::Feedforward),
+            |mut ctl| black_box(ctl.on_sample(&s, 0).unwrap()),
+            BatchSize::SmallInput,
+        )
     });
     let mut analyzer = PlankBlockAnalyzer::new(&w.bundle, None, UnspecifiedStrategy::Feedforward);
     let (_, mut controller, mut s) = plant_at(w, 0);
-    let mut plant = PlankBlockPlant::new(w.setup.model.clone(), SimOptions::default(), &w.bundle, w.setup.initial_state(1.0, &Case::Case3.direction()));
+    let mut plant = PlankBlockPlant::new(
+        w.setup.model.clone(),
+        SimOptions::default(),
+        &w.bundle,
+        w.setup.initial_state(1.0, &Case::Case3.direction()),
+    );
     let mut samples = Vec::new();
     while !plant.finished() {
         samples.push(s);
@@ -74,7 +110,8 @@ fn components(c: &mut Criterion, w: &World) {
     c.bench_function("analyzer tick", |b| {
         b.iter(|| {
             if k == samples.len() {
-                analyzer = PlankBlockAnalyzer::new(&w.bundle, None, UnspecifiedStrategy::Feedforward);
+                analyzer =
+                    PlankBlockAnalyzer::new(&w.bundle, None, UnspecifiedStrategy::Feedforward);
                 k = 0;
             }
             let r = analyzer.on_sample(&samples[k], 0);
@@ -87,34 +124,77 @@ fn components(c: &mut Criterion, w: &World) {
 fn episodes(c: &mut Criterion, w: &World) {
     let mut g = c.benchmark_group("episode");
     g.sample_size(20);
-    g.bench_function("bundle preparation (design + jump gains + tables, 1 kHz)", |b| {
-        let sc = Scenario::builtin("thesis").unwrap();
-        b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap().bundle()))
-    });
+    g.bench_function(
+        "bundle preparation (design + jump gains + tables, 1 kHz)",
+        |b| {
+            let sc = Scenario::builtin("thesis").unwrap();
+            b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap().bundle()))
+        },
+    );
     let x0 = w.setup.initial_state(1.0, &Case::Case3.direction());
-    let runner = InProcess { setup: &w.setup, bundle: &w.bundle, sim: SimOptions::default(), strategy: UnspecifiedStrategy::Feedforward };
-    g.bench_function("closed loop 3 s, sampled at 1 kHz (components, direct calls)", |b| b.iter(|| black_box(runner.run_direct(x0))));
+    let runner = InProcess {
+        setup: &w.setup,
+        bundle: &w.bundle,
+        sim: SimOptions::default(),
+        strategy: UnspecifiedStrategy::Feedforward,
+    };
+    g.bench_function(
+        "closed loop 3 s, sampled at 1 kHz (components, direct calls)",
+        |b| b.iter(|| black_box(runner.run_direct(x0))),
+    );
     g.bench_function("closed loop 3 s, continuous (tol 1e-10)", |b| {
         b.iter(|| {
             let mut sim = EventSimulator::new(w.setup.model.clone(), SimOptions::default());
-            let mut law = RsLaw::new(&w.setup.reference, &w.setup.gains, UnspecifiedStrategy::Feedforward);
-            black_box(run_episode(&mut sim, &w.setup.reference, &mut law, &x0, &[0.8, 1.2, 1.8, 3.0]))
+            let mut law = RsLaw::new(
+                &w.setup.reference,
+                &w.setup.gains,
+                UnspecifiedStrategy::Feedforward,
+            );
+            black_box(run_episode(
+                &mut sim,
+                &w.setup.reference,
+                &mut law,
+                &x0,
+                &[0.8, 1.2, 1.8, 3.0],
+            ))
         })
     });
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    g.bench_function("sweep of 100 perturbed episodes, continuous, 2 threads", |b| {
-        b.iter(|| {
-            use rayon::prelude::*;
-            pool.install(|| {
-                (0..100).into_par_iter().map(|i| {
-                    let eps = 1e-3 * (1.0 + i as f64);
-                    let mut sim = EventSimulator::new(w.setup.model.clone(), SimOptions::default());
-                    let mut law = RsLaw::new(&w.setup.reference, &w.setup.gains, UnspecifiedStrategy::Feedforward);
-                    run_episode(&mut sim, &w.setup.reference, &mut law, &w.setup.initial_state(eps, &Case::Case3.direction()), &[0.8, 1.2, 1.8, 3.0]).samples.len()
-                }).sum::<usize>()
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    g.bench_function(
+        "sweep of 100 perturbed episodes, continuous, 2 threads",
+        |b| {
+            b.iter(|| {
+                use rayon::prelude::*;
+                pool.install(|| {
+                    (0..100)
+                        .into_par_iter()
+                        .map(|i| {
+                            let eps = 1e-3 * (1.0 + i as f64);
+                            let mut sim =
+                                EventSimulator::new(w.setup.model.clone(), SimOptions::default());
+                            let mut law = RsLaw::new(
+                                &w.setup.reference,
+                                &w.setup.gains,
+                                UnspecifiedStrategy::Feedforward,
+                            );
+                            run_episode(
+                                &mut sim,
+                                &w.setup.reference,
+                                &mut law,
+                                &w.setup.initial_state(eps, &Case::Case3.direction()),
+                                &[0.8, 1.2, 1.8, 3.0],
+                            )
+                            .samples
+                            .len()
+                        })
+                        .sum::<usize>()
+                })
             })
-        })
-    });
+        },
+    );
     g.finish();
 }
 

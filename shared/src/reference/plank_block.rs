@@ -331,5 +331,9 @@ pub fn design(
     ))
 }
 
+mod gains;
+
+pub use gains::PlankBlockGains;
+
 #[cfg(test)]
 mod tests;

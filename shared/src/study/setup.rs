@@ -1,10 +1,11 @@
 //! Everything a plank-block scenario defines, computed once.
 
-use crate::control::PlankBlockGains;
 use crate::homogenization::{EventGains, HomogenizationError};
 use crate::model::PlankBlock;
 use crate::reference::ExtendedReference;
-use crate::reference::plank_block::{ImpactSummary, PlankBlockModel, ReferenceError, design};
+use crate::reference::plank_block::{
+    ImpactSummary, PlankBlockGains, PlankBlockModel, ReferenceError, design,
+};
 use crate::scenario::{ModelVariant, Scenario};
 
 /// Why a scenario cannot be prepared.
