@@ -24,6 +24,31 @@ use crate::common::{
 use crate::error::{CliError, sim_error};
 use crate::output::{Csv, ensure_dir, f, g, num, print_json, table, vec_json};
 
+pub mod sampled;
+
+/// How the control law reaches the plant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ControlArg {
+    /// The RS law evaluated at every integrator stage, as in the thesis
+    /// (Section 5.4): feedforward and feedback in continuous time.
+    Continuous,
+    /// The pipeline's components at --rate: the controller's feedback is
+    /// held over each tick (zero-order hold) while the plant's drive applies
+    /// the extended feedforward continuously and switches it at the plant's
+    /// own events; eps z is the analyzer's tick-by-tick local model.
+    Sampled,
+}
+
+impl ControlArg {
+    /// `"continuous"` / `"sampled"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ControlArg::Continuous => "continuous",
+            ControlArg::Sampled => "sampled",
+        }
+    }
+}
+
 /// Which simulator integrates the plant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum EngineArg {
@@ -93,6 +118,21 @@ pub struct SimulateCmd {
         value_name = "open|closed"
     )]
     loop_: LoopArg,
+    /// continuous: the RS law in continuous time (the thesis); sampled: the
+    /// plant/controller/analyzer components at --rate with a zero-order-hold
+    /// feedback (event-based engine only).
+    #[arg(
+        long,
+        value_enum,
+        default_value = "continuous",
+        value_name = "continuous|sampled"
+    )]
+    control: ControlArg,
+    /// Control rate of --control sampled [Hz] (default: the scenario's
+    /// control.rate_hz, 1000 for `thesis`); samples are the ticks nearest
+    /// to the sample times.
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    rate: Option<f64>,
     /// Treat the plank as unbounded: do not stop when the block leaves
     /// [L_B/2, L_P - L_B/2] (the thesis's simulations did not check it).
     #[arg(long)]
@@ -122,6 +162,36 @@ struct Run {
     eps_z: Vec<SVector<f64, 8>>,
     /// Whether contact forces were tracked (event-based engine).
     forces_tracked: bool,
+    /// Indices of the reported samples (the sample times, or the ticks nearest to them).
+    picked: Vec<usize>,
+    /// Index of the sample at tf, if the run got there.
+    final_idx: Option<usize>,
+    /// Control rate of a sampled run [Hz].
+    rate_hz: Option<f64>,
+}
+
+impl Run {
+    /// A continuous-time run: samples at exactly the requested times.
+    fn continuous(
+        episode: Episode<8, 3>,
+        eps_z: Vec<SVector<f64, 8>>,
+        forces_tracked: bool,
+        samples_at: &[f64],
+        tf: f64,
+    ) -> Self {
+        let picked = (0..episode.samples.len())
+            .filter(|&i| samples_at.contains(&episode.samples[i].t))
+            .collect();
+        let final_idx = episode.samples.iter().position(|s| s.t == tf);
+        Run {
+            episode,
+            eps_z,
+            forces_tracked,
+            picked,
+            final_idx,
+            rate_hz: None,
+        }
+    }
 }
 
 impl SimulateCmd {
@@ -144,6 +214,28 @@ impl SimulateCmd {
                 self.simultaneity
             )));
         }
+        let mut scenario = scenario;
+        if self.control == ControlArg::Sampled {
+            if self.engine == EngineArg::Timestep {
+                return Err(CliError::bad(
+                    "--control sampled runs the event-based plant component; drop --engine timestep",
+                ));
+            }
+            let rate = self.rate.unwrap_or(scenario.control.rate_hz);
+            check_rate(rate, scenario.reference.tf - scenario.reference.t0)?;
+            scenario.control.rate_hz = rate;
+            if self.loop_ == LoopArg::Open {
+                // Open loop: the controller's feedback is zero, the plant runs the feedforward.
+                scenario.control.free.kp = 0.0;
+                scenario.control.free.kd = 0.0;
+                scenario.control.contact.kp = 0.0;
+                scenario.control.contact.kd = 0.0;
+            }
+        } else if self.rate.is_some() {
+            return Err(CliError::bad(
+                "--rate applies to --control sampled only; add --control sampled",
+            ));
+        }
         let setup = prepare(&scenario)?;
         let (t0, tf) = (setup.reference.t0, setup.reference.tf);
         let samples_at = match &self.times {
@@ -164,33 +256,55 @@ impl SimulateCmd {
         times.dedup();
 
         let closed = self.loop_ == LoopArg::Closed;
-        let traj = local_trajectory(&setup, closed)?;
-        let mut run = match self.engine {
-            EngineArg::Event => {
+        let run = match (self.control, self.engine) {
+            (ControlArg::Sampled, _) => {
+                let bundle = sampled::bundle_of(&setup)?;
+                let r = sampled::run(
+                    &setup,
+                    &bundle,
+                    sim_options(!self.ignore_domain, self.simultaneity),
+                    &x0,
+                );
+                let mut picked: Vec<usize> =
+                    samples_at.iter().filter_map(|&t| r.nearest(t)).collect();
+                picked.dedup();
+                let n = bundle.ticks() as usize;
+                let final_idx = (r.episode.samples.len() == n + 1).then_some(n);
+                Run {
+                    episode: r.episode,
+                    eps_z: r.eps_z,
+                    forces_tracked: true,
+                    picked,
+                    final_idx,
+                    rate_hz: Some(bundle.rate_hz()),
+                }
+            }
+            (ControlArg::Continuous, EngineArg::Event) => {
+                let traj = local_trajectory(&setup, closed)?;
                 let mut sim = EventSimulator::new(
                     setup.model.clone(),
                     sim_options(!self.ignore_domain, self.simultaneity),
                 );
                 let mut law = law(&setup, self.loop_);
                 let episode = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
-                Run {
-                    episode,
-                    eps_z: Vec::new(),
-                    forces_tracked: true,
-                }
+                let ez = episode
+                    .samples
+                    .iter()
+                    .map(|s| eps_z(&traj, s.key, s.t, eps))
+                    .collect();
+                Run::continuous(episode, ez, true, &samples_at, tf)
             }
-            EngineArg::Timestep => Run {
-                episode: timestep_episode(&setup, &x0, self.dt, &times, !self.ignore_domain),
-                eps_z: Vec::new(),
-                forces_tracked: false,
-            },
+            (ControlArg::Continuous, EngineArg::Timestep) => {
+                let traj = local_trajectory(&setup, closed)?;
+                let episode = timestep_episode(&setup, &x0, self.dt, &times, !self.ignore_domain);
+                let ez = episode
+                    .samples
+                    .iter()
+                    .map(|s| eps_z(&traj, s.key, s.t, eps))
+                    .collect();
+                Run::continuous(episode, ez, false, &samples_at, tf)
+            }
         };
-        run.eps_z = run
-            .episode
-            .samples
-            .iter()
-            .map(|s| eps_z(&traj, s.key, s.t, eps))
-            .collect();
 
         if let Some(dir) = &self.out {
             write_trace(dir, &run)?;
@@ -199,8 +313,6 @@ impl SimulateCmd {
             cmd: self,
             setup: &setup,
             eps,
-            samples_at: &samples_at,
-            tf,
             run: &run,
         };
         if self.json {
@@ -213,6 +325,25 @@ impl SimulateCmd {
             None => Ok(()),
         }
     }
+}
+
+/// Highest `--rate` accepted: the Bundle stores two transition matrices per tick.
+pub const MAX_RATE_HZ: f64 = 100_000.0;
+
+/// `--rate`: finite, in [1, MAX_RATE_HZ] Hz, a whole number of ticks over the horizon.
+pub fn check_rate(rate: f64, horizon: f64) -> Result<(), CliError> {
+    if !rate.is_finite() || !(1.0..=MAX_RATE_HZ).contains(&rate) {
+        return Err(CliError::bad(format!(
+            "--rate: the control rate must be in [1, {MAX_RATE_HZ}] Hz (got {rate})"
+        )));
+    }
+    let ticks = horizon * rate;
+    if (ticks - ticks.round()).abs() > 1e-6 {
+        return Err(CliError::bad(format!(
+            "--rate {rate}: the horizon of {horizon} s is not a whole number of control periods ({ticks:.3} ticks); pick a rate that divides it, e.g. 250, 1000, 4000, 16000"
+        )));
+    }
+    Ok(())
 }
 
 fn check_dt(dt: f64, horizon: f64) -> Result<(), CliError> {
@@ -415,23 +546,19 @@ struct Report<'a> {
     cmd: &'a SimulateCmd,
     setup: &'a PlankBlockSetup,
     eps: f64,
-    samples_at: &'a [f64],
-    tf: f64,
     run: &'a Run,
 }
 
 impl Report<'_> {
     fn picked(&self) -> impl Iterator<Item = (&Sample<8, 3>, &SVector<f64, 8>)> {
         self.run
-            .episode
-            .samples
+            .picked
             .iter()
-            .zip(&self.run.eps_z)
-            .filter(|(s, _)| self.samples_at.contains(&s.t))
+            .map(|&i| (&self.run.episode.samples[i], &self.run.eps_z[i]))
     }
 
     fn final_sample(&self) -> Option<&Sample<8, 3>> {
-        self.run.episode.samples.iter().find(|s| s.t == self.tf)
+        self.run.final_idx.map(|i| &self.run.episode.samples[i])
     }
 
     fn min_forces(&self) -> Vec<(String, f64)> {
@@ -505,6 +632,10 @@ impl Report<'_> {
         if self.cmd.engine == EngineArg::Timestep {
             obj["dt"] = num(self.cmd.dt);
         }
+        obj["control"] = Value::String(self.cmd.control.as_str().to_owned());
+        if let Some(r) = self.run.rate_hz {
+            obj["rate_hz"] = num(r);
+        }
         if let Some(e) = &ep.stopped {
             obj["error"] = Value::String(sim_error(e).to_string());
         }
@@ -516,7 +647,7 @@ impl Report<'_> {
         let sc = &self.setup.scenario;
         let d = sc.perturbation.direction;
         println!(
-            "simulate: scenario `{}`, {}, eps = {}, {} loop, {} engine{}",
+            "simulate: scenario `{}`, {}, eps = {}, {} loop, {}{}",
             sc.name,
             self.cmd
                 .case
@@ -525,9 +656,12 @@ impl Report<'_> {
                 }),
             self.eps,
             self.cmd.loop_.as_str(),
-            match self.cmd.engine {
-                EngineArg::Event => "event-based".to_owned(),
-                EngineArg::Timestep => format!("Moreau-Jean h = {}", self.cmd.dt),
+            match (self.cmd.engine, self.run.rate_hz) {
+                (EngineArg::Event, None) => "event-based, continuous control".to_owned(),
+                (EngineArg::Event, Some(r)) => format!(
+                    "event-based, sampled control at {r} Hz (zero-order-hold feedback, feedforward by the plant's drive)"
+                ),
+                (EngineArg::Timestep, _) => format!("Moreau-Jean h = {}", self.cmd.dt),
             },
             if self.cmd.ignore_domain {
                 ", plank unbounded (--ignore-domain)"

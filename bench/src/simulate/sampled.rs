@@ -1,0 +1,182 @@
+//! Sampled control for `simulate --control sampled` and `reproduce`: the
+//! plant, controller and analyzer components called in turn at the control
+//! rate ([`InProcess::run_direct`]), with the outcome turned into the same
+//! [`Episode`] the continuous path produces, so one report serves both.
+//!
+//! The components keep only norms in their trace; the vectors reported here
+//! (`e_R`, `e_C`, `eps z`, `u` per tick) are recomputed from the plant's
+//! samples with the same Bundle and the same pure state machines
+//! (controller and tick-by-tick local model replayed on the recorded
+//! samples give the commands and `eps z` of the run, bit for bit, as they
+//! are deterministic functions of the sample stream).
+
+use nalgebra::SVector;
+use refspread::bundle::LoadedBundle;
+use refspread::control::{HybridClock, Phase};
+use refspread::hybrid::Mode;
+use refspread::reference::SegmentKey;
+use refspread::sim::{ContactForceLog, Event, SimOptions};
+use refspread::study::{Episode, PlankBlockSetup, Sample};
+use refspread::wire::{StateSample, flags};
+use refspread_analyzer::LocalModelRunner;
+use refspread_controller::PlankBlockController;
+use refspread_plant::PlantError;
+
+use crate::inprocess::InProcess;
+
+/// One sampled episode: every tick as a [`Sample`], with `eps z` of the
+/// analyzer's tick-by-tick local model (zero-order-hold `v = -K z`).
+pub struct SampledEpisode {
+    /// One sample per tick `t_k = t0 + k h`, `k = 0..=N` (fewer if the plant stopped).
+    pub episode: Episode<8, 3>,
+    /// `eps z(t_k)`, absolute units, one per sample.
+    pub eps_z: Vec<SVector<f64, 8>>,
+    /// The analyzer's `|e_R - eps z|` per tick (NaN while plant and model are in different phases).
+    pub prediction_error: Vec<f64>,
+    /// Control period [s].
+    pub period: f64,
+}
+
+impl SampledEpisode {
+    /// The index of the tick nearest to `t` (None past the last sample).
+    pub fn nearest(&self, t: f64) -> Option<usize> {
+        let s = &self.episode.samples;
+        let t0 = s.first()?.t;
+        let k = ((t - t0) / self.period).round().max(0.0) as usize;
+        (k < s.len()).then_some(k)
+    }
+}
+
+/// The Bundle of `setup` at its scenario's `control.rate_hz`.
+pub fn bundle_of(setup: &PlankBlockSetup) -> Result<LoadedBundle<8, 3>, crate::error::CliError> {
+    LoadedBundle::from_bundle(&setup.bundle())
+        .map_err(|e| crate::error::CliError::internal(format!("cannot load the Bundle: {e}")))
+}
+
+/// Run plant, controller and analyzer at the Bundle's rate from `x0`.
+pub fn run(
+    setup: &PlankBlockSetup,
+    bundle: &LoadedBundle<8, 3>,
+    sim: SimOptions,
+    x0: &SVector<f64, 8>,
+) -> SampledEpisode {
+    let strategy = setup.scenario.control.unspecified;
+    let outcome = InProcess {
+        setup,
+        bundle,
+        sim,
+        strategy,
+    }
+    .run_direct(*x0);
+    let mut controller = PlankBlockController::new(bundle, strategy);
+    let mut local = LocalModelRunner::new(bundle, strategy);
+    let events = bundle.events();
+    let n = outcome.samples.len();
+    let mut samples = Vec::with_capacity(n);
+    let mut eps_z = Vec::with_capacity(n);
+    let mut plant_events = Vec::new();
+    let mut forces = ContactForceLog::new(2);
+    let mut prev_mode = Mode::FREE;
+    for s in &outcome.samples {
+        let x = SVector::<f64, 8>::from_row_slice(&s.x);
+        let mode = Mode(s.mode);
+        let phase = HybridClock::phase_of(events, s.macro_index, mode);
+        let key = phase.reporting_key();
+        let seg = bundle.segment(key).expect("the Bundle has every segment");
+        let e_r = x - bundle.alpha(seg, s.tick);
+        let e_euclid = x - bundle.alpha(nominal_segment(bundle, s.t), s.tick);
+        eps_z.push(local.advance_to(s.tick, &e_r));
+        // The input applied from t_k on: the drive's feedforward of the
+        // phase's segment plus the command's held feedback.
+        let ff_key = match phase {
+            Phase::Measurable { key } => key,
+            Phase::Unspecified { ante, .. } => ante,
+        };
+        let ff = bundle.feedforward(
+            bundle.segment(ff_key).expect("the Bundle has every segment"),
+            s.t,
+        );
+        let feedback = controller
+            .on_sample(s, 0)
+            .map_or(SVector::zeros(), |c| SVector::from_row_slice(&c.feedback));
+        samples.push(Sample {
+            t: s.t,
+            x,
+            mode,
+            key,
+            e_r,
+            e_euclid,
+            u: ff + feedback,
+            unspecified: matches!(phase, Phase::Unspecified { .. }),
+        });
+        collect_events(s, &mut plant_events);
+        note_force(s, prev_mode, &mut forces);
+        prev_mode = mode;
+    }
+    let prediction_error = outcome.trace.iter().map(|r| r.prediction_error).collect();
+    SampledEpisode {
+        episode: Episode {
+            samples,
+            events: plant_events,
+            forces,
+            stopped: outcome.error.and_then(|e| match e {
+                PlantError::Simulation(s) => Some(s),
+                PlantError::Finished(_) => None,
+            }),
+        },
+        eps_z,
+        prediction_error,
+        period: bundle.period(),
+    }
+}
+
+/// The nominal segment at `t` (the reference's own mode sequence).
+fn nominal_segment(bundle: &LoadedBundle<8, 3>, t: f64) -> usize {
+    let ev = bundle.events();
+    let done = ev.iter().take_while(|e| t >= e.tau).count();
+    let mode = if done == 0 {
+        ev.first().map_or(Mode::FREE, |e| e.before)
+    } else {
+        ev[done - 1].after
+    };
+    bundle
+        .segment(SegmentKey {
+            macro_index: done as u32,
+            mode,
+        })
+        .expect("nominal segment")
+}
+
+/// The plant's events of one tick as simulator events (pre/post states are
+/// not on the wire: NaN).
+fn collect_events(s: &StateSample<8, 3>, out: &mut Vec<Event<8>>) {
+    for e in &s.events[..(s.n_events as usize).min(s.events.len())] {
+        let before = out.last().map_or(Mode::FREE, |p: &Event<8>| p.after);
+        out.push(Event {
+            t: e.t,
+            guards: Mode(e.guards),
+            before,
+            after: Mode(e.mode_after),
+            pre: SVector::from_element(f64::NAN),
+            post: SVector::from_element(f64::NAN),
+        });
+    }
+}
+
+/// The smallest contact force of the tick that ended at `s`, attributed to
+/// the mode the tick started in (or ended in, when it started in free flight).
+fn note_force(s: &StateSample<8, 3>, start: Mode, log: &mut ContactForceLog) {
+    if !s.min_contact_force.is_finite() {
+        return;
+    }
+    let m = if start == Mode::FREE {
+        Mode(s.mode)
+    } else {
+        start
+    };
+    let slot = &mut log.min_by_mode[m.0 as usize];
+    *slot = slot.min(s.min_contact_force);
+    if s.flags & flags::PULLED != 0 {
+        log.pulled = true;
+    }
+}
