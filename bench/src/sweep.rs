@@ -8,7 +8,9 @@ use std::str::FromStr;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
-use refspread::plot::{Color, Figure, Marker, Scale, Series, Style};
+use refspread::homogenization::LocalTrajectory;
+use refspread::plot::{Color, Figure, Marker, Panel, Scale, Series, Style};
+use refspread::study::PlankBlockSetup;
 use refspread::sim::EventSimulator;
 use refspread::study::run_episode;
 use serde_json::json;
@@ -149,24 +151,33 @@ pub struct SweepCmd {
 
 /// One (eps, t) point.
 #[derive(Debug, Clone)]
-struct Point {
-    eps: f64,
-    t: f64,
-    /// `None` when the plant had stopped (the reason).
-    value: Result<Values, String>,
+pub struct Point {
+    /// Perturbation size.
+    pub eps: f64,
+    /// Sample time [s].
+    pub t: f64,
+    /// `Err` when the plant had stopped before `t` (the reason).
+    pub value: Result<Values, String>,
 }
 
+/// What the plant and the local model give at one (eps, t).
 #[derive(Debug, Clone, Copy)]
-struct Values {
-    e_r: f64,
-    eps_z: f64,
-    pred: f64,
-    mode: refspread::hybrid::Mode,
-    unspecified: bool,
+pub struct Values {
+    /// `|x - alphabar|` (mode-matched, 3.16).
+    pub e_r: f64,
+    /// `|eps z|`.
+    pub eps_z: f64,
+    /// `|e_R - eps z|`.
+    pub pred: f64,
+    /// Plant mode.
+    pub mode: refspread::hybrid::Mode,
+    /// Inside the unspecified modes.
+    pub unspecified: bool,
 }
 
 impl Values {
-    fn rel(&self) -> f64 {
+    /// The relative first-order error `|e_R - eps z| / |eps z|`.
+    pub fn rel(&self) -> f64 {
         if self.eps_z > 0.0 {
             self.pred / self.eps_z
         } else {
@@ -214,120 +225,26 @@ impl SweepCmd {
             .num_threads(2)
             .build()
             .map_err(|e| CliError::internal(format!("cannot start worker threads: {e}")))?;
-        let check = !self.ignore_domain;
-        let rows: Vec<Vec<Point>> = pool.install(|| {
-            eps_values
-                .par_iter()
-                .map(|&eps| {
-                    let pts = match initial_state(&setup, eps) {
-                        Err(e) => times
-                            .iter()
-                            .map(|&t| Point {
-                                eps,
-                                t,
-                                value: Err(e.to_string()),
-                            })
-                            .collect(),
-                        Ok(x0) => {
-                            let mut sim = EventSimulator::new(
-                                setup.model.clone(),
-                                sim_options(check, SWEEP_SIMULTANEITY),
-                            );
-                            let mut law = law(&setup, self.loop_);
-                            let ep = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
-                            let reason = ep.stopped.as_ref().map(|e| sim_error(e).to_string());
-                            times
-                                .iter()
-                                .map(|&t| {
-                                    let value = match ep.samples.iter().find(|s| s.t == t) {
-                                        Some(s) => {
-                                            let ez = eps_z(&traj, s.key, t, eps);
-                                            Ok(Values {
-                                                e_r: s.e_r.norm(),
-                                                eps_z: ez.norm(),
-                                                pred: (s.e_r - ez).norm(),
-                                                mode: s.mode,
-                                                unspecified: s.unspecified,
-                                            })
-                                        }
-                                        None => Err(reason
-                                            .clone()
-                                            .unwrap_or_else(|| "no sample".into())),
-                                    };
-                                    Point { eps, t, value }
-                                })
-                                .collect()
-                        }
-                    };
-                    bar.inc(1);
-                    pts
-                })
-                .collect()
+        let rows = pool.install(|| {
+            compute(
+                &setup,
+                &traj,
+                self.loop_,
+                &eps_values,
+                &times,
+                !self.ignore_domain,
+                &bar,
+            )
         });
         bar.finish_and_clear();
 
         let csv_path = self.out.join("sweep.csv");
-        let mut csv = Csv::create(
-            &csv_path,
-            &[
-                "eps",
-                "t",
-                "valid",
-                "abs_x_minus_alphabar",
-                "abs_eps_z",
-                "abs_e_R_minus_eps_z",
-                "rel_err",
-                "mode",
-                "unspecified",
-                "reason",
-            ],
-        )?;
-        for p in rows.iter().flatten() {
-            let row = match &p.value {
-                Ok(v) => vec![
-                    f(p.eps),
-                    f(p.t),
-                    "1".into(),
-                    f(v.e_r),
-                    f(v.eps_z),
-                    f(v.pred),
-                    f(v.rel()),
-                    label(v.mode),
-                    if v.unspecified { "1" } else { "0" }.into(),
-                    String::new(),
-                ],
-                Err(reason) => vec![
-                    f(p.eps),
-                    f(p.t),
-                    "0".into(),
-                    "nan".into(),
-                    "nan".into(),
-                    "nan".into(),
-                    "nan".into(),
-                    String::new(),
-                    String::new(),
-                    reason.clone(),
-                ],
-            };
-            csv.row(&row)?;
-        }
-        csv.finish()?;
+        write_csv(&csv_path, &rows)?;
 
         let png_path = self.out.join("sweep.png");
         self.plot(&rows, &times).save_png(&png_path)?;
 
-        // Breakdown: the first eps (increasing) with a valid relative error above 10%.
-        let breakdown: Vec<(f64, Option<f64>)> = times
-            .iter()
-            .enumerate()
-            .map(|(j, &t)| {
-                let first = rows.iter().find_map(|r| match &r[j].value {
-                    Ok(v) if v.rel() > BREAKDOWN => Some(r[j].eps),
-                    _ => None,
-                });
-                (t, first)
-            })
-            .collect();
+        let breakdown = breakdown(&rows, &times);
         let invalid = rows.iter().flatten().filter(|p| p.value.is_err()).count();
         let first_reason = rows
             .iter()
@@ -403,85 +320,229 @@ impl SweepCmd {
             figure
         );
         let mut fig = Figure::new(&title, 1, 2).size(1400, 600);
-        let color = |j: usize, t: f64| {
-            THESIS_TIMES
-                .iter()
-                .position(|&x| x == t)
-                .map_or(Color::THESIS[j % 4], |k| Color::THESIS[k])
-        };
-        let mut left: Vec<(f64, f64)> = Vec::new();
-        {
-            let p = fig.panel_mut(0, 0);
-            p.title("(a) error and first-order prediction")
-                .x_label("ε")
-                .y_label("norm")
-                .x_scale(Scale::Log10)
-                .y_scale(Scale::Log10);
-            for (j, &t) in times.iter().enumerate() {
-                let pts = |sel: fn(&Values) -> f64| -> Vec<(f64, f64)> {
-                    rows.iter()
-                        .filter_map(|r| r[j].value.as_ref().ok().map(|v| (r[j].eps, sel(v))))
-                        .collect()
-                };
-                let (solid, dashed) = (pts(|v| v.e_r), pts(|v| v.eps_z));
-                left.extend(solid.iter().chain(&dashed));
-                p.add(Series::new(
-                    format!("t = {t} s"),
-                    solid,
-                    Style::solid(color(j, t)).width(2),
-                ));
-                p.add(Series::new("", dashed, Style::dashed(color(j, t)).width(2)));
-            }
-            p.add(Series::new(
-                "|x - ᾱ|",
-                Vec::new(),
-                Style::solid(Color::BLACK),
-            ));
-            p.add(Series::new(
-                "|ε z|",
-                Vec::new(),
-                Style::dashed(Color::BLACK),
-            ));
-            if let Some((lo, hi)) = headroom(&left) {
-                p.y_range(lo, hi);
-            }
-        }
-        let mut right: Vec<(f64, f64)> = vec![(self.eps_range.lo, BREAKDOWN)];
-        {
-            let p = fig.panel_mut(0, 1);
-            p.title("(b) relative first-order error |e_R - ε z| / |ε z|")
-                .x_label("ε")
-                .y_label("relative error")
-                .x_scale(Scale::Log10)
-                .y_scale(Scale::Log10);
-            for (j, &t) in times.iter().enumerate() {
-                let pts: Vec<(f64, f64)> = rows
-                    .iter()
-                    .filter_map(|r| r[j].value.as_ref().ok().map(|v| (r[j].eps, v.rel())))
-                    .collect();
-                right.extend(&pts);
-                p.add(Series::new(
-                    format!("t = {t} s"),
-                    pts,
-                    Style::solid(color(j, t)).width(2).marker(Marker::Circle),
-                ));
-            }
-            let (lo, hi) = (self.eps_range.lo, self.eps_range.hi);
-            p.add(Series::new(
-                "10 %",
-                vec![(lo, BREAKDOWN), (hi, BREAKDOWN)],
-                Style::dotted(Color::GREY).width(2),
-            ));
-            if let Some((lo, hi)) = headroom(&right) {
-                p.y_range(lo, hi);
-            }
-        }
+        norm_panel(
+            fig.panel_mut(0, 0)
+                .title("(a) error and first-order prediction"),
+            rows,
+            times,
+        );
+        rel_panel(
+            fig.panel_mut(0, 1)
+                .title("(b) relative first-order error |e_R - ε z| / |ε z|"),
+            rows,
+            times,
+            (self.eps_range.lo, self.eps_range.hi),
+        );
         fig
     }
 }
 
+/// Simulate every eps (in parallel on the current rayon pool) and compare
+/// with the local model trajectory `traj` at `times`. `bar` ticks once per eps.
+pub fn compute(
+    setup: &PlankBlockSetup,
+    traj: &LocalTrajectory<8>,
+    loop_: LoopArg,
+    eps_values: &[f64],
+    times: &[f64],
+    check_domain: bool,
+    bar: &ProgressBar,
+) -> Vec<Vec<Point>> {
+    eps_values
+        .par_iter()
+        .map(|&eps| {
+            let pts = match initial_state(setup, eps) {
+                Err(e) => times
+                    .iter()
+                    .map(|&t| Point {
+                        eps,
+                        t,
+                        value: Err(e.to_string()),
+                    })
+                    .collect(),
+                Ok(x0) => {
+                    let mut sim = EventSimulator::new(
+                        setup.model.clone(),
+                        sim_options(check_domain, SWEEP_SIMULTANEITY),
+                    );
+                    let mut law = law(setup, loop_);
+                    let ep = run_episode(&mut sim, &setup.reference, &mut law, &x0, times);
+                    let reason = ep.stopped.as_ref().map(|e| sim_error(e).to_string());
+                    times
+                        .iter()
+                        .map(|&t| {
+                            let value = match ep.samples.iter().find(|s| s.t == t) {
+                                Some(s) => {
+                                    let ez = eps_z(traj, s.key, t, eps);
+                                    Ok(Values {
+                                        e_r: s.e_r.norm(),
+                                        eps_z: ez.norm(),
+                                        pred: (s.e_r - ez).norm(),
+                                        mode: s.mode,
+                                        unspecified: s.unspecified,
+                                    })
+                                }
+                                None => {
+                                    Err(reason.clone().unwrap_or_else(|| "no sample".into()))
+                                }
+                            };
+                            Point { eps, t, value }
+                        })
+                        .collect()
+                }
+            };
+            bar.inc(1);
+            pts
+        })
+        .collect()
+}
+
+/// One CSV row per (eps, t); invalid points carry the reason.
+pub fn write_csv(path: &std::path::Path, rows: &[Vec<Point>]) -> Result<(), CliError> {
+    let mut csv = Csv::create(
+        path,
+        &[
+            "eps",
+            "t",
+            "valid",
+            "abs_x_minus_alphabar",
+            "abs_eps_z",
+            "abs_e_R_minus_eps_z",
+            "rel_err",
+            "mode",
+            "unspecified",
+            "reason",
+        ],
+    )?;
+    for p in rows.iter().flatten() {
+        let row = match &p.value {
+            Ok(v) => vec![
+                f(p.eps),
+                f(p.t),
+                "1".into(),
+                f(v.e_r),
+                f(v.eps_z),
+                f(v.pred),
+                f(v.rel()),
+                label(v.mode),
+                if v.unspecified { "1" } else { "0" }.into(),
+                String::new(),
+            ],
+            Err(reason) => vec![
+                f(p.eps),
+                f(p.t),
+                "0".into(),
+                "nan".into(),
+                "nan".into(),
+                "nan".into(),
+                "nan".into(),
+                String::new(),
+                String::new(),
+                reason.clone(),
+            ],
+        };
+        csv.row(&row)?;
+    }
+    csv.finish()
+}
+
+/// Per time: the first eps (increasing) whose valid relative error exceeds [`BREAKDOWN`].
+pub fn breakdown(rows: &[Vec<Point>], times: &[f64]) -> Vec<(f64, Option<f64>)> {
+    times
+        .iter()
+        .enumerate()
+        .map(|(j, &t)| {
+            let first = rows.iter().find_map(|r| match &r[j].value {
+                Ok(v) if v.rel() > BREAKDOWN => Some(r[j].eps),
+                _ => None,
+            });
+            (t, first)
+        })
+        .collect()
+}
+
+/// The thesis colour of sample time `t` (beige/red/magenta/blue for 0.8/1.2/1.8/3 s).
+pub fn time_color(j: usize, t: f64) -> Color {
+    THESIS_TIMES
+        .iter()
+        .position(|&x| x == t)
+        .map_or(Color::THESIS[j % 4], |k| Color::THESIS[k])
+}
+
+/// The thesis's sweep panel: solid `|x - alphabar|`, dashed `|eps z|` against eps, log-log.
+pub fn norm_panel(p: &mut Panel, rows: &[Vec<Point>], times: &[f64]) {
+    p.x_label("ε")
+        .y_label("norm")
+        .x_scale(Scale::Log10)
+        .y_scale(Scale::Log10);
+    let mut all: Vec<(f64, f64)> = Vec::new();
+    for (j, &t) in times.iter().enumerate() {
+        let pts = |sel: fn(&Values) -> f64| -> Vec<(f64, f64)> {
+            rows.iter()
+                .filter_map(|r| r[j].value.as_ref().ok().map(|v| (r[j].eps, sel(v))))
+                .collect()
+        };
+        let (solid, dashed) = (pts(|v| v.e_r), pts(|v| v.eps_z));
+        all.extend(solid.iter().chain(&dashed));
+        p.add(Series::new(
+            format!("t = {t} s"),
+            solid,
+            Style::solid(time_color(j, t)).width(2),
+        ));
+        p.add(Series::new(
+            "",
+            dashed,
+            Style::dashed(time_color(j, t)).width(2),
+        ));
+    }
+    p.add(Series::new(
+        "|x - ᾱ|",
+        Vec::new(),
+        Style::solid(Color::BLACK),
+    ));
+    p.add(Series::new(
+        "|ε z|",
+        Vec::new(),
+        Style::dashed(Color::BLACK),
+    ));
+    if let Some((lo, hi)) = headroom(&all) {
+        p.y_range(lo, hi);
+    }
+}
+
+/// The relative first-order error against eps with the breakdown threshold.
+pub fn rel_panel(p: &mut Panel, rows: &[Vec<Point>], times: &[f64], (lo, hi): (f64, f64)) {
+    p.x_label("ε")
+        .y_label("relative error")
+        .x_scale(Scale::Log10)
+        .y_scale(Scale::Log10);
+    let mut all: Vec<(f64, f64)> = vec![(lo, BREAKDOWN)];
+    for (j, &t) in times.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter_map(|r| r[j].value.as_ref().ok().map(|v| (r[j].eps, v.rel())))
+            .collect();
+        all.extend(&pts);
+        p.add(Series::new(
+            format!("t = {t} s"),
+            pts,
+            Style::solid(time_color(j, t))
+                .width(2)
+                .marker(Marker::Circle),
+        ));
+    }
+    p.add(Series::new(
+        "10 %",
+        vec![(lo, BREAKDOWN), (hi, BREAKDOWN)],
+        Style::dotted(Color::GREY).width(2),
+    ));
+    if let Some((lo, hi)) = headroom(&all) {
+        p.y_range(lo, hi);
+    }
+}
+
 /// A log-scale y range with room above the data for the legend (upper right).
-fn headroom(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+pub fn headroom(points: &[(f64, f64)]) -> Option<(f64, f64)> {
     let ys: Vec<f64> = points
         .iter()
         .map(|p| p.1)
