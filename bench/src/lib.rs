@@ -12,6 +12,7 @@ pub mod inprocess;
 pub mod jump_gains;
 pub mod output;
 pub mod reference;
+pub mod reproduce;
 pub mod simulate;
 pub mod sweep;
 
@@ -44,7 +45,8 @@ refspread reference\n  \
 refspread simulate --case case3 --eps 1 --loop closed\n  \
 refspread jump-gains --compare-thesis\n  \
 refspread sweep --case case1 --eps-range 1e-4:1:25 --out out/sweep\n  \
-refspread compare-timestep\n\n\
+refspread compare-timestep\n  \
+refspread reproduce --out out/chapter5\n\n\
 Run `refspread help <command>` for the equations and flags of each command."
 )]
 pub struct Cli {
@@ -62,6 +64,7 @@ pub enum Command {
     JumpGains(jump_gains::JumpGainsCmd),
     Sweep(sweep::SweepCmd),
     CompareTimestep(compare_timestep::CompareTimestepCmd),
+    Reproduce(reproduce::ReproduceCmd),
 }
 
 impl Cli {
@@ -73,6 +76,7 @@ impl Cli {
             Command::JumpGains(c) => c.run(),
             Command::Sweep(c) => c.run(),
             Command::CompareTimestep(c) => c.run(),
+            Command::Reproduce(c) => c.run(),
         }
     }
 }

@@ -455,7 +455,8 @@ fn sample(
     }
 }
 
-const STATE_NAMES: [&str; 8] = [
+/// Names of the state components in the order of (5.19).
+pub const STATE_NAMES: [&str; 8] = [
     "x_l",
     "y_l",
     "theta_l",

@@ -10,8 +10,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use refspread::homogenization::LocalTrajectory;
 use refspread::plot::{Color, Figure, Marker, Panel, Scale, Series, Style};
-use refspread::study::PlankBlockSetup;
 use refspread::sim::EventSimulator;
+use refspread::study::PlankBlockSetup;
 use refspread::study::run_episode;
 use serde_json::json;
 
@@ -382,9 +382,7 @@ pub fn compute(
                                         unspecified: s.unspecified,
                                     })
                                 }
-                                None => {
-                                    Err(reason.clone().unwrap_or_else(|| "no sample".into()))
-                                }
+                                None => Err(reason.clone().unwrap_or_else(|| "no sample".into())),
                             };
                             Point { eps, t, value }
                         })

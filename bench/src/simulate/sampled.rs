@@ -93,7 +93,9 @@ pub fn run(
             Phase::Unspecified { ante, .. } => ante,
         };
         let ff = bundle.feedforward(
-            bundle.segment(ff_key).expect("the Bundle has every segment"),
+            bundle
+                .segment(ff_key)
+                .expect("the Bundle has every segment"),
             s.t,
         );
         let feedback = controller
