@@ -12,11 +12,13 @@
 //! * [`cli_jump_gains`] — `jump-gains`: keys, shaping (5.26), the (E.5)/(E.6) comparison
 //! * [`cli_sweep`]     — `sweep`: CSV + PNG on a tiny range, breakdown report
 //! * [`cli_errors`]    — bad input as a new user would type it: one line on stderr, exit 2, no panic
+//! * [`cli_reproduce`] — `reproduce --only`: PNG + CSV + report.md sections; `simulate --control sampled`
 
 mod cli_errors;
 mod cli_help;
 mod cli_jump_gains;
 mod cli_reference;
+mod cli_reproduce;
 mod cli_simulate;
 mod cli_sweep;
 mod cli_timestep;

@@ -409,13 +409,9 @@ slow convergence for K = 40."
         let p_top = plots::y_max(p_lines.iter().map(Vec::as_slice)) * 1.1;
         for &unb in variants {
             let suffix = if unb { "-unbounded-plank" } else { "" };
-            let plank = if unb {
-                " — unbounded plank (domain check off)"
-            } else {
-                ""
-            };
+            let plank = if unb { " — unbounded plank" } else { "" };
             let mut fig = Figure::new(
-                &format!("Figure {pid} (reproduced): first-order error |x_{name} - ᾱ - ε z_{name}|, ε = {eps}, closed loop{plank}"),
+                &format!("Figure {pid} (reproduced): |x_{name} - ᾱ - ε z_{name}|, ε = {eps}, closed loop{plank}"),
                 1,
                 1,
             )

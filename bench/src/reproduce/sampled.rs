@@ -118,6 +118,15 @@ pub fn sampled(ctx: &Ctx<'_>) -> Result<Output, CliError> {
             .x_label("t [s]")
             .y_label(format!("state difference {STATE_UNITS}"))
             .y_scale(Scale::Log10);
+        let (lo, hi) = diffs
+            .iter()
+            .flatten()
+            .map(|p| p.1)
+            .filter(|y| y.is_finite() && *y > 0.0)
+            .fold((f64::INFINITY, 0.0_f64), |(a, b), y| (a.min(y), b.max(y)));
+        if hi > 0.0 {
+            p.y_range(lo * 0.5, hi * 1e4);
+        }
         for (i, (row, d)) in rows.iter().zip(&diffs).enumerate() {
             p.add(Series::new(
                 format!("{} Hz", row.rate),
