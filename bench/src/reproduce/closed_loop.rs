@@ -254,7 +254,8 @@ so the impacts do not depend on K.\n",
                 (Case::Case2, 400) => "ERRATA (independent computation): about 0.14 at 3 s",
                 (Case::Case2, 1000) => "ERRATA (independent computation): about 0.09 at 3 s",
                 (Case::Case2, _) => "converges (figure only)",
-                (Case::Case3, _) => "converges, less effort than case2 (figure only)",
+                (Case::Case3, 40) => "converges, with less effort than case2 (figure only)",
+                (Case::Case3, _) => "converges (figure only)",
                 _ => "",
             };
             let ours = match c.stop_text() {

@@ -182,9 +182,17 @@ sampled`.\n"
             .join(" / ")
     };
     let c = |t| cont_at(t).map_or("-".into(), g);
+    let traj = super::data::local(&setup, &setup.jump_gains, true)?;
+    let pred_cont = continuous
+        .samples
+        .last()
+        .filter(|s| (s.t - r.tf).abs() < 1e-9)
+        .map_or("-".into(), |s| {
+            g((s.e_r - crate::common::eps_z(&traj, s.key, s.t, 1.0)).norm())
+        });
     let _ = writeln!(
         body,
-        "| continuous | {} | {} | {} | 0 | - | {} |",
+        "| continuous | {} | {} | {} | 0 | {pred_cont} (continuous local model) | {} |",
         c(1.2),
         c(1.8),
         c(3.0),
