@@ -71,7 +71,7 @@ fn gain_runs(ctx: &Ctx<'_>, case: Case, eps: f64) -> Result<Vec<GainRun>, CliErr
 fn legend(k: f64, run: &PlantRun) -> String {
     match (run.stop_short(), run.exit_time()) {
         (Some(t), Some(_)) => format!("K = {k} (× {t})"),
-        (Some(t), None) => format!("K = {k} (× off scale, {t})"),
+        (Some(_), None) => format!("K = {k} (× diverges, off scale)"),
         _ => format!("K = {k}"),
     }
 }

@@ -278,7 +278,7 @@ impl ReproduceCmd {
                 .par_iter()
                 .map(|(ids, task)| {
                     let r = task(&ctx);
-                    bar.set_message(ids.join(", "));
+                    bar.set_message(format!("done: {}", ids.join(", ")));
                     bar.inc(1);
                     r
                 })
