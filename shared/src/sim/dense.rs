@@ -2,7 +2,7 @@
 //! can be evaluated anywhere on its interval (used for the free plank motion
 //! and for extended reference segments obtained by integration).
 
-use super::dopri::{DenseStep, Dopri5, IntegrationError, Ode, Tolerances};
+use super::dopri::{DenseStep, Dopri5, IntegrationError, MAX_STEPS, Ode, Tolerances};
 use nalgebra::SVector;
 
 /// A smooth solution on `[t_lo, t_hi]`, forward or backward integrated.
@@ -27,6 +27,12 @@ impl<const N: usize> DenseTrajectory<N> {
         let (mut t, mut x) = (t_from, *x_from);
         let mut steps = Vec::new();
         while t != t_to {
+            if solver.stats.accepted >= MAX_STEPS {
+                return Err(IntegrationError::TooManySteps {
+                    t,
+                    steps: solver.stats.accepted,
+                });
+            }
             let st = solver.step(f, t, &x, t_to)?;
             t = st.dense.t1();
             if (t - t_to).abs() <= 1e-15 * t_to.abs().max(1.0) {
@@ -96,5 +102,26 @@ mod tests {
                 "t = {t}"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod explosion {
+    use super::*;
+    use nalgebra::Vector1;
+
+    #[test]
+    fn an_exploding_solution_is_an_error_not_a_hang() {
+        // xdot = 1e4 x grows by e^30000 over 3 s: finite for a while, then not.
+        let mut f = |_t: f64, x: &Vector1<f64>| x * 1e4;
+        let r = DenseTrajectory::integrate(
+            &mut f,
+            0.0,
+            &Vector1::new(1.0),
+            3.0,
+            Tolerances::default(),
+            0.01,
+        );
+        assert!(r.is_err(), "must stop");
     }
 }

@@ -50,6 +50,16 @@ pub enum IntegrationError {
         /// Where.
         t: f64,
     },
+    /// More steps than the cap: the solution explodes or the problem is too stiff.
+    #[error(
+        "gave up after {steps} steps at t = {t:.9} s (the solution grows without bound or the problem is stiff)"
+    )]
+    TooManySteps {
+        /// Where.
+        t: f64,
+        /// Steps taken.
+        steps: u64,
+    },
     /// The step size fell below its floor (the problem is stiff or singular here).
     #[error("step size underflow at t = {t:.9} s (h = {h:.3e})")]
     StepUnderflow {
@@ -366,6 +376,11 @@ impl<const N: usize> Dopri5<N> {
     }
 }
 
+/// Largest number of accepted steps of one [`integrate`] or
+/// [`super::DenseTrajectory::integrate`] call (a 3 s horizon at tolerance
+/// 1e-13 needs a few thousand).
+pub const MAX_STEPS: u64 = 200_000;
+
 /// Integrate from `(t0, x0)` to `t1` and return the final state (convenience
 /// for smooth problems without events).
 pub fn integrate<const N: usize, F: Ode<N>>(
@@ -378,6 +393,12 @@ pub fn integrate<const N: usize, F: Ode<N>>(
     let mut solver = Dopri5::new(tol);
     let (mut t, mut x) = (t0, *x0);
     while t != t1 {
+        if solver.stats.accepted >= MAX_STEPS {
+            return Err(IntegrationError::TooManySteps {
+                t,
+                steps: solver.stats.accepted,
+            });
+        }
         let step = solver.step(f, t, &x, t1)?;
         x = step.x1;
         t = step.dense.t1();

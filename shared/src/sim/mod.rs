@@ -6,7 +6,9 @@ pub mod dense;
 pub mod dopri;
 
 pub use dense::DenseTrajectory;
-pub use dopri::{Accepted, DenseStep, Dopri5, IntegrationError, Ode, Tolerances, integrate};
+pub use dopri::{
+    Accepted, DenseStep, Dopri5, IntegrationError, MAX_STEPS, Ode, Tolerances, integrate,
+};
 pub mod event;
 pub mod moreau;
 
