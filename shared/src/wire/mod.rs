@@ -23,7 +23,7 @@ pub use clock::monotonic_ns;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever a payload's meaning or layout changes.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// At most this many events are reported per tick (one nominal event of up
 /// to four guards closing one at a time).
@@ -110,7 +110,8 @@ pub struct StateSample<const NX: usize, const NU: usize> {
 pub struct Command<const NX: usize, const NU: usize> {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
-    /// 0 = measurable period (3.15), 1 = unspecified modes (3.18)/(3.19).
+    /// [`phase`]: measurable period (3.15), unspecified modes (3.18)/(3.19), or a
+    /// refusal / episode marker of the pipeline.
     pub phase: u32,
     /// The sample tick this command answers; the plant holds it over `[t_k, t_{k+1}]`.
     pub tick: u64,
@@ -136,9 +137,52 @@ pub mod role {
     pub const CONTROLLER: u32 = 2;
     /// The analyzer.
     pub const ANALYZER: u32 = 3;
+
+    /// The role's name (`"plant"`, `"controller"`, `"analyzer"`, `"unknown"`).
+    pub fn name(role: u32) -> &'static str {
+        match role {
+            PLANT => "plant",
+            CONTROLLER => "controller",
+            ANALYZER => "analyzer",
+            _ => "unknown",
+        }
+    }
 }
 
-/// Announced by every process at start-up; peers refuse mismatches.
+/// Values of [`Command::phase`].
+pub mod phase {
+    /// Measurable period (3.15): feedback `-K e_R`.
+    pub const MEASURABLE: u32 = 0;
+    /// Unspecified modes (3.18)/(3.19).
+    pub const UNSPECIFIED: u32 = 1;
+    /// The controller refused the sample (schema, non-finite, order): the
+    /// plant runs this tick on feedforward only, exactly as if no command had
+    /// come, but without waiting for one (lockstep stays deterministic).
+    pub const REFUSED: u32 = 2;
+    /// Not a command: the controller saw the last sample of an episode
+    /// (`tick` is that sample's). Marks the episode boundary in the command
+    /// stream for the analyzer; the plant ignores it.
+    pub const EPISODE_END: u32 = 3;
+}
+
+/// Values of [`Hello::pacing`].
+pub mod pacing {
+    /// The plant waits for tick k's command before integrating tick k.
+    pub const LOCKSTEP: u32 = 0;
+    /// Ticks on absolute `CLOCK_MONOTONIC` deadlines at the control rate.
+    pub const REALTIME: u32 = 1;
+}
+
+/// Values of [`Hello::state`].
+pub mod hello_state {
+    /// The sender has joined the run and waits for its peers.
+    pub const JOINED: u32 = 0;
+    /// The sender has created all its data ports and is ready for tick 0.
+    pub const READY: u32 = 1;
+}
+
+/// Announced by every process at start-up; peers refuse mismatches. The
+/// plant's Hello also tells the others how the run is paced.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Hello {
@@ -148,14 +192,22 @@ pub struct Hello {
     pub role: u32,
     /// Process id.
     pub pid: u32,
-    /// Padding (zero).
-    pub reserved: u32,
+    /// [`hello_state`] of the sender.
+    pub state: u32,
     /// Hash of the scenario the sender runs.
     pub scenario_hash: u64,
     /// Hash of the Bundle the sender uses.
     pub bundle_hash: u64,
     /// Control rate [Hz].
     pub rate_hz: f64,
+    /// Ticks per episode `N` (samples `0..=N`).
+    pub ticks: u32,
+    /// [`pacing`] (the plant's decides; others send what they were told, or 0).
+    pub pacing: u32,
+    /// Episodes the plant runs back to back (0 from other roles).
+    pub episodes: u32,
+    /// Padding (zero).
+    pub reserved: u32,
     /// The sender's crate version, NUL-padded ASCII.
     pub version: [u8; 32],
 }
