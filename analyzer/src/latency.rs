@@ -148,6 +148,13 @@ impl Latency {
         self.record(Hop::RoundTrip, rt);
     }
 
+    /// Forget the per-tick stamps but keep the histograms: the next episode
+    /// restarts its ticks at 0, and a stamp of the previous episode must not
+    /// be matched with them.
+    pub fn new_episode(&mut self) {
+        self.ring = [Pending::default(); RING];
+    }
+
     /// The most recent round trip [ns].
     pub fn last_round_trip_ns(&self) -> u64 {
         self.last_round_trip

@@ -34,6 +34,10 @@ pub struct Plant<'b, S, const NQ: usize, const NX: usize, const NC: usize, const
     pub fallbacks: u64,
     /// Ticks with more events than a sample can carry.
     pub overflowed_events: u64,
+    /// Ticks that held the previous command's feedback ([`Plant::step_holding`]).
+    pub held: u64,
+    /// Feedback and tick of the last accepted command.
+    last_command: Option<(SVector<f64, NU>, u64)>,
 }
 
 /// The thesis's plank-block plant.
@@ -66,6 +70,8 @@ where
             rejected: 0,
             fallbacks: 0,
             overflowed_events: 0,
+            held: 0,
+            last_command: None,
         }
     }
 
@@ -158,14 +164,62 @@ where
         if self.finished() {
             return Err(PlantError::Finished(self.tick));
         }
-        let (feedback, command_tick, mut fl) = match cmd.map(|c| (c, self.accept(c))) {
-            Some((c, Ok(fb))) => (fb, c.tick, 0),
+        let (feedback, command_tick, fl) = match cmd.map(|c| (c, self.accept(c))) {
+            Some((c, Ok(fb))) => {
+                self.last_command = Some((fb, c.tick));
+                (fb, c.tick, 0)
+            }
             Some((_, Err(_))) => {
                 self.rejected += 1;
                 (SVector::zeros(), u64::MAX, flags::FALLBACK)
             }
             None => (SVector::zeros(), u64::MAX, flags::FALLBACK),
         };
+        self.advance(
+            feedback,
+            command_tick,
+            fl | extra_flags,
+            command_received_ns,
+        )
+    }
+
+    /// Advance over `[t_k, t_{k+1}]` holding the feedback of the last
+    /// accepted command (realtime pacing when tick k's command missed its
+    /// deadline: a zero-order hold, as an actuator would). Before any
+    /// command was accepted this is the feedforward-only fallback
+    /// ([`flags::FALLBACK`]). `extra_flags` (usually [`flags::MISSED`]) are
+    /// added to the new sample; the sample's `command_tick` names the held
+    /// command.
+    pub fn step_holding(
+        &mut self,
+        command_received_ns: u64,
+        extra_flags: u32,
+    ) -> Result<StateSample<NX, NU>, PlantError> {
+        if self.finished() {
+            return Err(PlantError::Finished(self.tick));
+        }
+        let (feedback, command_tick, fl) = match self.last_command {
+            Some((fb, tick)) => {
+                self.held += 1;
+                (fb, tick, 0)
+            }
+            None => (SVector::zeros(), u64::MAX, flags::FALLBACK),
+        };
+        self.advance(
+            feedback,
+            command_tick,
+            fl | extra_flags,
+            command_received_ns,
+        )
+    }
+
+    fn advance(
+        &mut self,
+        feedback: SVector<f64, NU>,
+        command_tick: u64,
+        mut fl: u32,
+        command_received_ns: u64,
+    ) -> Result<StateSample<NX, NU>, PlantError> {
         if fl & flags::FALLBACK != 0 {
             self.fallbacks += 1;
         }
@@ -184,11 +238,6 @@ where
             fl |= flags::PULLED;
         }
         result?;
-        Ok(self.sample(
-            fl | extra_flags,
-            u_applied,
-            command_tick,
-            command_received_ns,
-        ))
+        Ok(self.sample(fl, u_applied, command_tick, command_received_ns))
     }
 }
