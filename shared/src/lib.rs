@@ -12,4 +12,5 @@ pub mod scenario;
 pub mod sim;
 pub mod study;
 pub mod thesis;
+pub mod transport;
 pub mod wire;

@@ -1,0 +1,510 @@
+//! The run's services and each role's ports, with every limit explicit.
+//!
+//! | service (`refspread/<run>/...`) | pattern | writer | readers |
+//! |---|---|---|---|
+//! | `state` | pub-sub [`StateSample`] | plant | controller (buffer 8), analyzer (buffer [`Limits::analyzer_buffer`]) |
+//! | `command` | pub-sub [`Command`] | controller | plant (buffer 8), analyzer (buffer [`Limits::analyzer_buffer`]) |
+//! | `report` | pub-sub [`Report`] | analyzer | optional live viewers |
+//! | `state` | event | plant, every tick | controller |
+//! | `command` | event | controller, every command | plant |
+//! | `analyzer` | event | plant, every [`Limits::wake_every`] ticks and at the last | analyzer |
+//! | `report` | event | analyzer, after each batch | optional live viewers |
+//!
+//! Settings, the same in every process (an opener asking for more than the
+//! creator allowed fails, so they are derived from the plant's Hello):
+//! safe overflow **off** (a full reader buffer never silently loses its
+//! oldest sample), history 0, publishers use [`BackpressureStrategy::DiscardData`]
+//! (a sender never blocks on a slow or dead reader; the sample is dropped
+//! for that reader only and `send` reports one reader fewer). Payloads are
+//! written in place into a loaned shared-memory chunk (`loan_uninit` +
+//! `write_payload`): no serialization.
+//!
+//! Wake-ups are iceoryx2 events waited on with `Listener::timed_wait`, which
+//! drains what it wakes on (a WaitSet must be drained by hand or it spins at
+//! 100 % CPU, `/work/iox-report.md` §3). The analyzer is woken in batches:
+//! waking it on every tick cost 20-48 % CPU and shifted the loop's median.
+
+use super::run::{Ipc, Run};
+use super::{Result, TransportError, stop_requested};
+use crate::wire::{Command, Report, StateSample};
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::fmt::Debug;
+use std::time::Duration;
+
+/// How the plant paces the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Pacing {
+    /// The plant waits for tick k's command before integrating tick k: as
+    /// fast as possible, deterministic (bit-identical to the in-process run).
+    Lockstep,
+    /// Ticks at the control rate on absolute `CLOCK_MONOTONIC` deadlines; a
+    /// command later than one period is missed and the plant holds the last.
+    Realtime,
+}
+
+impl Pacing {
+    /// The [`crate::wire::pacing`] constant.
+    pub fn wire(self) -> u32 {
+        match self {
+            Pacing::Lockstep => crate::wire::pacing::LOCKSTEP,
+            Pacing::Realtime => crate::wire::pacing::REALTIME,
+        }
+    }
+
+    /// From a [`crate::wire::pacing`] constant.
+    pub fn from_wire(v: u32) -> Option<Pacing> {
+        [Pacing::Lockstep, Pacing::Realtime]
+            .into_iter()
+            .find(|p| p.wire() == v)
+    }
+
+    /// `"lockstep"` or `"realtime"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Pacing::Lockstep => "lockstep",
+            Pacing::Realtime => "realtime",
+        }
+    }
+}
+
+impl std::fmt::Display for Pacing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Pacing {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "lockstep" => Ok(Pacing::Lockstep),
+            "realtime" => Ok(Pacing::Realtime),
+            _ => Err(format!(
+                "unknown pacing {s:?} (expected lockstep or realtime)"
+            )),
+        }
+    }
+}
+
+/// Buffer sizes and wake-up batching of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// The analyzer's buffer on `state` and `command` (and the services'
+    /// `subscriber_max_buffer_size`).
+    pub analyzer_buffer: usize,
+    /// The controller's buffer on `state` and the plant's on `command`.
+    pub link_buffer: usize,
+    /// The plant wakes the analyzer every this many ticks (and at the last).
+    pub wake_every: u64,
+}
+
+/// Longest lockstep buffer: a whole episode up to this size (8 MiB of samples per reader).
+const LOCKSTEP_BUFFER_MAX: usize = 32_768;
+
+impl Limits {
+    /// Limits for `episodes` episodes of `ticks` ticks at `rate_hz`.
+    ///
+    /// Realtime: the analyzer's buffer holds 0.5 s of ticks (at least 1024):
+    /// it survives a 250 ms VM stall with margin. Lockstep has no rate, so
+    /// the buffer holds the whole run up to 32768 samples (a lockstep run is
+    /// also the reference the analyzer's science is checked against, so it
+    /// must not lose a sample). The analyzer is woken every ~5 ms of ticks
+    /// (realtime) or every 64 ticks (lockstep).
+    pub fn new(pacing: Pacing, rate_hz: f64, ticks: u32, episodes: u32) -> Limits {
+        let samples = (ticks as usize + 1) * episodes.max(1) as usize;
+        let (analyzer_buffer, wake_every) = match pacing {
+            Pacing::Lockstep => (samples.min(LOCKSTEP_BUFFER_MAX), 64),
+            Pacing::Realtime => {
+                let half_second = (rate_hz * 0.5).ceil() as usize;
+                (
+                    half_second.max(1024).min(samples.max(16)),
+                    ((rate_hz * 5e-3).round() as u64).max(1),
+                )
+            }
+        };
+        Limits {
+            analyzer_buffer: analyzer_buffer.max(16),
+            link_buffer: 8,
+            wake_every,
+        }
+    }
+}
+
+const MAX_PUBLISHERS: usize = 2;
+const MAX_SUBSCRIBERS: usize = 4;
+const MAX_NODES: usize = 8;
+const MAX_EVENT_PORTS: usize = 4;
+
+type PubSub<T> = publish_subscribe::PortFactory<Ipc, T, ()>;
+type EventService = event::PortFactory<Ipc>;
+
+fn pubsub<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    run: &Run,
+    leaf: &str,
+    buffer: usize,
+) -> Result<PubSub<T>> {
+    let name = run.service_name(leaf)?;
+    node.service_builder(&name)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(false)
+        .history_size(0)
+        .subscriber_max_buffer_size(buffer)
+        .subscriber_max_borrowed_samples(2)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| TransportError::iceoryx(format!("open service {name}"), e))
+}
+
+fn event_service(node: &Node<Ipc>, run: &Run, leaf: &str) -> Result<EventService> {
+    let name = run.service_name(leaf)?;
+    node.service_builder(&name)
+        .event()
+        .max_notifiers(MAX_EVENT_PORTS)
+        .max_listeners(MAX_EVENT_PORTS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| TransportError::iceoryx(format!("open event service {name}"), e))
+}
+
+fn publisher<T: Debug + ZeroCopySend + 'static>(
+    s: &PubSub<T>,
+    what: &str,
+) -> Result<Publisher<Ipc, T, ()>> {
+    s.publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .max_loaned_samples(2)
+        .create()
+        .map_err(|e| TransportError::iceoryx(format!("create publisher on {what}"), e))
+}
+
+fn subscriber<T: Debug + ZeroCopySend + 'static>(
+    s: &PubSub<T>,
+    buffer: usize,
+    what: &str,
+) -> Result<Subscriber<Ipc, T, ()>> {
+    s.subscriber_builder()
+        .buffer_size(buffer)
+        .create()
+        .map_err(|e| TransportError::iceoryx(format!("create subscriber on {what}"), e))
+}
+
+fn notifier(s: &EventService, what: &str) -> Result<Notifier<Ipc>> {
+    s.notifier_builder()
+        .create()
+        .map_err(|e| TransportError::iceoryx(format!("create notifier on {what}"), e))
+}
+
+fn listener(s: &EventService, what: &str) -> Result<Listener<Ipc>> {
+    s.listener_builder()
+        .create()
+        .map_err(|e| TransportError::iceoryx(format!("create listener on {what}"), e))
+}
+
+/// Write `value` in place into a loaned chunk and send it; returns the
+/// number of readers it reached.
+fn publish<T: Debug + ZeroCopySend + Copy + 'static>(
+    p: &Publisher<Ipc, T, ()>,
+    value: T,
+    what: &str,
+) -> Result<usize> {
+    let chunk = p
+        .loan_uninit()
+        .map_err(|e| TransportError::iceoryx(format!("loan on {what}"), e))?;
+    chunk
+        .write_payload(value)
+        .send()
+        .map_err(|e| TransportError::iceoryx(format!("send on {what}"), e))
+}
+
+fn take<T: Debug + ZeroCopySend + Copy + 'static>(
+    s: &Subscriber<Ipc, T, ()>,
+    what: &str,
+) -> Result<Option<T>> {
+    match s.receive() {
+        Ok(Some(sample)) => Ok(Some(*sample)),
+        Ok(None) => Ok(None),
+        Err(e) => Err(TransportError::iceoryx(format!("receive on {what}"), e)),
+    }
+}
+
+fn notify(n: &Notifier<Ipc>, what: &str) -> Result<usize> {
+    n.notify()
+        .map_err(|e| TransportError::iceoryx(format!("notify on {what}"), e))
+}
+
+/// What a wait returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Something was notified (and the notifications were drained).
+    Notified,
+    /// The timeout passed (or a signal that is not a stop request arrived).
+    Quiet,
+}
+
+/// Block on `l` for at most `timeout`, draining what is pending. SIGINT or
+/// SIGTERM gives [`TransportError::Terminated`].
+pub fn wait_on(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake> {
+    if stop_requested() {
+        return Err(TransportError::Terminated);
+    }
+    match l.timed_wait(|_| {}, timeout) {
+        Ok(0) => Ok(Wake::Quiet),
+        Ok(_) => Ok(Wake::Notified),
+        Err(ListenerWaitError::InterruptSignal) => {
+            if stop_requested() {
+                Err(TransportError::Terminated)
+            } else {
+                Ok(Wake::Quiet)
+            }
+        }
+        Err(e) => Err(TransportError::iceoryx(format!("wait on {what}"), e)),
+    }
+}
+
+/// Every service of a run.
+pub struct Services<const NX: usize, const NU: usize> {
+    state: PubSub<StateSample<NX, NU>>,
+    command: PubSub<Command<NX, NU>>,
+    report: PubSub<Report>,
+    state_ev: EventService,
+    command_ev: EventService,
+    analyzer_ev: EventService,
+    report_ev: EventService,
+}
+
+impl<const NX: usize, const NU: usize> Services<NX, NU> {
+    /// Open (or create) every service of `run` with `limits`.
+    pub fn open(node: &Node<Ipc>, run: &Run, limits: &Limits) -> Result<Self> {
+        let b = limits.analyzer_buffer;
+        Ok(Self {
+            state: pubsub(node, run, "state", b)?,
+            command: pubsub(node, run, "command", b)?,
+            report: pubsub(node, run, "report", b.min(4096))?,
+            state_ev: event_service(node, run, "state")?,
+            command_ev: event_service(node, run, "command")?,
+            analyzer_ev: event_service(node, run, "analyzer")?,
+            report_ev: event_service(node, run, "report")?,
+        })
+    }
+
+    /// Who is connected right now.
+    pub fn connections(&self) -> Connections {
+        Connections {
+            state_subscribers: self.state.dynamic_config().number_of_subscribers(),
+            command_publishers: self.command.dynamic_config().number_of_publishers(),
+            command_subscribers: self.command.dynamic_config().number_of_subscribers(),
+            state_listeners: self.state_ev.dynamic_config().number_of_listeners(),
+            command_notifiers: self.command_ev.dynamic_config().number_of_notifiers(),
+            analyzer_listeners: self.analyzer_ev.dynamic_config().number_of_listeners(),
+        }
+    }
+}
+
+/// Port counts of a run's services (`dynamic_config`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Connections {
+    /// Subscribers of `state` (controller, analyzer).
+    pub state_subscribers: usize,
+    /// Publishers of `command` (controller).
+    pub command_publishers: usize,
+    /// Subscribers of `command` (plant, analyzer).
+    pub command_subscribers: usize,
+    /// Listeners of the `state` event (controller).
+    pub state_listeners: usize,
+    /// Notifiers of the `command` event (controller).
+    pub command_notifiers: usize,
+    /// Listeners of the `analyzer` event (analyzer).
+    pub analyzer_listeners: usize,
+}
+
+impl Connections {
+    /// What the plant still lacks before tick 0 (empty: everyone is connected).
+    pub fn missing_for_plant(&self) -> Vec<&'static str> {
+        let mut m = vec![];
+        if self.state_subscribers < 2 {
+            m.push("state subscribers (controller + analyzer)");
+        }
+        if self.command_publishers < 1 {
+            m.push("command publisher (controller)");
+        }
+        if self.command_subscribers < 2 {
+            m.push("command subscribers (plant + analyzer)");
+        }
+        if self.state_listeners < 1 {
+            m.push("state listener (controller)");
+        }
+        if self.command_notifiers < 1 {
+            m.push("command notifier (controller)");
+        }
+        if self.analyzer_listeners < 1 {
+            m.push("analyzer listener (analyzer)");
+        }
+        m
+    }
+}
+
+/// The plant's ports.
+pub struct PlantPorts<const NX: usize, const NU: usize> {
+    services: Services<NX, NU>,
+    state: Publisher<Ipc, StateSample<NX, NU>, ()>,
+    command: Subscriber<Ipc, Command<NX, NU>, ()>,
+    to_controller: Notifier<Ipc>,
+    to_analyzer: Notifier<Ipc>,
+    from_controller: Listener<Ipc>,
+}
+
+impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
+    /// Open the plant's ports.
+    pub fn open(node: &Node<Ipc>, run: &Run, limits: &Limits) -> Result<Self> {
+        let services = Services::open(node, run, limits)?;
+        Ok(Self {
+            state: publisher(&services.state, "state")?,
+            command: subscriber(&services.command, limits.link_buffer, "command")?,
+            to_controller: notifier(&services.state_ev, "state event")?,
+            to_analyzer: notifier(&services.analyzer_ev, "analyzer event")?,
+            from_controller: listener(&services.command_ev, "command event")?,
+            services,
+        })
+    }
+
+    /// Who is connected.
+    pub fn connections(&self) -> Connections {
+        self.services.connections()
+    }
+
+    /// Publish a sample (zero-copy); returns the readers it reached.
+    pub fn publish(&self, s: &StateSample<NX, NU>) -> Result<usize> {
+        publish(&self.state, *s, "state")
+    }
+
+    /// Wake the controller; returns the listeners reached (0: it is gone).
+    pub fn notify_controller(&self) -> Result<usize> {
+        notify(&self.to_controller, "state event")
+    }
+
+    /// Wake the analyzer; returns the listeners reached.
+    pub fn notify_analyzer(&self) -> Result<usize> {
+        notify(&self.to_analyzer, "analyzer event")
+    }
+
+    /// The next command, if one is queued.
+    pub fn receive_command(&self) -> Result<Option<Command<NX, NU>>> {
+        take(&self.command, "command")
+    }
+
+    /// Wait for the controller's notification.
+    pub fn wait_command(&self, timeout: Duration) -> Result<Wake> {
+        wait_on(&self.from_controller, timeout, "command event")
+    }
+}
+
+/// The controller's ports.
+pub struct ControllerPorts<const NX: usize, const NU: usize> {
+    services: Services<NX, NU>,
+    state: Subscriber<Ipc, StateSample<NX, NU>, ()>,
+    command: Publisher<Ipc, Command<NX, NU>, ()>,
+    to_plant: Notifier<Ipc>,
+    from_plant: Listener<Ipc>,
+}
+
+impl<const NX: usize, const NU: usize> ControllerPorts<NX, NU> {
+    /// Open the controller's ports.
+    pub fn open(node: &Node<Ipc>, run: &Run, limits: &Limits) -> Result<Self> {
+        let services = Services::open(node, run, limits)?;
+        Ok(Self {
+            state: subscriber(&services.state, limits.link_buffer, "state")?,
+            command: publisher(&services.command, "command")?,
+            to_plant: notifier(&services.command_ev, "command event")?,
+            from_plant: listener(&services.state_ev, "state event")?,
+            services,
+        })
+    }
+
+    /// Who is connected.
+    pub fn connections(&self) -> Connections {
+        self.services.connections()
+    }
+
+    /// The next sample, if one is queued.
+    pub fn receive_state(&self) -> Result<Option<StateSample<NX, NU>>> {
+        take(&self.state, "state")
+    }
+
+    /// Publish a command (zero-copy); returns the readers it reached.
+    pub fn publish(&self, c: &Command<NX, NU>) -> Result<usize> {
+        publish(&self.command, *c, "command")
+    }
+
+    /// Wake the plant; returns the listeners reached (0: it is gone).
+    pub fn notify_plant(&self) -> Result<usize> {
+        notify(&self.to_plant, "command event")
+    }
+
+    /// Wait for the plant's notification.
+    pub fn wait_state(&self, timeout: Duration) -> Result<Wake> {
+        wait_on(&self.from_plant, timeout, "state event")
+    }
+}
+
+/// The analyzer's ports.
+pub struct AnalyzerPorts<const NX: usize, const NU: usize> {
+    services: Services<NX, NU>,
+    state: Subscriber<Ipc, StateSample<NX, NU>, ()>,
+    command: Subscriber<Ipc, Command<NX, NU>, ()>,
+    report: Publisher<Ipc, Report, ()>,
+    report_ev: Notifier<Ipc>,
+    from_plant: Listener<Ipc>,
+}
+
+impl<const NX: usize, const NU: usize> AnalyzerPorts<NX, NU> {
+    /// Open the analyzer's ports.
+    pub fn open(node: &Node<Ipc>, run: &Run, limits: &Limits) -> Result<Self> {
+        let services = Services::open(node, run, limits)?;
+        Ok(Self {
+            state: subscriber(&services.state, limits.analyzer_buffer, "state")?,
+            command: subscriber(&services.command, limits.analyzer_buffer, "command")?,
+            report: publisher(&services.report, "report")?,
+            report_ev: notifier(&services.report_ev, "report event")?,
+            from_plant: listener(&services.analyzer_ev, "analyzer event")?,
+            services,
+        })
+    }
+
+    /// Who is connected.
+    pub fn connections(&self) -> Connections {
+        self.services.connections()
+    }
+
+    /// The next sample, if one is queued.
+    pub fn receive_state(&self) -> Result<Option<StateSample<NX, NU>>> {
+        take(&self.state, "state")
+    }
+
+    /// The next command, if one is queued.
+    pub fn receive_command(&self) -> Result<Option<Command<NX, NU>>> {
+        take(&self.command, "command")
+    }
+
+    /// Publish a report (zero-copy).
+    pub fn publish_report(&self, r: &Report) -> Result<usize> {
+        publish(&self.report, *r, "report")
+    }
+
+    /// Wake report readers after a batch.
+    pub fn notify_report(&self) -> Result<usize> {
+        notify(&self.report_ev, "report event")
+    }
+
+    /// Wait for the plant's batch notification.
+    pub fn wait_batch(&self, timeout: Duration) -> Result<Wake> {
+        wait_on(&self.from_plant, timeout, "analyzer event")
+    }
+}
