@@ -19,6 +19,8 @@
 
 mod latency;
 mod local;
+pub mod output;
+pub mod shell;
 mod summary;
 mod trace;
 

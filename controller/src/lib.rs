@@ -17,6 +17,8 @@
 //! Refused samples (schema, non-finite, out of order, duplicate) are counted
 //! and produce no command.
 
+pub mod shell;
+
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
 use refspread::control::{HybridClock, Phase};

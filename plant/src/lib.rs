@@ -23,6 +23,7 @@
 
 mod drive;
 mod plant;
+pub mod shell;
 
 pub use drive::Drive;
 pub use plant::{PlankBlockPlant, Plant, PlantError};

@@ -1,0 +1,18 @@
+//! `refspread-analyzer`: the analyzer process (the same as `refspread analyzer`).
+use clap::Parser;
+
+/// The analyzer process of a refspread pipeline run.
+#[derive(Parser)]
+#[command(name = "refspread-analyzer", version)]
+struct Cli {
+    #[command(flatten)]
+    args: refspread_analyzer::shell::AnalyzerArgs,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = refspread_analyzer::shell::main(&cli.args) {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

@@ -1,0 +1,372 @@
+//! The analyzer process: the [`PlankBlockAnalyzer`] component behind iceoryx2.
+//!
+//! How it works:
+//! 1. Load the Bundle, announce the Hello, wait for the plant's and refuse a
+//!    mismatch; the plant's Hello gives the pacing (realtime enables
+//!    coordinated-omission correction of the round trip at the control
+//!    period) and the number of episodes.
+//! 2. Open the data ports (a buffer of 0.5 s of ticks on each stream, or the
+//!    whole lockstep run) and announce READY.
+//! 3. Block on the `analyzer` event, which the plant notifies every few
+//!    milliseconds' worth of ticks; on each wake drain both streams: before
+//!    sample k it feeds the commands of ticks below k, then the sample
+//!    (so the order is the in-process runner's), and publishes a
+//!    [`refspread::wire::Report`] per tick. The controller's
+//!    [`phase::EPISODE_END`] markers delimit episodes in the command stream.
+//! 4. At the end (or after SIGINT/SIGTERM, or when the plant is gone) write
+//!    `trace.csv` (one per episode), `summary.json`, `latency/<hop>.hgrm`
+//!    and `latency.png` into `--out`.
+
+use crate::output::{latency_plot, latency_table, write_hgrm_files};
+use crate::{Counters, Hop, Latency, Percentiles, PlankBlockAnalyzer, Summary, TraceRow};
+use refspread::bundle::LoadedBundle;
+use refspread::scenario::UnspecifiedStrategy;
+use refspread::transport::{
+    AnalyzerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
+    TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, stop_requested,
+};
+use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// `refspread analyzer`: the analyzer process of a run.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AnalyzerArgs {
+    /// Run id shared by the three processes.
+    #[arg(long)]
+    pub run_id: String,
+    /// The Bundle written by `refspread prepare` (the same file as the plant's).
+    #[arg(long)]
+    pub bundle: PathBuf,
+    /// Where to write trace.csv, summary.json, latency/*.hgrm and latency.png
+    /// [default: refspread-out/<run-id>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seconds to wait for the plant to join.
+    #[arg(long, default_value_t = 60.0)]
+    pub connect_timeout: f64,
+    /// Do not draw latency.png.
+    #[arg(long)]
+    pub no_plot: bool,
+    /// Pin the process to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Print nothing on success.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// What the analyzer found (`summary.json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AnalyzerReport {
+    /// The run.
+    pub run_id: String,
+    /// `lockstep` or `realtime`.
+    pub pacing: String,
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// Episodes the plant announced.
+    pub episodes_requested: u32,
+    /// Episodes seen to their last sample.
+    pub episodes_completed: u32,
+    /// Samples analysed (all episodes).
+    pub samples: u64,
+    /// Counters summed over the episodes.
+    pub counters: Counters,
+    /// Commands that arrived after their episode had ended.
+    pub stray_commands: u64,
+    /// Latency percentiles per hop over the whole run [us].
+    pub latency_us: BTreeMap<&'static str, Percentiles>,
+    /// Coordinated-omission correction at this period [ns] (realtime), or none.
+    pub corrected_at_period_ns: Option<u64>,
+    /// The science of every episode (the last may be partial if the run stopped early).
+    pub episodes: Vec<Summary>,
+    /// Why the run stopped early, if it did.
+    pub error: Option<String>,
+    /// Files written.
+    pub files: Vec<String>,
+}
+
+struct Episodes<'b> {
+    bundle: &'b LoadedBundle<8, 3>,
+    period: Option<u64>,
+    strategy: UnspecifiedStrategy,
+    an: PlankBlockAnalyzer<'b>,
+    sample_episode: u32,
+    cmd_episode: u32,
+    peek: Option<Command<8, 3>>,
+    finished: Vec<(Vec<TraceRow>, Summary, Counters)>,
+    stray: u64,
+    samples: u64,
+}
+
+impl<'b> Episodes<'b> {
+    /// Feed queued commands of the current episode with tick below `upto`.
+    fn feed_commands(&mut self, ports: &AnalyzerPorts<8, 3>, upto: Option<u64>) -> Result<()> {
+        loop {
+            let c = match self.peek.take() {
+                Some(c) => c,
+                None => match ports.receive_command()? {
+                    Some(c) => c,
+                    None => return Ok(()),
+                },
+            };
+            if c.phase == phase::EPISODE_END {
+                self.cmd_episode += 1;
+                continue;
+            }
+            if self.cmd_episode < self.sample_episode {
+                self.stray += 1;
+                continue;
+            }
+            if self.cmd_episode > self.sample_episode || upto.is_some_and(|u| c.tick >= u) {
+                self.peek = Some(c);
+                return Ok(());
+            }
+            self.an.on_command(&c, monotonic_ns());
+        }
+    }
+
+    fn finish_episode(&mut self) {
+        let summary = self.an.summary();
+        let trace = self.an.trace().to_vec();
+        let counters = self.an.counters;
+        let fresh = PlankBlockAnalyzer::new(self.bundle, self.period, self.strategy);
+        let mut old = std::mem::replace(&mut self.an, fresh);
+        self.an.latency = std::mem::replace(&mut old.latency, Latency::new(None));
+        self.an.latency.new_episode();
+        self.finished.push((trace, summary, counters));
+        self.sample_episode += 1;
+    }
+
+    /// Drain both streams; returns (samples processed, run over).
+    fn pump(&mut self, ports: &AnalyzerPorts<8, 3>, episodes: u32) -> Result<(usize, bool)> {
+        let mut n = 0;
+        while let Some(s) = ports.receive_state()? {
+            let received = monotonic_ns();
+            n += 1;
+            self.feed_commands(ports, Some(s.tick))?;
+            if s.flags & flags::DOMAIN_EXIT == 0 {
+                self.samples += 1;
+                if let Some(r) = self.an.on_sample(&s, received) {
+                    ports.publish_report(&r)?;
+                }
+            }
+            if s.flags & flags::FINAL != 0 {
+                self.finish_episode();
+                if s.flags & flags::DOMAIN_EXIT != 0 || self.finished.len() as u32 >= episodes {
+                    return Ok((n, true));
+                }
+            }
+        }
+        self.feed_commands(ports, None)?;
+        Ok((n, false))
+    }
+}
+
+fn add(total: &mut Counters, c: &Counters) {
+    total.samples += c.samples;
+    total.commands += c.commands;
+    total.sample_gaps += c.sample_gaps;
+    total.command_gaps += c.command_gaps;
+    total.rejected += c.rejected;
+    total.late += c.late;
+    total.missed += c.missed;
+    total.fallback += c.fallback;
+    total.pulled += c.pulled;
+}
+
+fn io_err(what: &Path) -> impl Fn(std::io::Error) -> TransportError + '_ {
+    move |e| TransportError::Other(format!("analyzer: cannot write {}: {e}", what.display()))
+}
+
+fn write_trace(path: &Path, rows: &[TraceRow]) -> Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path).map_err(io_err(path))?);
+    writeln!(w, "{}", TraceRow::CSV_HEADER).map_err(io_err(path))?;
+    for r in rows {
+        writeln!(w, "{}", r.csv()).map_err(io_err(path))?;
+    }
+    w.flush().map_err(io_err(path))
+}
+
+fn fmt_map(m: &BTreeMap<String, f64>) -> String {
+    m.iter()
+        .map(|(t, v)| format!("{t} s: {v:.4e}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Run the analyzer process; the report is also written to `summary.json`.
+pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
+    refspread::transport::init();
+    if let Some(cpu) = args.cpu
+        && let Err(e) = pin_to_cpu(cpu)
+    {
+        eprintln!("analyzer: cannot pin to CPU {cpu}: {e}; running unpinned");
+    }
+    let run = Run::new(&args.run_id)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out_dir(run.id()));
+    let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
+    let id = Identity::of(&bundle);
+    std::fs::create_dir_all(&out).map_err(io_err(&out))?;
+    let node = run.node(Role::Analyzer)?;
+    let mut hs = Handshake::open(
+        &node,
+        &run,
+        id.hello(Role::Analyzer, Pacing::Lockstep, 0),
+        &id.bundle_path,
+    )?;
+    let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
+    let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
+    let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
+    let ports = AnalyzerPorts::<8, 3>::open(&node, &run, &limits)?;
+    hs.announce(hello_state::READY)?;
+
+    let period = (pacing == Pacing::Realtime).then(|| (1e9 / id.rate_hz).round() as u64);
+    let strategy = scenario.control.unspecified;
+    let mut eps = Episodes {
+        bundle: &bundle,
+        period,
+        strategy,
+        an: PlankBlockAnalyzer::new(&bundle, period, strategy),
+        sample_episode: 1,
+        cmd_episode: 1,
+        peek: None,
+        finished: vec![],
+        stray: 0,
+        samples: 0,
+    };
+    let mut last_data = Instant::now();
+    let outcome: Result<()> = loop {
+        if stop_requested() {
+            break Err(TransportError::Terminated);
+        }
+        let (n, done) = match eps.pump(&ports, plant.episodes) {
+            Ok(v) => v,
+            Err(e) => break Err(e),
+        };
+        if n > 0 {
+            let _ = ports.notify_report();
+            last_data = Instant::now();
+        }
+        if done {
+            break Ok(());
+        }
+        if n == 0 {
+            match ports.wait_batch(Duration::from_secs(1)) {
+                Ok(Wake::Notified) => {}
+                Ok(Wake::Quiet) => {
+                    if last_data.elapsed() >= Duration::from_secs(1)
+                        && !matches!(run.peer(Role::Plant), PeerState::Alive(_))
+                    {
+                        break Err(TransportError::PeerGone(format!(
+                            "analyzer: run {}: the plant (pid {}) is gone after {} episode(s); reports flushed",
+                            run.id(),
+                            plant.pid,
+                            eps.finished.len()
+                        )));
+                    }
+                }
+                Err(e) => break Err(e),
+            }
+        }
+    };
+    let completed = eps.finished.len() as u32;
+    if !eps.an.trace().is_empty() {
+        // A partial episode (the run stopped early): report it too.
+        eps.finish_episode();
+    }
+
+    // Files.
+    let mut files = vec![];
+    let mut total = Counters::default();
+    for (i, (trace, _, counters)) in eps.finished.iter().enumerate() {
+        let name = if i == 0 {
+            "trace.csv".to_owned()
+        } else {
+            format!("trace-ep{}.csv", i + 1)
+        };
+        let path = out.join(name);
+        write_trace(&path, trace)?;
+        files.push(path.display().to_string());
+        add(&mut total, counters);
+    }
+    let latency = &eps.an.latency;
+    files.extend(write_hgrm_files(latency, &out.join("latency")).map_err(io_err(&out))?);
+    if !args.no_plot {
+        let png = out.join("latency.png");
+        let title = format!(
+            "refspread run {}: {} at {} Hz, {} samples",
+            run.id(),
+            pacing,
+            id.rate_hz,
+            eps.samples
+        );
+        match latency_plot(latency, &title, &png) {
+            Ok(()) => files.push(png.display().to_string()),
+            Err(e) => eprintln!("analyzer: {e}"),
+        }
+    }
+    let summary_path = out.join("summary.json");
+    files.push(summary_path.display().to_string());
+    let report = AnalyzerReport {
+        run_id: run.id().to_owned(),
+        pacing: pacing.to_string(),
+        rate_hz: id.rate_hz,
+        episodes_requested: plant.episodes,
+        episodes_completed: completed,
+        samples: eps.samples,
+        counters: total,
+        stray_commands: eps.stray,
+        latency_us: Hop::ALL
+            .iter()
+            .map(|h| (h.key(), latency.percentiles(*h)))
+            .collect(),
+        corrected_at_period_ns: period,
+        episodes: eps.finished.iter().map(|(_, s, _)| s.clone()).collect(),
+        error: outcome.as_ref().err().map(|e| e.to_string()),
+        files,
+    };
+    let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
+    std::fs::write(&summary_path, json + "\n").map_err(io_err(&summary_path))?;
+    drop(ports);
+    drop(hs);
+    drop(node);
+    run.remove_files_if_unused();
+    outcome?;
+    if !args.quiet {
+        let mut text = format!(
+            "analyzer: run {}: {} samples in {} episode(s), {} at {} Hz; sample gaps {}, command gaps {}, late {}, missed {}\n",
+            report.run_id,
+            report.samples,
+            report.episodes_completed,
+            report.pacing,
+            report.rate_hz,
+            total.sample_gaps,
+            total.command_gaps,
+            total.late,
+            total.missed
+        );
+        text.push_str(&latency_table(
+            report.latency_us.iter().map(|(k, p)| (*k, *p)),
+        ));
+        if let Some(s) = report.episodes.last() {
+            text.push_str(&format!(
+                "e_R final {:.4e}; e_R at {}; prediction error at {}; max prediction error after the impact {:.4e}; peak ratio |e_C|/|e_R| {:.3}; final impacts at {:?} s\n",
+                s.e_r_final,
+                fmt_map(&s.e_r_at),
+                fmt_map(&s.prediction_error_at),
+                s.prediction_error_max_after_impact,
+                s.peak_ratio_euclid_over_rs,
+                s.final_impact_times
+            ));
+        }
+        print!("{text}");
+    }
+    Ok(report)
+}

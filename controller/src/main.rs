@@ -1,0 +1,18 @@
+//! `refspread-controller`: the controller process (the same as `refspread controller`).
+use clap::Parser;
+
+/// The controller process of a refspread pipeline run.
+#[derive(Parser)]
+#[command(name = "refspread-controller", version)]
+struct Cli {
+    #[command(flatten)]
+    args: refspread_controller::shell::ControllerArgs,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = refspread_controller::shell::main(&cli.args) {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

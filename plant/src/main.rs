@@ -1,0 +1,18 @@
+//! `refspread-plant`: the plant process (the same as `refspread plant`).
+use clap::Parser;
+
+/// The plant process of a refspread pipeline run.
+#[derive(Parser)]
+#[command(name = "refspread-plant", version)]
+struct Cli {
+    #[command(flatten)]
+    args: refspread_plant::shell::PlantArgs,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = refspread_plant::shell::main(&cli.args) {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

@@ -1,0 +1,588 @@
+//! The plant process: the [`PlankBlockPlant`] component behind iceoryx2.
+//!
+//! How it works:
+//! 1. Load the Bundle (`--bundle`), recover its scenario, design the model
+//!    and the initial state `alpha(t0) + eps * direction` exactly as the
+//!    in-process runner does.
+//! 2. Open the run's data ports, announce the Hello (pacing, episodes) and
+//!    wait, bounded by `--connect-timeout`, until the controller and the
+//!    analyzer are READY and every port is connected.
+//! 3. Per tick: publish sample k (zero-copy) and wake the controller (and,
+//!    every few ticks, the analyzer); wait for command k; integrate tick k.
+//!    - `lockstep`: wait as long as the controller is alive: deterministic,
+//!      bit-identical to `InProcess::run_direct`.
+//!    - `realtime`: sample k is published on the absolute deadline
+//!      `D_k = D_0 + k h` (sleep to ~`--spin-us` before it, then spin);
+//!      command k counts as late after 0.2 h and as missed after h from the
+//!      publication; a missed tick holds the last command's feedback
+//!      ([`PlankBlockPlant::step_holding`]). A plant more than one period
+//!      behind (a VM stall) re-anchors its schedule and counts an overrun:
+//!      ticks are never skipped, the plant's trace has every tick once.
+//! 4. Write `plant-trace.csv` (every sample: the record of truth, with its
+//!    science digest) and `plant.json` into `--out`, also after a failure or
+//!    SIGINT/SIGTERM.
+
+use crate::{PlankBlockPlant, PlantError};
+use hdrhistogram::Histogram;
+use refspread::sim::SimOptions;
+use refspread::study::PlankBlockSetup;
+use refspread::transport::{
+    Handshake, Identity, Limits, Pacing, PeerState, PlantPorts, Result, Role, Run, TransportError,
+    Wake, default_out_dir, open_bundle, pin_to_cpu, set_timer_slack_ns, stop_requested,
+    wait_until_ns,
+};
+use refspread::wire::{Command, StateSample, flags, monotonic_ns, phase};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// `refspread plant`: the plant process of a run.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlantArgs {
+    /// Run id shared by the three processes; services are `refspread/<run-id>/...`
+    /// and iceoryx2 files live under /tmp/refspread/<run-id> and /dev/shm/rs.<run-id>.*
+    #[arg(long)]
+    pub run_id: String,
+    /// The Bundle written by `refspread prepare` (the same file for all three processes).
+    #[arg(long)]
+    pub bundle: PathBuf,
+    /// `lockstep` (wait for each command; deterministic) or `realtime` (ticks at control.rate_hz).
+    #[arg(long, default_value = "lockstep")]
+    pub pacing: Pacing,
+    /// Episodes to run back to back.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub episodes: u32,
+    /// Where to write plant-trace.csv and plant.json [default: refspread-out/<run-id>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seconds to wait for the controller and the analyzer before tick 0.
+    #[arg(long, default_value_t = 60.0)]
+    pub connect_timeout: f64,
+    /// Lockstep: give up when the controller is alive but has not answered for this many seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub silence_timeout: f64,
+    /// Realtime: spin on the clock for the last this many microseconds before a deadline
+    /// (capped at a quarter period).
+    #[arg(long, default_value_t = 100.0)]
+    pub spin_us: f64,
+    /// Pin the process to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Print nothing on success.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Percentiles in microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Micros {
+    /// Values recorded.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Micros {
+    fn of(h: &Histogram<u64>) -> Micros {
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+        Micros {
+            count: h.len(),
+            p50: us(0.5),
+            p90: us(0.9),
+            p99: us(0.99),
+            p999: us(0.999),
+            max: h.max() as f64 / 1000.0,
+        }
+    }
+}
+
+/// What the plant did (`plant.json`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct PlantReport {
+    /// The run.
+    pub run_id: String,
+    /// `lockstep` or `realtime`.
+    pub pacing: String,
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// Ticks per episode (samples `0..=ticks`).
+    pub ticks_per_episode: u32,
+    /// Episodes asked for.
+    pub episodes_requested: u32,
+    /// Episodes that reached their last tick.
+    pub episodes_completed: u32,
+    /// Samples published (all episodes).
+    pub samples: u64,
+    /// Commands that arrived after 0.2 period (realtime).
+    pub late: u64,
+    /// Ticks whose command did not arrive within one period (realtime): the last command was held.
+    pub missed: u64,
+    /// Ticks that held the previous command's feedback.
+    pub held: u64,
+    /// Ticks run on feedforward only.
+    pub fallback: u64,
+    /// Commands the plant refused (bad tick, non-finite).
+    pub rejected: u64,
+    /// Samples the controller refused (it answered "refused": feedforward only).
+    pub refused_by_controller: u64,
+    /// Commands that came after their tick was over (realtime).
+    pub stale_commands: u64,
+    /// Publications that reached fewer than the two readers.
+    pub short_deliveries: u64,
+    /// Realtime: times the plant was more than one period behind and re-anchored its schedule.
+    pub overruns: u64,
+    /// Realtime: total schedule slip from overruns [ms].
+    pub slip_ms: f64,
+    /// Wall time from tick 0 to the end [s].
+    pub wall_s: f64,
+    /// Sample published -> its command received, as the plant saw it [us].
+    pub round_trip_us: Micros,
+    /// Realtime: publication time minus deadline [us].
+    pub wake_lateness_us: Micros,
+    /// FNV-1a over every sample's science digest, in order.
+    pub digest: String,
+    /// Why the run stopped early, if it did.
+    pub error: Option<String>,
+    /// Files written.
+    pub files: Vec<String>,
+}
+
+fn hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
+}
+
+/// The trace file's header.
+pub const TRACE_HEADER: &str = "episode,tick,t,flags,mode,macro_index,micro_index,n_events,command_tick,digest,sent_ns,command_received_ns,x_l,y_l,theta_l,phi,xdot_l,ydot_l,thetadot_l,phidot,u1,u2,u3";
+
+fn trace_row(episode: u32, s: &StateSample<8, 3>) -> String {
+    let mut row = format!(
+        "{episode},{},{:.9},{},{},{},{},{},{},{:016x},{},{}",
+        s.tick,
+        s.t,
+        s.flags,
+        s.mode,
+        s.macro_index,
+        s.micro_index,
+        s.n_events,
+        s.command_tick as i64,
+        s.science_digest(),
+        s.sent_ns,
+        s.command_received_ns
+    );
+    for v in s.x.iter().chain(&s.u_applied) {
+        row.push_str(&format!(",{v:e}"));
+    }
+    row
+}
+
+struct Counters {
+    late: u64,
+    missed: u64,
+    refused: u64,
+    stale: u64,
+    short: u64,
+    overruns: u64,
+    slip_ns: u64,
+    samples: u64,
+    completed: u32,
+    digest: u64,
+}
+
+/// Everything the tick loop needs.
+struct Loop<'a> {
+    args: &'a PlantArgs,
+    run: &'a Run,
+    ports: &'a PlantPorts<8, 3>,
+    limits: Limits,
+    period_ns: u64,
+    spin_ns: u64,
+    controller_pid: u32,
+    c: Counters,
+    rt: Histogram<u64>,
+    lateness: Histogram<u64>,
+    trace: Vec<StateSample<8, 3>>,
+    analyzer_warned: bool,
+}
+
+impl Loop<'_> {
+    /// The queued command for tick `k`, dropping stale ones and episode markers.
+    fn take_command(&mut self, k: u64) -> Result<Option<Command<8, 3>>> {
+        while let Some(c) = self.ports.receive_command()? {
+            if c.phase == phase::EPISODE_END {
+                continue;
+            }
+            if c.tick == k {
+                return Ok(Some(c));
+            }
+            self.c.stale += 1;
+        }
+        Ok(None)
+    }
+
+    fn controller_gone(&self, k: u64) -> Option<TransportError> {
+        match self.run.peer(Role::Controller) {
+            PeerState::Alive(_) => None,
+            state => Some(TransportError::PeerGone(format!(
+                "plant: run {}: the controller (pid {}) is {} at tick {k}; stopping",
+                self.run.id(),
+                self.controller_pid,
+                if matches!(state, PeerState::Dead(_)) {
+                    "dead"
+                } else {
+                    "gone"
+                }
+            ))),
+        }
+    }
+
+    /// Lockstep: block until command `k` arrives (the controller alive).
+    fn wait_lockstep(&mut self, k: u64) -> Result<(Command<8, 3>, u64)> {
+        let started = Instant::now();
+        loop {
+            if let Some(c) = self.take_command(k)? {
+                return Ok((c, monotonic_ns()));
+            }
+            if self.ports.wait_command(Duration::from_secs(1))? == Wake::Quiet {
+                let silent = started.elapsed();
+                if silent >= Duration::from_secs(1) {
+                    if let Some(e) = self.controller_gone(k) {
+                        return Err(e);
+                    }
+                    if silent.as_secs_f64() > self.args.silence_timeout {
+                        return Err(TransportError::Timeout(format!(
+                            "plant: run {}: the controller (pid {}) is alive but has not answered tick {k} for {:.0} s (--silence-timeout)",
+                            self.run.id(),
+                            self.controller_pid,
+                            silent.as_secs_f64()
+                        )));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Realtime: wait for command `k` until `bound_ns`.
+    fn wait_realtime(&mut self, k: u64, bound_ns: u64) -> Result<Option<(Command<8, 3>, u64)>> {
+        loop {
+            if let Some(c) = self.take_command(k)? {
+                return Ok(Some((c, monotonic_ns())));
+            }
+            let now = monotonic_ns();
+            if now >= bound_ns {
+                return Ok(None);
+            }
+            self.ports
+                .wait_command(Duration::from_nanos(bound_ns - now))?;
+        }
+    }
+
+    fn publish(&mut self, sample: &mut StateSample<8, 3>, k_global: u64, last: bool) -> Result<()> {
+        sample.sent_ns = monotonic_ns();
+        let reached = self.ports.publish(sample)?;
+        self.c.samples += 1;
+        self.c.digest = fold_digest(self.c.digest, sample.science_digest());
+        if self.trace.len() < self.trace.capacity() {
+            self.trace.push(*sample);
+        }
+        if reached < 2 {
+            self.c.short += 1;
+        }
+        let listeners = self.ports.notify_controller()?;
+        if (k_global.is_multiple_of(self.limits.wake_every) || last)
+            && self.ports.notify_analyzer()? == 0
+            && !self.analyzer_warned
+        {
+            self.analyzer_warned = true;
+            eprintln!(
+                "plant: run {}: the analyzer is not listening (tick {}); carrying on without it",
+                self.run.id(),
+                sample.tick
+            );
+        }
+        if listeners == 0
+            && !last
+            && let Some(e) = self.controller_gone(sample.tick)
+        {
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// One episode; returns the plant error that ended it early, if any.
+    fn episode(
+        &mut self,
+        plant: &mut PlankBlockPlant<'_>,
+        k_global: &mut u64,
+    ) -> Result<Option<PlantError>> {
+        let realtime = self.args.pacing == Pacing::Realtime;
+        let mut sample = plant.initial_sample();
+        let mut base = monotonic_ns() + self.period_ns;
+        let mut k = 0u64;
+        loop {
+            if stop_requested() {
+                return Err(TransportError::Terminated);
+            }
+            if realtime {
+                let deadline = base + k * self.period_ns;
+                let now = monotonic_ns();
+                if now > deadline + self.period_ns {
+                    self.c.overruns += 1;
+                    self.c.slip_ns += now - deadline;
+                    base += now - deadline;
+                    self.lateness.record(1).ok();
+                } else {
+                    let woke = wait_until_ns(deadline, self.spin_ns, stop_requested);
+                    self.lateness
+                        .record(woke.saturating_sub(deadline).max(1))
+                        .ok();
+                }
+            }
+            let last = plant.finished();
+            self.publish(&mut sample, *k_global, last)?;
+            *k_global += 1;
+            if last {
+                return Ok(None);
+            }
+            let (cmd, received) = if realtime {
+                match self.wait_realtime(k, sample.sent_ns + self.period_ns)? {
+                    Some((c, r)) => (Some(c), r),
+                    None => (None, 0),
+                }
+            } else {
+                let (c, r) = self.wait_lockstep(k)?;
+                (Some(c), r)
+            };
+            let mut extra = 0;
+            if let Some(_c) = &cmd {
+                let rt = received.saturating_sub(sample.sent_ns).max(1);
+                if realtime {
+                    self.rt.record_correct(rt, self.period_ns).ok();
+                    if rt > self.period_ns / 5 {
+                        self.c.late += 1;
+                        extra |= flags::LATE;
+                    }
+                } else {
+                    self.rt.record(rt).ok();
+                }
+            }
+            let next = match cmd {
+                Some(c) if c.phase == phase::REFUSED => {
+                    self.c.refused += 1;
+                    plant.step(None, received, extra)
+                }
+                Some(c) => plant.step(Some(&c), received, extra),
+                None => {
+                    self.c.missed += 1;
+                    plant.step_holding(0, flags::MISSED)
+                }
+            };
+            match next {
+                Ok(s) => sample = s,
+                Err(e) => {
+                    // Tell the others the episode (and the run) ended here.
+                    let mut end = sample;
+                    end.flags |= flags::FINAL | flags::DOMAIN_EXIT;
+                    end.sent_ns = monotonic_ns();
+                    self.ports.publish(&end)?;
+                    self.ports.notify_controller()?;
+                    self.ports.notify_analyzer()?;
+                    return Ok(Some(e));
+                }
+            }
+            k += 1;
+        }
+    }
+}
+
+fn fold_digest(h: u64, d: u64) -> u64 {
+    d.to_le_bytes().iter().fold(h, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// Run the plant process; the report is also written to `plant.json`.
+pub fn main(args: &PlantArgs) -> Result<PlantReport> {
+    refspread::transport::init();
+    if let Some(cpu) = args.cpu
+        && let Err(e) = pin_to_cpu(cpu)
+    {
+        eprintln!("plant: cannot pin to CPU {cpu}: {e}; running unpinned");
+    }
+    let run = Run::new(&args.run_id)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out_dir(run.id()));
+    let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
+    let setup = PlankBlockSetup::new(&scenario)
+        .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
+    let x0 = setup.initial_state(scenario.perturbation.eps, &scenario.perturbation.direction);
+    let id = Identity::of(&bundle);
+    let limits = Limits::new(args.pacing, id.rate_hz, id.ticks, args.episodes);
+    std::fs::create_dir_all(&out).map_err(|e| {
+        TransportError::Other(format!("plant: cannot create {}: {e}", out.display()))
+    })?;
+
+    let node = run.node(Role::Plant)?;
+    let ports = PlantPorts::<8, 3>::open(&node, &run, &limits)?;
+    let mut hs = Handshake::open(
+        &node,
+        &run,
+        id.hello(Role::Plant, args.pacing, args.episodes),
+        &id.bundle_path,
+    )?;
+    let peers = hs.await_peers(Duration::from_secs_f64(args.connect_timeout), || {
+        ports.connections().missing_for_plant()
+    })?;
+    if !args.quiet {
+        eprintln!(
+            "plant: run {}: controller pid {} and analyzer pid {} connected; {} episode(s) of {} ticks, {} at {} Hz",
+            run.id(),
+            peers.controller.pid,
+            peers.analyzer.pid,
+            args.episodes,
+            id.ticks,
+            args.pacing,
+            id.rate_hz
+        );
+    }
+
+    let period_ns = (1e9 / id.rate_hz).round() as u64;
+    if args.pacing == Pacing::Realtime {
+        set_timer_slack_ns(1);
+    }
+    let mut lp = Loop {
+        args,
+        run: &run,
+        ports: &ports,
+        limits,
+        period_ns,
+        spin_ns: ((args.spin_us * 1e3) as u64).min(period_ns / 4),
+        controller_pid: peers.controller.pid,
+        c: Counters {
+            late: 0,
+            missed: 0,
+            refused: 0,
+            stale: 0,
+            short: 0,
+            overruns: 0,
+            slip_ns: 0,
+            samples: 0,
+            completed: 0,
+            digest: 0xcbf2_9ce4_8422_2325,
+        },
+        rt: hist(),
+        lateness: hist(),
+        trace: Vec::with_capacity(id.ticks as usize + 2),
+        analyzer_warned: false,
+    };
+
+    let trace_path = out.join("plant-trace.csv");
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(&trace_path).map_err(|e| {
+        TransportError::Other(format!("plant: cannot write {}: {e}", trace_path.display()))
+    })?);
+    let write_err =
+        |e: std::io::Error| TransportError::Other(format!("plant: {}: {e}", trace_path.display()));
+    writeln!(csv, "{TRACE_HEADER}").map_err(write_err)?;
+
+    let started = Instant::now();
+    let (mut held, mut fallback, mut rejected) = (0, 0, 0);
+    let mut k_global = 0u64;
+    let mut outcome: Result<()> = Ok(());
+    for ep in 1..=args.episodes {
+        let mut plant =
+            PlankBlockPlant::new(setup.model.clone(), SimOptions::default(), &bundle, x0);
+        lp.trace.clear();
+        let r = lp.episode(&mut plant, &mut k_global);
+        held += plant.held;
+        fallback += plant.fallbacks;
+        rejected += plant.rejected;
+        for s in &lp.trace {
+            writeln!(csv, "{}", trace_row(ep, s)).map_err(write_err)?;
+        }
+        match r {
+            Ok(None) => lp.c.completed += 1,
+            Ok(Some(e)) => {
+                outcome = Err(TransportError::Refused(format!(
+                    "plant: run {}: episode {ep} stopped at tick {}: {e}",
+                    run.id(),
+                    plant.tick()
+                )));
+                break;
+            }
+            Err(e) => {
+                outcome = Err(e);
+                break;
+            }
+        }
+    }
+    csv.flush().map_err(write_err)?;
+    let wall = started.elapsed().as_secs_f64();
+
+    let report = PlantReport {
+        run_id: run.id().to_owned(),
+        pacing: args.pacing.to_string(),
+        rate_hz: id.rate_hz,
+        ticks_per_episode: id.ticks,
+        episodes_requested: args.episodes,
+        episodes_completed: lp.c.completed,
+        samples: lp.c.samples,
+        late: lp.c.late,
+        missed: lp.c.missed,
+        held,
+        fallback,
+        rejected,
+        refused_by_controller: lp.c.refused,
+        stale_commands: lp.c.stale,
+        short_deliveries: lp.c.short,
+        overruns: lp.c.overruns,
+        slip_ms: lp.c.slip_ns as f64 / 1e6,
+        wall_s: wall,
+        round_trip_us: Micros::of(&lp.rt),
+        wake_lateness_us: Micros::of(&lp.lateness),
+        digest: format!("{:016x}", lp.c.digest),
+        error: outcome.as_ref().err().map(|e| e.to_string()),
+        files: vec![
+            trace_path.display().to_string(),
+            out.join("plant.json").display().to_string(),
+        ],
+    };
+    let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
+    std::fs::write(out.join("plant.json"), json + "\n").map_err(|e| {
+        TransportError::Other(format!(
+            "plant: cannot write plant.json in {}: {e}",
+            out.display()
+        ))
+    })?;
+    drop(hs);
+    drop(ports);
+    drop(node);
+    run.remove_files_if_unused();
+    outcome?;
+    if !args.quiet {
+        println!(
+            "plant: run {}: {} samples in {} episode(s), {} at {} Hz, {:.3} s; late {}, missed {}, overruns {}; round trip p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+            report.run_id,
+            report.samples,
+            report.episodes_completed,
+            report.pacing,
+            report.rate_hz,
+            report.wall_s,
+            report.late,
+            report.missed,
+            report.overruns,
+            report.round_trip_us.p50,
+            report.round_trip_us.p99,
+            report.round_trip_us.max
+        );
+    }
+    Ok(report)
+}
