@@ -1,0 +1,130 @@
+//! `refspread prepare`: build a scenario's Bundle once and write it where
+//! every process can memory-map it.
+
+use super::PipelineError;
+use refspread::bundle::{LoadedBundle, bundle_file_name};
+use refspread::scenario::{Case, Scenario};
+use refspread::study::PlankBlockSetup;
+use refspread::transport::scenario_from_json;
+use std::path::{Path, PathBuf};
+
+/// Which scenario, perturbation and rate (shared by `prepare` and `run`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ScenarioArgs {
+    /// Built-in scenario (thesis, ground) or a scenario TOML file [default: thesis].
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Perturbation direction, overriding perturbation.direction: case1 (5.27), case2 (5.28),
+    /// case3 (5.32) [default: case3].
+    #[arg(long)]
+    pub case: Option<Case>,
+    /// Perturbation size eps, overriding perturbation.eps: x(t0) = alpha(t0) + eps * direction
+    /// [default: 1].
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// Control rate [Hz], overriding control.rate_hz (the Bundle's tick grid) [default: the
+    /// scenario's, 1000 for thesis].
+    #[arg(long)]
+    pub rate: Option<f64>,
+}
+
+impl ScenarioArgs {
+    /// True when any of the options was given.
+    pub fn any(&self) -> bool {
+        self.scenario.is_some() || self.case.is_some() || self.eps.is_some() || self.rate.is_some()
+    }
+
+    /// The resolved, validated scenario.
+    pub fn resolve(&self) -> Result<Scenario, PipelineError> {
+        let name = self.scenario.as_deref().unwrap_or("thesis");
+        let mut s = Scenario::load(name).map_err(|e| PipelineError::BadInput(e.to_string()))?;
+        s = s.with_case(self.case.unwrap_or(Case::Case3));
+        let eps = self.eps.unwrap_or(1.0);
+        if !(eps.is_finite() && eps >= 0.0) {
+            return Err(PipelineError::BadInput(format!(
+                "--eps {eps}: must be a finite number >= 0"
+            )));
+        }
+        s.perturbation.eps = eps;
+        if let Some(rate) = self.rate {
+            if !(rate.is_finite() && (1.0..=1e6).contains(&rate)) {
+                return Err(PipelineError::BadInput(format!(
+                    "--rate {rate}: must be a control rate in [1, 1e6] Hz"
+                )));
+            }
+            s.control.rate_hz = rate;
+        }
+        // Validate the modified scenario like a file.
+        scenario_from_json(&s.canonical_json(), name).map_err(|e| {
+            PipelineError::BadInput(format!("{e} (after applying --case/--eps/--rate)"))
+        })
+    }
+}
+
+/// `refspread prepare`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PrepareArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Directory to write the Bundle into (file name bundle-<scenario hash>-s<schema>.rkyv).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A written Bundle.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Prepared {
+    /// Its path.
+    pub path: String,
+    /// Hash of the scenario (the Bundle's name).
+    pub scenario_hash: String,
+    /// Hash of the file's bytes (checked in the handshake).
+    pub content_hash: String,
+    /// Ticks per episode.
+    pub ticks: u32,
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// Scenario name.
+    pub scenario: String,
+}
+
+/// Design everything for `scenario` and write its Bundle into `dir`.
+pub fn prepare_bundle(scenario: &Scenario, dir: &Path) -> Result<Prepared, PipelineError> {
+    let setup =
+        PlankBlockSetup::new(scenario).map_err(|e| PipelineError::BadInput(e.to_string()))?;
+    let path = dir.join(bundle_file_name(scenario.hash64()));
+    setup
+        .bundle()
+        .write(&path)
+        .map_err(|e| PipelineError::Failed(e.to_string()))?;
+    let b = LoadedBundle::<8, 3>::open(&path).map_err(|e| PipelineError::Failed(e.to_string()))?;
+    Ok(Prepared {
+        path: path.display().to_string(),
+        scenario_hash: format!("{:016x}", b.scenario_hash()),
+        content_hash: format!("{:016x}", b.content_hash()),
+        ticks: b.ticks(),
+        rate_hz: b.rate_hz(),
+        scenario: scenario.name.clone(),
+    })
+}
+
+/// `refspread prepare`: write the Bundle, print its path and hashes.
+pub fn main(args: &PrepareArgs) -> Result<(), PipelineError> {
+    let scenario = args.scenario.resolve()?;
+    let p = prepare_bundle(&scenario, &args.out)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(&p).expect("plain data serializes")
+        );
+    } else {
+        println!("bundle:        {}", p.path);
+        println!("scenario:      {} (hash {})", p.scenario, p.scenario_hash);
+        println!("content hash:  {}", p.content_hash);
+        println!("ticks:         {} at {} Hz", p.ticks, p.rate_hz);
+    }
+    Ok(())
+}

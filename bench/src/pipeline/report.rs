@@ -1,0 +1,260 @@
+//! What `refspread run` reports: the plant's and the analyzer's files read
+//! back, the lockstep comparison with the in-process runner, the latency
+//! table and the science summary (text or one JSON object).
+
+use super::PipelineError;
+use crate::inprocess::InProcess;
+use refspread::bundle::LoadedBundle;
+use refspread::scenario::Scenario;
+use refspread::sim::SimOptions;
+use refspread::study::PlankBlockSetup;
+use serde_json::{Value, json};
+use std::path::Path;
+
+fn read_json(path: &Path) -> Result<Value, PipelineError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| PipelineError::Failed(format!("cannot read {}: {e}", path.display())))?;
+    serde_json::from_str(&text)
+        .map_err(|e| PipelineError::Failed(format!("{} is not JSON: {e}", path.display())))
+}
+
+/// The science digests of the plant's trace, per episode, and how often
+/// each (episode, tick) occurs.
+pub struct PlantTrace {
+    /// Digests per episode, in file order.
+    pub digests: Vec<Vec<u64>>,
+    /// Ticks per episode, in file order.
+    pub ticks: Vec<Vec<u64>>,
+}
+
+/// Read `plant-trace.csv`.
+pub fn read_plant_trace(path: &Path) -> Result<PlantTrace, PipelineError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| PipelineError::Failed(format!("cannot read {}: {e}", path.display())))?;
+    let bad = |line: usize| {
+        PipelineError::Failed(format!("{}: line {line} is malformed", path.display()))
+    };
+    let mut t = PlantTrace {
+        digests: vec![],
+        ticks: vec![],
+    };
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() < 10 {
+            return Err(bad(i + 1));
+        }
+        let ep: usize = f[0].parse().map_err(|_| bad(i + 1))?;
+        let tick: u64 = f[1].parse().map_err(|_| bad(i + 1))?;
+        let digest = u64::from_str_radix(f[9], 16).map_err(|_| bad(i + 1))?;
+        if ep == 0 {
+            return Err(bad(i + 1));
+        }
+        while t.digests.len() < ep {
+            t.digests.push(vec![]);
+            t.ticks.push(vec![]);
+        }
+        t.digests[ep - 1].push(digest);
+        t.ticks[ep - 1].push(tick);
+    }
+    Ok(t)
+}
+
+/// Compare every episode of the plant's trace with an in-process direct run.
+pub fn compare_with_in_process(
+    scenario: &Scenario,
+    bundle: &LoadedBundle<8, 3>,
+    trace: &PlantTrace,
+) -> Result<bool, PipelineError> {
+    let setup =
+        PlankBlockSetup::new(scenario).map_err(|e| PipelineError::BadInput(e.to_string()))?;
+    let runner = InProcess {
+        setup: &setup,
+        bundle,
+        sim: SimOptions::default(),
+        strategy: scenario.control.unspecified,
+    };
+    let x0 = setup.initial_state(scenario.perturbation.eps, &scenario.perturbation.direction);
+    let reference = runner.run_direct(x0).digests();
+    Ok(!trace.digests.is_empty() && trace.digests.iter().all(|d| *d == reference))
+}
+
+/// Everything one run produced.
+pub struct RunFiles {
+    /// `plant.json`.
+    pub plant: Value,
+    /// `summary.json`.
+    pub analyzer: Value,
+}
+
+/// Read the plant's and the analyzer's reports.
+pub fn read_run_files(out: &Path) -> Result<RunFiles, PipelineError> {
+    Ok(RunFiles {
+        plant: read_json(&out.join("plant.json"))?,
+        analyzer: read_json(&out.join("summary.json"))?,
+    })
+}
+
+fn pick(v: &Value, keys: &[&str]) -> Value {
+    let mut o = serde_json::Map::new();
+    for k in keys {
+        o.insert((*k).to_owned(), v.get(*k).cloned().unwrap_or(Value::Null));
+    }
+    Value::Object(o)
+}
+
+/// The `run --json` object.
+pub fn run_json(
+    files: &RunFiles,
+    out: &Path,
+    bit_identical: Option<bool>,
+    scenario: &Scenario,
+    run_id: &str,
+) -> Value {
+    let p = &files.plant;
+    let a = &files.analyzer;
+    let last = a
+        .get("episodes")
+        .and_then(|e| e.as_array())
+        .and_then(|e| e.last())
+        .cloned()
+        .unwrap_or(Value::Null);
+    let latency: serde_json::Map<String, Value> = a
+        .get("latency_us")
+        .and_then(|l| l.as_object())
+        .map(|l| {
+            l.iter()
+                .map(|(k, v)| {
+                    (
+                        k.clone(),
+                        pick(v, &["p50", "p90", "p99", "p999", "max", "count"]),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let counters = a.get("counters").cloned().unwrap_or(Value::Null);
+    json!({
+        "run_id": run_id,
+        "scenario": scenario.name,
+        "scenario_hash": format!("{:016x}", scenario.hash64()),
+        "perturbation": { "direction": scenario.perturbation.direction, "eps": scenario.perturbation.eps },
+        "pacing": p["pacing"],
+        "rate_hz": p["rate_hz"],
+        "episodes": p["episodes_completed"],
+        "ticks": p["samples"],
+        "late": p["late"],
+        "missed": p["missed"],
+        "held": p["held"],
+        "fallback": p["fallback"],
+        "overruns": p["overruns"],
+        "wall_s": p["wall_s"],
+        "sample_gaps": counters["sample_gaps"],
+        "command_gaps": counters["command_gaps"],
+        "analyzer_samples": a["samples"],
+        "latency_us": latency,
+        "plant_round_trip_us": pick(&p["round_trip_us"], &["p50", "p90", "p99", "p999", "max", "count"]),
+        "plant_wake_lateness_us": pick(&p["wake_lateness_us"], &["p50", "p90", "p99", "p999", "max", "count"]),
+        "e_R_final": last["e_r_final"],
+        "e_R_at": last["e_r_at"],
+        "pred_err_at": last["prediction_error_at"],
+        "pred_err_max_after_impact": last["prediction_error_max_after_impact"],
+        "peak_ratio_euclid_over_rs": last["peak_ratio_euclid_over_rs"],
+        "final_impact_times": last["final_impact_times"],
+        "bit_identical_to_in_process": bit_identical,
+        "out": out.display().to_string(),
+    })
+}
+
+fn num(v: &Value) -> String {
+    match v.as_f64() {
+        Some(x) if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e5) => format!("{x:.4e}"),
+        Some(x) => format!("{x:.4}"),
+        None => "n/a".into(),
+    }
+}
+
+/// The human-readable report.
+pub fn run_text(j: &Value) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "refspread run {}: scenario {} (eps {}), {} at {} Hz, {} episode(s), {} samples in {} s\n",
+        j["run_id"].as_str().unwrap_or("?"),
+        j["scenario"].as_str().unwrap_or("?"),
+        j["perturbation"]["eps"],
+        j["pacing"].as_str().unwrap_or("?"),
+        j["rate_hz"],
+        j["episodes"],
+        j["ticks"],
+        num(&j["wall_s"]),
+    ));
+    s.push_str(&format!(
+        "ticks: late {} (> 0.2 period), missed {} (> 1 period, last command held), overruns {}, analyzer gaps {}/{} (samples/commands)\n\n",
+        j["late"], j["missed"], j["overruns"], j["sample_gaps"], j["command_gaps"]
+    ));
+    s.push_str(&format!(
+        "{:<22} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}\n",
+        "latency [us]", "count", "p50", "p90", "p99", "p99.9", "max"
+    ));
+    let row = |name: &str, v: &Value| {
+        format!(
+            "{name:<22} {:>8} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1}\n",
+            v["count"].as_u64().unwrap_or(0),
+            v["p50"].as_f64().unwrap_or(f64::NAN),
+            v["p90"].as_f64().unwrap_or(f64::NAN),
+            v["p99"].as_f64().unwrap_or(f64::NAN),
+            v["p999"].as_f64().unwrap_or(f64::NAN),
+            v["max"].as_f64().unwrap_or(f64::NAN),
+        )
+    };
+    for hop in [
+        "plant_to_controller",
+        "controller_compute",
+        "controller_to_plant",
+        "round_trip",
+        "analyzer_lag",
+    ] {
+        s.push_str(&row(hop, &j["latency_us"][hop]));
+    }
+    if j["pacing"] == "realtime" {
+        s.push_str(&row("plant_wake_lateness", &j["plant_wake_lateness_us"]));
+    }
+    let at = |v: &Value| {
+        v.as_object()
+            .map(|m| {
+                m.iter()
+                    .map(|(t, x)| format!("{t} s: {}", num(x)))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            })
+            .unwrap_or_else(|| "n/a".into())
+    };
+    s.push_str("\nscience (last episode):\n");
+    s.push_str(&format!(
+        "  |e_R| (mode-matched tracking error): final {}; {}\n",
+        num(&j["e_R_final"]),
+        at(&j["e_R_at"])
+    ));
+    s.push_str(&format!(
+        "  |e_R - eps z| (prediction error of the local model): {}; max after the impact {}\n",
+        at(&j["pred_err_at"]),
+        num(&j["pred_err_max_after_impact"])
+    ));
+    s.push_str(&format!(
+        "  peak ratio max|e_C| / max|e_R| (Euclidean over RS error): {}\n",
+        num(&j["peak_ratio_euclid_over_rs"])
+    ));
+    s.push_str(&format!(
+        "  final impact of each nominal event at t = {} s\n",
+        j["final_impact_times"]
+    ));
+    s.push_str(&format!(
+        "  bit-identical to the in-process run: {}\n",
+        match j["bit_identical_to_in_process"].as_bool() {
+            Some(true) => "yes",
+            Some(false) => "NO",
+            None => "not checked (realtime)",
+        }
+    ));
+    s.push_str(&format!("files: {}\n", j["out"].as_str().unwrap_or("?")));
+    s
+}

@@ -1,0 +1,249 @@
+//! `refspread run`: the three-process pipeline on one machine.
+//!
+//! How it works:
+//! 1. Resolve the scenario (`--scenario/--case/--eps/--rate`) and write its
+//!    Bundle into `--out`, or load `--bundle FILE` (and refuse options that
+//!    contradict it).
+//! 2. Remove whatever a crashed earlier run with the same `--run-id` left
+//!    (refusing if that run is still alive), then start this executable's
+//!    `plant`, `controller` and `analyzer` subcommands with the run id, the
+//!    Bundle and the out directory. Each child gets SIGTERM if the launcher
+//!    dies (no orphans).
+//! 3. Wait for all three. The first failure, or Ctrl-C/SIGTERM, stops the
+//!    others (SIGTERM, SIGKILL after 3 s); in every case the run's iceoryx2
+//!    files (`/tmp/refspread/<run-id>`, `/dev/shm/rs.<run-id>.*`) are removed.
+//! 4. Read `plant.json`, `plant-trace.csv` and `summary.json`; in lockstep
+//!    compare every episode's plant trace, digest by digest, with an
+//!    in-process direct run of the same scenario; print the latency table
+//!    and the science summary, or one JSON object (`--json`).
+
+use super::PipelineError;
+use super::prepare::{ScenarioArgs, prepare_bundle};
+use super::report::{
+    compare_with_in_process, read_plant_trace, read_run_files, run_json, run_text,
+};
+use super::spawn::{Children, Waited};
+use refspread::transport::{
+    Pacing, Role, Run, allowed_cpus, default_out_dir, install_signal_handlers, open_bundle,
+    remove_run_files, validate_run_id,
+};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+/// `refspread run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// `lockstep` (the plant waits for each command: deterministic, checked bit for bit against
+    /// the in-process runner) or `realtime` (ticks at the control rate on absolute deadlines).
+    #[arg(long, default_value = "lockstep")]
+    pub pacing: Pacing,
+    /// Episodes to run back to back.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub episodes: u32,
+    /// Output directory [default: refspread-out/<run-id>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run id: names the services (refspread/<run-id>/...) and the iceoryx2 files; runs with
+    /// different ids never interfere [default: r<pid>-<unix seconds>].
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Use this Bundle (from `refspread prepare`) instead of building one.
+    #[arg(long)]
+    pub bundle: Option<PathBuf>,
+    /// CPU placement: `auto` (plant and controller on the first allowed CPU, analyzer on the
+    /// second: a lockstep hand-off on one vCPU costs ~10 us instead of 50-110 us across), `none`,
+    /// or three CPU numbers `P,C,A`.
+    #[arg(long, default_value = "auto")]
+    pub pin: String,
+    /// Seconds the processes wait for each other at start-up.
+    #[arg(long, default_value_t = 30.0)]
+    pub connect_timeout: f64,
+    /// Print one JSON object (keys: ticks, late, missed, latency_us, e_R_final,
+    /// pred_err_max_after_impact, peak_ratio_euclid_over_rs, bit_identical_to_in_process, ...).
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn placement(pin: &str) -> Result<[Option<usize>; 3], PipelineError> {
+    match pin {
+        "none" => Ok([None; 3]),
+        "auto" => {
+            let cpus = allowed_cpus();
+            Ok(if cpus.len() >= 2 {
+                [Some(cpus[0]), Some(cpus[0]), Some(cpus[1])]
+            } else {
+                [None; 3]
+            })
+        }
+        list => {
+            let v: Vec<usize> = list
+                .split(',')
+                .map(|c| c.trim().parse::<usize>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| {
+                    PipelineError::BadInput(format!(
+                        "--pin {list}: expected auto, none or three CPU numbers P,C,A"
+                    ))
+                })?;
+            if v.len() != 3 {
+                return Err(PipelineError::BadInput(format!(
+                    "--pin {list}: expected three CPU numbers P,C,A"
+                )));
+            }
+            Ok([Some(v[0]), Some(v[1]), Some(v[2])])
+        }
+    }
+}
+
+fn role_command(
+    exe: &Path,
+    role: Role,
+    run_id: &str,
+    bundle: &Path,
+    out: &Path,
+    cpu: Option<usize>,
+    args: &RunArgs,
+) -> Command {
+    let mut c = Command::new(exe);
+    c.arg(role.name())
+        .arg("--run-id")
+        .arg(run_id)
+        .arg("--bundle")
+        .arg(bundle)
+        .arg("--connect-timeout")
+        .arg(args.connect_timeout.to_string())
+        .arg("--quiet")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null());
+    if role != Role::Controller {
+        c.arg("--out").arg(out);
+    }
+    if role == Role::Plant {
+        c.arg("--pacing")
+            .arg(args.pacing.as_str())
+            .arg("--episodes")
+            .arg(args.episodes.to_string());
+    }
+    if let Some(cpu) = cpu {
+        c.arg("--cpu").arg(cpu.to_string());
+    }
+    c
+}
+
+fn default_run_id() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    format!("r{}-{secs}", std::process::id())
+}
+
+/// `refspread run`.
+pub fn main(args: &RunArgs) -> Result<(), PipelineError> {
+    install_signal_handlers();
+    let run_id = args.run_id.clone().unwrap_or_else(default_run_id);
+    validate_run_id(&run_id)?;
+    let pins = placement(&args.pin)?;
+    let out = args.out.clone().unwrap_or_else(|| default_out_dir(&run_id));
+    std::fs::create_dir_all(&out)
+        .map_err(|e| PipelineError::Failed(format!("cannot create {}: {e}", out.display())))?;
+
+    // The Bundle.
+    let bundle_path = match &args.bundle {
+        Some(p) => {
+            if args.scenario.any() {
+                let wanted = args.scenario.resolve()?;
+                let (b, _) = open_bundle::<8, 3>(p)?;
+                if b.scenario_hash() != wanted.hash64() {
+                    return Err(PipelineError::BadInput(format!(
+                        "--bundle {} was built for scenario hash {:016x}, but --scenario/--case/--eps/--rate give {:016x}; drop those options or rebuild the Bundle with `refspread prepare`",
+                        p.display(),
+                        b.scenario_hash(),
+                        wanted.hash64()
+                    )));
+                }
+            }
+            p.clone()
+        }
+        None => {
+            let scenario = args.scenario.resolve()?;
+            PathBuf::from(prepare_bundle(&scenario, &out)?.path)
+        }
+    };
+    let (bundle, scenario) = open_bundle::<8, 3>(&bundle_path)?;
+
+    // A previous run with this id: refuse if alive, else clean up after it.
+    let run = Run::new(&run_id)?;
+    if let Some(n) = run.nodes().iter().find(|n| n.alive) {
+        return Err(PipelineError::BadInput(format!(
+            "run id {run_id} is in use ({} pid {} is alive); choose another --run-id",
+            n.name, n.pid
+        )));
+    }
+    drop(run);
+    remove_run_files(&run_id);
+
+    let exe = std::env::current_exe()
+        .map_err(|e| PipelineError::Failed(format!("cannot find this executable: {e}")))?;
+    let mut children = Children::new(&run_id);
+    // Readers first, so the plant rarely has to wait; any order works.
+    for (role, cpu) in [
+        (Role::Analyzer, pins[2]),
+        (Role::Controller, pins[1]),
+        (Role::Plant, pins[0]),
+    ] {
+        children
+            .spawn(
+                role,
+                role_command(&exe, role, &run_id, &bundle_path, &out, cpu, args),
+            )
+            .map_err(|e| PipelineError::Failed(format!("cannot start the {role}: {e}")))?;
+    }
+    let waited = children.wait();
+    drop(children); // reaps everything and removes the run's iceoryx2 files
+    match waited {
+        Waited::AllOk => {}
+        Waited::Failed(first, all) => {
+            let codes = all
+                .iter()
+                .map(|e| format!("{} {}", e.role, e.code))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let msg = format!(
+                "run {run_id}: the {} failed with exit code {} (exit codes: {codes}); the others were stopped and the run's iceoryx2 files removed; see the {}'s message above and {}",
+                first.role,
+                first.code,
+                first.role,
+                out.display()
+            );
+            return Err(if first.code == super::EXIT_BAD_INPUT {
+                PipelineError::BadInput(msg)
+            } else {
+                PipelineError::Failed(msg)
+            });
+        }
+        Waited::Interrupted(_) => {
+            return Err(PipelineError::Interrupted(format!(
+                "run {run_id}: interrupted; the processes flushed their files into {} and were reaped, the run's iceoryx2 files removed",
+                out.display()
+            )));
+        }
+    }
+
+    let files = read_run_files(&out)?;
+    let bit_identical = if args.pacing == Pacing::Lockstep {
+        let trace = read_plant_trace(&out.join("plant-trace.csv"))?;
+        Some(compare_with_in_process(&scenario, &bundle, &trace)?)
+    } else {
+        None
+    };
+    let j = run_json(&files, &out, bit_identical, &scenario, &run_id);
+    if args.json {
+        println!("{j}");
+    } else {
+        print!("{}", run_text(&j));
+    }
+    Ok(())
+}
