@@ -1,0 +1,120 @@
+//! The three processes started by hand, HIL style, with a shared run id and
+//! Bundle, in any order.
+
+use crate::pipeline_support::{Guard, assert_bit_identical, assert_run_gone, bundle_in};
+use std::time::Duration;
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
+#[test]
+fn processes_started_by_hand_in_the_order_analyzer_plant_controller_run_the_episode() {
+    let mut g = Guard::new("hand");
+    let id = g.run_id("hand");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let prepared = g
+        .run(
+            "prepare",
+            &["prepare", "--case", "case3", "--out", &out_s, "--json"],
+            Duration::from_secs(60),
+        )
+        .ok()
+        .json();
+    let bundle = prepared["path"].as_str().unwrap().to_owned();
+    assert_eq!(bundle_in(&out).to_string_lossy(), bundle);
+    let common = ["--run-id", id.as_str(), "--bundle", bundle.as_str()];
+    let with = |role: &str, extra: &[&str]| -> Vec<String> {
+        let mut v = vec![role.to_owned()];
+        v.extend(common.iter().map(|s| s.to_string()));
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let analyzer = with("analyzer", &["--out", &out_s]);
+    let plant = with("plant", &["--out", &out_s]);
+    let controller = with("controller", &[]);
+    let a = g.start("analyzer", &strs(&analyzer));
+    std::thread::sleep(Duration::from_millis(400));
+    let p = g.start("plant", &strs(&plant));
+    std::thread::sleep(Duration::from_millis(400));
+    let c = g.start("controller", &strs(&controller));
+    let fc = g.wait(c, Duration::from_secs(60)).ok();
+    let fp = g.wait(p, Duration::from_secs(60)).ok();
+    let fa = g.wait(a, Duration::from_secs(60)).ok();
+    assert!(fp.stdout.contains("3001 samples"), "{}", fp.stdout);
+    assert!(fc.stdout.contains("3000 commands"), "{}", fc.stdout);
+    assert!(fa.stdout.contains("round_trip"), "{}", fa.stdout);
+    assert_bit_identical(&out, 1);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["samples"], 3001);
+    assert_eq!(summary["counters"]["sample_gaps"], 0);
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_controller_with_another_bundle_is_refused_with_both_hashes_named() {
+    let mut g = Guard::new("refuse");
+    let id = g.run_id("refuse");
+    let (oa, ob) = (g.dir.join("a"), g.dir.join("b"));
+    let prep = |g: &mut Guard, case: &str, out: &std::path::Path| {
+        let j = g
+            .run(
+                &format!("prepare-{case}"),
+                &[
+                    "prepare",
+                    "--case",
+                    case,
+                    "--out",
+                    &out.to_string_lossy(),
+                    "--json",
+                ],
+                Duration::from_secs(60),
+            )
+            .ok()
+            .json();
+        (
+            j["path"].as_str().unwrap().to_owned(),
+            j["scenario_hash"].as_str().unwrap().to_owned(),
+        )
+    };
+    let (ba, ha) = prep(&mut g, "case3", &oa);
+    let (bb, hb) = prep(&mut g, "case2", &ob);
+    let oa_s = oa.to_string_lossy().into_owned();
+    let p = g.start(
+        "plant",
+        &[
+            "plant",
+            "--run-id",
+            &id,
+            "--bundle",
+            &ba,
+            "--out",
+            &oa_s,
+            "--connect-timeout",
+            "3",
+        ],
+    );
+    let fc = g.run(
+        "controller",
+        &["controller", "--run-id", &id, "--bundle", &bb],
+        Duration::from_secs(30),
+    );
+    assert_eq!(fc.code, 2, "stderr:\n{}", fc.stderr);
+    let line = fc.stderr.trim();
+    assert_eq!(line.lines().count(), 1, "{line}");
+    assert!(
+        line.starts_with("error: controller refuses the plant"),
+        "{line}"
+    );
+    assert!(line.contains(&ha) && line.contains(&hb), "{line}");
+    let fp = g.wait(p, Duration::from_secs(30));
+    assert_eq!(
+        fp.code, 1,
+        "the plant gives up after its connect timeout: {}",
+        fp.stderr
+    );
+    assert!(fp.stderr.contains("gave up after 3 s"), "{}", fp.stderr);
+    assert_run_gone(&id);
+}
