@@ -285,6 +285,13 @@ impl Run {
         cleaned
     }
 
+    /// A guard that calls [`Run::remove_files_if_unused`] when dropped:
+    /// create it before the node (locals drop in reverse order), so it runs
+    /// after the node is gone on every exit path, errors included.
+    pub fn remove_files_when_done(&self) -> LastOneOut<'_> {
+        LastOneOut(self)
+    }
+
     /// After this process's node is gone: if no node of the run is left,
     /// remove the run's files (the root directory and the shared-memory
     /// management segment iceoryx2 leaves behind). Returns true if it did.
@@ -295,6 +302,15 @@ impl Run {
         self.cleanup_dead_nodes();
         remove_run_files(&self.id);
         true
+    }
+}
+
+/// See [`Run::remove_files_when_done`].
+pub struct LastOneOut<'a>(&'a Run);
+
+impl Drop for LastOneOut<'_> {
+    fn drop(&mut self) {
+        self.0.remove_files_if_unused();
     }
 }
 

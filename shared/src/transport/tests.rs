@@ -1,1 +1,291 @@
+use super::*;
+use crate::wire::{Command, Hello, SCHEMA_VERSION, StateSample, TickEvent, hello_state, phase};
+use std::time::Duration;
 
+fn unique(tag: &str) -> String {
+    format!("u{}-{tag}", std::process::id())
+}
+
+fn sample(tick: u64) -> StateSample<8, 3> {
+    StateSample {
+        schema: SCHEMA_VERSION,
+        flags: 0,
+        tick,
+        t: tick as f64 * 1e-3,
+        x: [tick as f64; 8],
+        mode: 0,
+        macro_index: 0,
+        micro_index: 1,
+        n_events: 0,
+        events: [TickEvent::NONE; 4],
+        u_applied: [1.0; 3],
+        feedback_applied: [0.0; 3],
+        command_tick: u64::MAX,
+        min_contact_force: f64::INFINITY,
+        sent_ns: 7,
+        command_received_ns: 0,
+    }
+}
+
+/// Samples hold NaN (unused event slots): compare their bits.
+fn digest(s: Option<StateSample<8, 3>>) -> Option<(u64, u64)> {
+    s.map(|s| (s.science_digest(), s.sent_ns))
+}
+
+/// Removes a test run's files, also when the test fails.
+struct Files(String);
+
+impl Drop for Files {
+    fn drop(&mut self) {
+        remove_run_files(&self.0);
+    }
+}
+
+fn command(tick: u64) -> Command<8, 3> {
+    Command {
+        schema: SCHEMA_VERSION,
+        phase: phase::MEASURABLE,
+        tick,
+        feedback: [0.5; 3],
+        e_r: [0.0; 8],
+        macro_index: 0,
+        mode: 0,
+        sample_received_ns: 1,
+        sent_ns: 2,
+    }
+}
+
+fn identity(scenario_hash: u64) -> Identity {
+    Identity {
+        scenario_hash,
+        bundle_hash: scenario_hash ^ 0xff,
+        rate_hz: 1000.0,
+        ticks: 3000,
+        bundle_path: format!("bundle-{scenario_hash:016x}.rkyv"),
+    }
+}
+
+#[test]
+fn run_ids_are_checked_and_the_prefixes_of_different_runs_never_overlap() {
+    for ok in ["run-1", "a_b", "X", &"x".repeat(MAX_RUN_ID_LEN)] {
+        assert!(validate_run_id(ok).is_ok(), "{ok}");
+    }
+    for bad in [
+        "",
+        "a.b",
+        "a/b",
+        "a b",
+        "ü",
+        &"x".repeat(MAX_RUN_ID_LEN + 1),
+    ] {
+        assert!(
+            matches!(validate_run_id(bad), Err(TransportError::Refused(_))),
+            "{bad:?}"
+        );
+        assert!(Run::new(bad).is_err());
+    }
+    for other in ["a_b", "a-b", "ab", "a0"] {
+        assert!(!run_prefix(other).starts_with(&run_prefix("a")), "{other}");
+    }
+    assert_eq!(
+        run_root("r1"),
+        std::path::PathBuf::from("/tmp/refspread/r1")
+    );
+    let run = Run::new("r1").unwrap();
+    assert_eq!(
+        run.service_name("state").unwrap().as_str(),
+        "refspread/r1/state"
+    );
+}
+
+#[test]
+fn limits_hold_half_a_second_of_ticks_in_realtime_and_the_whole_lockstep_run() {
+    let l = Limits::new(Pacing::Realtime, 10_000.0, 30_000, 1);
+    assert_eq!((l.analyzer_buffer, l.wake_every), (5000, 50));
+    let l = Limits::new(Pacing::Realtime, 1000.0, 3000, 1);
+    assert_eq!((l.analyzer_buffer, l.wake_every), (1024, 5));
+    let l = Limits::new(Pacing::Realtime, 100.0, 300, 1);
+    assert_eq!((l.analyzer_buffer, l.wake_every), (301, 1));
+    let l = Limits::new(Pacing::Lockstep, 1000.0, 3000, 1);
+    assert_eq!((l.analyzer_buffer, l.wake_every), (3001, 64));
+    let l = Limits::new(Pacing::Lockstep, 1000.0, 3000, 12);
+    assert_eq!(l.analyzer_buffer, 32_768);
+    assert_eq!("realtime".parse::<Pacing>(), Ok(Pacing::Realtime));
+    assert!("fast".parse::<Pacing>().unwrap_err().contains("lockstep"));
+}
+
+#[test]
+fn a_mismatch_is_refused_naming_the_field_and_both_values() {
+    let plant = identity(0x1234).hello(Role::Plant, Pacing::Lockstep, 1);
+    let mut ctl = identity(0x1234).hello(Role::Controller, Pacing::Lockstep, 0);
+    assert_eq!(compare(&ctl, "mine.rkyv", &plant), Ok(()));
+    ctl.bundle_hash = 0xabcd;
+    let msg = compare(&ctl, "mine.rkyv", &plant).unwrap_err();
+    assert!(msg.starts_with("controller refuses the plant"), "{msg}");
+    assert!(msg.contains("Bundle content hash"), "{msg}");
+    assert!(
+        msg.contains("000000000000abcd") && msg.contains("00000000000012cb"),
+        "{msg}"
+    );
+    assert!(msg.contains("mine.rkyv"), "{msg}");
+    let mut old = plant;
+    old.schema = SCHEMA_VERSION + 1;
+    assert!(
+        compare(&ctl, "mine.rkyv", &old)
+            .unwrap_err()
+            .contains("wire schema version")
+    );
+    let mut other = plant;
+    other.version[0] = b'9';
+    assert!(
+        compare(&ctl, "m", &other)
+            .unwrap_err()
+            .contains("refspread version")
+    );
+    let mut other = plant;
+    other.scenario_hash = 1;
+    assert!(
+        compare(&ctl, "m", &other)
+            .unwrap_err()
+            .contains("scenario hash")
+    );
+}
+
+#[test]
+fn samples_and_commands_cross_between_nodes_and_the_runs_files_then_go_away() {
+    let id = unique("ports");
+    remove_run_files(&id);
+    let _files = Files(id.clone());
+    let run = Run::new(&id).unwrap();
+    {
+        let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
+        let np = run.node(Role::Plant).unwrap();
+        let nc = run.node(Role::Controller).unwrap();
+        let na = run.node(Role::Analyzer).unwrap();
+        let plant = PlantPorts::<8, 3>::open(&np, &run, &limits).unwrap();
+        assert!(!plant.connections().missing_for_plant().is_empty());
+        let ctl = ControllerPorts::<8, 3>::open(&nc, &run, &limits).unwrap();
+        let an = AnalyzerPorts::<8, 3>::open(&na, &run, &limits).unwrap();
+        assert_eq!(plant.connections().missing_for_plant(), Vec::<&str>::new());
+
+        assert_eq!(plant.publish(&sample(0)).unwrap(), 2);
+        assert_eq!(plant.notify_controller().unwrap(), 1);
+        assert_eq!(plant.notify_analyzer().unwrap(), 1);
+        assert_eq!(
+            ctl.wait_state(Duration::from_secs(5)).unwrap(),
+            Wake::Notified
+        );
+        assert_eq!(
+            digest(ctl.receive_state().unwrap()),
+            digest(Some(sample(0)))
+        );
+        assert!(ctl.receive_state().unwrap().is_none());
+        assert_eq!(
+            an.wait_batch(Duration::from_secs(5)).unwrap(),
+            Wake::Notified
+        );
+        assert_eq!(digest(an.receive_state().unwrap()), digest(Some(sample(0))));
+
+        assert_eq!(ctl.publish(&command(0)).unwrap(), 2);
+        assert_eq!(ctl.notify_plant().unwrap(), 1);
+        assert_eq!(
+            plant.wait_command(Duration::from_secs(5)).unwrap(),
+            Wake::Notified
+        );
+        assert_eq!(plant.receive_command().unwrap(), Some(command(0)));
+        assert_eq!(an.receive_command().unwrap(), Some(command(0)));
+        // Nothing pending: a wait times out (drained, no spin).
+        assert_eq!(
+            ctl.wait_state(Duration::from_millis(10)).unwrap(),
+            Wake::Quiet
+        );
+
+        let me = std::process::id() as i32;
+        assert_eq!(run.peer(Role::Controller), PeerState::Alive(me));
+        assert_eq!(run.nodes().len(), 3);
+        let files = run_files(&id);
+        assert!(files.len() > 1, "{files:?}");
+        assert!(files.iter().all(|f| {
+            f.starts_with(run_root(&id))
+                || f.file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with(&run_prefix(&id))
+        }));
+        // Another run sees none of it.
+        let other = Run::new(&unique("other")).unwrap();
+        assert!(other.nodes().is_empty());
+        assert!(!run.remove_files_if_unused(), "nodes are alive");
+    }
+    assert_eq!(run.peer(Role::Controller), PeerState::Absent);
+    assert!(run.remove_files_if_unused());
+    assert!(run_files(&id).is_empty(), "{:?}", run_files(&id));
+}
+
+fn handshake_thread(
+    id: String,
+    role: Role,
+    ident: Identity,
+) -> std::thread::JoinHandle<Result<Hello>> {
+    std::thread::spawn(move || {
+        let run = Run::new(&id)?;
+        let node = run.node(role)?;
+        let mut hs = Handshake::open(
+            &node,
+            &run,
+            ident.hello(role, Pacing::Realtime, 3),
+            &ident.bundle_path,
+        )?;
+        match role {
+            Role::Plant => hs
+                .await_peers(Duration::from_millis(1500), Vec::new)
+                .map(|p| p.controller),
+            _ => {
+                let h = hs.await_plant(Duration::from_secs(10))?;
+                hs.announce(hello_state::READY)?;
+                // Stay until the plant has seen us.
+                std::thread::sleep(Duration::from_millis(300));
+                Ok(h)
+            }
+        }
+    })
+}
+
+#[test]
+fn the_handshake_passes_the_pacing_on_and_refuses_another_bundle() {
+    let id = unique("hello");
+    remove_run_files(&id);
+    let _files = Files(id.clone());
+    // The controller first, then the plant: any order works.
+    let ctl = handshake_thread(id.clone(), Role::Controller, identity(7));
+    std::thread::sleep(Duration::from_millis(100));
+    let plant = handshake_thread(id.clone(), Role::Plant, identity(7));
+    let bad = handshake_thread(id.clone(), Role::Analyzer, identity(8));
+    let h = ctl.join().unwrap().unwrap();
+    assert_eq!(h.role, crate::wire::role::PLANT);
+    assert_eq!(
+        (h.pacing, h.episodes, h.ticks),
+        (Pacing::Realtime.wire(), 3, 3000)
+    );
+    match bad.join().unwrap() {
+        Err(TransportError::Refused(msg)) => {
+            assert!(msg.starts_with("analyzer refuses the plant"), "{msg}");
+            assert!(
+                msg.contains("0000000000000007") && msg.contains("0000000000000008"),
+                "{msg}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    // The plant never got a matching analyzer: a bounded wait naming what is missing.
+    match plant.join().unwrap() {
+        Err(TransportError::Timeout(msg)) => {
+            assert!(
+                msg.contains("the analyzer (start `refspread analyzer"),
+                "{msg}"
+            );
+            assert!(!msg.contains("the controller ("), "{msg}");
+        }
+        other => panic!("{other:?}"),
+    }
+}
