@@ -214,6 +214,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
     let id = Identity::of(&bundle);
     std::fs::create_dir_all(&out).map_err(io_err(&out))?;
+    let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Analyzer)?;
     let mut hs = Handshake::open(
         &node,
@@ -334,10 +335,6 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     };
     let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
     std::fs::write(&summary_path, json + "\n").map_err(io_err(&summary_path))?;
-    drop(ports);
-    drop(hs);
-    drop(node);
-    run.remove_files_if_unused();
     outcome?;
     if !args.quiet {
         let mut text = format!(
@@ -353,7 +350,9 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             total.missed
         );
         text.push_str(&latency_table(
-            report.latency_us.iter().map(|(k, p)| (*k, *p)),
+            Hop::ALL
+                .iter()
+                .map(|h| (h.key(), report.latency_us[h.key()])),
         ));
         if let Some(s) = report.episodes.last() {
             text.push_str(&format!(

@@ -81,6 +81,7 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     let run = Run::new(&args.run_id)?;
     let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
     let id = Identity::of(&bundle);
+    let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Controller)?;
     let mut hs = Handshake::open(
         &node,
@@ -173,10 +174,6 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
         ports.notify_plant()?;
         report.commands += 1;
     };
-    drop(ports);
-    drop(hs);
-    drop(node);
-    run.remove_files_if_unused();
     outcome?;
     if !args.quiet {
         println!(

@@ -228,6 +228,10 @@ impl Loop<'_> {
     }
 
     fn controller_gone(&self, k: u64) -> Option<TransportError> {
+        if stop_requested() {
+            // Ctrl-C in a terminal stops the controller too: not its fault.
+            return Some(TransportError::Terminated);
+        }
         match self.run.peer(Role::Controller) {
             PeerState::Alive(_) => None,
             state => Some(TransportError::PeerGone(format!(
@@ -431,6 +435,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         TransportError::Other(format!("plant: cannot create {}: {e}", out.display()))
     })?;
 
+    let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Plant)?;
     let ports = PlantPorts::<8, 3>::open(&node, &run, &limits)?;
     let mut hs = Handshake::open(
@@ -562,10 +567,6 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             out.display()
         ))
     })?;
-    drop(hs);
-    drop(ports);
-    drop(node);
-    run.remove_files_if_unused();
     outcome?;
     if !args.quiet {
         println!(

@@ -96,21 +96,18 @@ impl Children {
             .collect()
     }
 
-    fn signal_all(&self, sig: i32) {
-        for (_, pid) in self.running() {
-            // SAFETY: kill has no memory effects; the pid is our unreaped child.
-            unsafe { libc::kill(pid, sig) };
+    fn signal(&self, sig: i32, only: Option<Role>) {
+        for (role, pid) in self.running() {
+            if only.is_none_or(|r| r == role) {
+                // SAFETY: kill has no memory effects; the pid is our unreaped child.
+                unsafe { libc::kill(pid, sig) };
+            }
         }
     }
 
-    /// Stop whatever still runs: SIGTERM, wait up to the grace period, SIGKILL.
-    pub fn stop_all(&mut self) {
-        if self.running().is_empty() {
-            return;
-        }
-        self.signal_all(libc::SIGTERM);
-        let deadline = Instant::now() + self.grace;
-        while !self.running().is_empty() {
+    /// Collect exits until `done()` or the deadline.
+    fn collect_until(&mut self, deadline: Instant, done: impl Fn(&Self) -> bool) {
+        while !done(self) {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 break;
@@ -119,14 +116,27 @@ impl Children {
                 self.ended.push(e);
             }
         }
+    }
+
+    /// Stop whatever still runs: SIGTERM to the plant first (it paces the
+    /// run; the others then see a clean end), then to the rest; SIGKILL what
+    /// is left after the grace period.
+    pub fn stop_all(&mut self) {
+        if self.running().is_empty() {
+            return;
+        }
+        let deadline = Instant::now() + self.grace;
+        self.signal(libc::SIGTERM, Some(Role::Plant));
+        self.collect_until(deadline, |c| {
+            !c.running().iter().any(|(r, _)| *r == Role::Plant)
+        });
+        self.signal(libc::SIGTERM, None);
+        self.collect_until(deadline, |c| c.running().is_empty());
         if !self.running().is_empty() {
-            self.signal_all(libc::SIGKILL);
-            while !self.running().is_empty() {
-                match self.rx.recv_timeout(Duration::from_secs(5)) {
-                    Ok(e) => self.ended.push(e),
-                    Err(_) => break,
-                }
-            }
+            self.signal(libc::SIGKILL, None);
+            self.collect_until(Instant::now() + Duration::from_secs(5), |c| {
+                c.running().is_empty()
+            });
         }
     }
 
@@ -138,6 +148,10 @@ impl Children {
                     self.ended.push(e);
                     if e.code != 0 {
                         self.stop_all();
+                        if stop_requested() {
+                            // Ctrl-C in a terminal reaches every process at once.
+                            return Waited::Interrupted(self.ended.clone());
+                        }
                         return Waited::Failed(e, self.ended.clone());
                     }
                 }
