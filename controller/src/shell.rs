@@ -15,11 +15,13 @@
 //!    stop after the plant's number of episodes, or when the plant is gone.
 
 use crate::PlankBlockController;
+use refspread::bundle::LoadedBundle;
+use refspread::scenario::UnspecifiedStrategy;
 use refspread::transport::{
     ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TransportError, Wake, open_bundle, pin_to_cpu,
+    TransportError, Wake, open_bundle, pin_to_cpu, process_usage,
 };
-use refspread::wire::{Command, SCHEMA_VERSION, flags, hello_state, monotonic_ns, phase};
+use refspread::wire::{Command, Hello, SCHEMA_VERSION, flags, hello_state, monotonic_ns, phase};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -32,6 +34,9 @@ pub struct ControllerArgs {
     /// The Bundle written by `refspread prepare` (the same file as the plant's).
     #[arg(long)]
     pub bundle: PathBuf,
+    /// Where to write controller.json [default: no file].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Seconds to wait for the plant to join.
     #[arg(long, default_value_t = 60.0)]
     pub connect_timeout: f64,
@@ -43,9 +48,11 @@ pub struct ControllerArgs {
     pub quiet: bool,
 }
 
-/// What the controller did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What the controller did (`controller.json`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct ControllerReport {
+    /// The run.
+    pub run_id: String,
     /// Commands published.
     pub commands: u64,
     /// Samples refused (answered with [`phase::REFUSED`]).
@@ -54,6 +61,12 @@ pub struct ControllerReport {
     pub skipped: u64,
     /// Episodes seen to their end.
     pub episodes: u32,
+    /// CPU time of the process (user + system) [s].
+    pub cpu_s: f64,
+    /// Peak resident set of the process [KiB].
+    pub max_rss_kib: u64,
+    /// Why the run stopped early, if it did.
+    pub error: Option<String>,
 }
 
 fn refusal(tick: u64, received: u64) -> Command<8, 3> {
@@ -67,6 +80,81 @@ fn refusal(tick: u64, received: u64) -> Command<8, 3> {
         mode: 0,
         sample_received_ns: received,
         sent_ns: 0,
+    }
+}
+
+/// Answer samples until the plant's episodes are over (or it is gone).
+fn serve(
+    run: &Run,
+    ports: &ControllerPorts<8, 3>,
+    bundle: &LoadedBundle<8, 3>,
+    strategy: UnspecifiedStrategy,
+    plant: &Hello,
+    report: &mut ControllerReport,
+) -> Result<()> {
+    let mut controller = PlankBlockController::new(bundle, strategy);
+    let mut warned = false;
+    let mut quiet_since = Instant::now();
+    loop {
+        // The newest queued sample, stopping at an episode's last one.
+        let mut newest = None;
+        while let Some(s) = ports.receive_state()? {
+            if newest.is_some() {
+                report.skipped += 1;
+            }
+            let end = s.flags & flags::FINAL != 0;
+            newest = Some((s, monotonic_ns()));
+            if end {
+                break;
+            }
+        }
+        let Some((s, received)) = newest else {
+            if ports.wait_state(Duration::from_secs(1))? == Wake::Notified {
+                quiet_since = Instant::now();
+            } else if quiet_since.elapsed() >= Duration::from_secs(1)
+                && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
+            {
+                return Err(TransportError::PeerGone(format!(
+                    "controller: run {}: the plant (pid {}) is gone after {} episode(s); stopping",
+                    run.id(),
+                    plant.pid,
+                    report.episodes
+                )));
+            }
+            continue;
+        };
+        quiet_since = Instant::now();
+        if s.flags & flags::FINAL != 0 {
+            report.episodes += 1;
+            let mut marker = refusal(s.tick, received);
+            marker.phase = phase::EPISODE_END;
+            marker.sent_ns = monotonic_ns();
+            ports.publish(&marker)?;
+            if report.episodes >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
+                return Ok(());
+            }
+            controller = PlankBlockController::new(bundle, strategy);
+            continue;
+        }
+        let mut cmd = match controller.on_sample(&s, received) {
+            Ok(c) => c,
+            Err(e) => {
+                report.refused += 1;
+                if !warned {
+                    warned = true;
+                    eprintln!(
+                        "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
+                        run.id(),
+                        s.tick
+                    );
+                }
+                refusal(s.tick, received)
+            }
+        };
+        cmd.sent_ns = monotonic_ns();
+        ports.publish(&cmd)?;
+        ports.notify_plant()?;
+        report.commands += 1;
     }
 }
 
@@ -95,85 +183,29 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     let ports = ControllerPorts::<8, 3>::open(&node, &run, &limits)?;
     hs.announce(hello_state::READY)?;
 
-    let strategy = scenario.control.unspecified;
-    let mut controller = PlankBlockController::new(&bundle, strategy);
-    let mut report = ControllerReport::default();
-    let mut warned = false;
-    let mut quiet_since = Instant::now();
-    let outcome = loop {
-        // The newest queued sample, stopping at an episode's last one.
-        let mut newest = None;
-        loop {
-            match ports.receive_state() {
-                Ok(Some(s)) => {
-                    if newest.is_some() {
-                        report.skipped += 1;
-                    }
-                    let end = s.flags & flags::FINAL != 0;
-                    newest = Some((s, monotonic_ns()));
-                    if end {
-                        break;
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => return Err(e),
-            }
-        }
-        let Some((s, received)) = newest else {
-            match ports.wait_state(Duration::from_secs(1)) {
-                Ok(Wake::Notified) => quiet_since = Instant::now(),
-                Ok(Wake::Quiet) => {
-                    if quiet_since.elapsed() >= Duration::from_secs(1) {
-                        match run.peer(Role::Plant) {
-                            PeerState::Alive(_) => {}
-                            _ => {
-                                break Err(TransportError::PeerGone(format!(
-                                    "controller: run {}: the plant (pid {}) is gone after {} episode(s); stopping",
-                                    run.id(),
-                                    plant.pid,
-                                    report.episodes
-                                )));
-                            }
-                        }
-                    }
-                }
-                Err(e) => break Err(e),
-            }
-            continue;
-        };
-        quiet_since = Instant::now();
-        if s.flags & flags::FINAL != 0 {
-            report.episodes += 1;
-            let mut marker = refusal(s.tick, received);
-            marker.phase = phase::EPISODE_END;
-            marker.sent_ns = monotonic_ns();
-            ports.publish(&marker)?;
-            if report.episodes >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
-                break Ok(());
-            }
-            controller = PlankBlockController::new(&bundle, strategy);
-            continue;
-        }
-        let mut cmd = match controller.on_sample(&s, received) {
-            Ok(c) => c,
-            Err(e) => {
-                report.refused += 1;
-                if !warned {
-                    warned = true;
-                    eprintln!(
-                        "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
-                        run.id(),
-                        s.tick
-                    );
-                }
-                refusal(s.tick, received)
-            }
-        };
-        cmd.sent_ns = monotonic_ns();
-        ports.publish(&cmd)?;
-        ports.notify_plant()?;
-        report.commands += 1;
+    let mut report = ControllerReport {
+        run_id: run.id().to_owned(),
+        ..ControllerReport::default()
     };
+    let outcome = serve(
+        &run,
+        &ports,
+        &bundle,
+        scenario.control.unspecified,
+        &plant,
+        &mut report,
+    );
+    (report.cpu_s, report.max_rss_kib) = process_usage();
+    report.error = outcome.as_ref().err().map(|e| e.to_string());
+    if let Some(out) = &args.out {
+        let path = out.join("controller.json");
+        let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
+        std::fs::create_dir_all(out)
+            .and_then(|_| std::fs::write(&path, json + "\n"))
+            .map_err(|e| {
+                TransportError::Other(format!("controller: cannot write {}: {e}", path.display()))
+            })?;
+    }
     outcome?;
     if !args.quiet {
         println!(

@@ -84,6 +84,8 @@ pub struct RunFiles {
     pub plant: Value,
     /// `summary.json`.
     pub analyzer: Value,
+    /// `controller.json`.
+    pub controller: Value,
 }
 
 /// Read the plant's and the analyzer's reports.
@@ -91,6 +93,7 @@ pub fn read_run_files(out: &Path) -> Result<RunFiles, PipelineError> {
     Ok(RunFiles {
         plant: read_json(&out.join("plant.json"))?,
         analyzer: read_json(&out.join("summary.json"))?,
+        controller: read_json(&out.join("controller.json"))?,
     })
 }
 
@@ -147,6 +150,7 @@ pub fn run_json(
         "held": p["held"],
         "fallback": p["fallback"],
         "overruns": p["overruns"],
+        "flow_waits": p["flow_waits"],
         "wall_s": p["wall_s"],
         "sample_gaps": counters["sample_gaps"],
         "command_gaps": counters["command_gaps"],
@@ -161,6 +165,16 @@ pub fn run_json(
         "peak_ratio_euclid_over_rs": last["peak_ratio_euclid_over_rs"],
         "final_impact_times": last["final_impact_times"],
         "bit_identical_to_in_process": bit_identical,
+        "cpu_s": {
+            "plant": p["cpu_s"],
+            "controller": files.controller["cpu_s"],
+            "analyzer": a["cpu_s"],
+        },
+        "max_rss_kib": {
+            "plant": p["max_rss_kib"],
+            "controller": files.controller["max_rss_kib"],
+            "analyzer": a["max_rss_kib"],
+        },
         "out": out.display().to_string(),
     })
 }
@@ -254,6 +268,12 @@ pub fn run_text(j: &Value) -> String {
             Some(false) => "NO",
             None => "not checked (realtime)",
         }
+    ));
+    s.push_str(&format!(
+        "CPU [s]: plant {}, controller {}, analyzer {}\n",
+        num(&j["cpu_s"]["plant"]),
+        num(&j["cpu_s"]["controller"]),
+        num(&j["cpu_s"]["analyzer"])
     ));
     s.push_str(&format!("files: {}\n", j["out"].as_str().unwrap_or("?")));
     s

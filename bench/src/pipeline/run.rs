@@ -117,9 +117,7 @@ fn role_command(
         .arg("--quiet")
         .stdin(Stdio::null())
         .stdout(Stdio::null());
-    if role != Role::Controller {
-        c.arg("--out").arg(out);
-    }
+    c.arg("--out").arg(out);
     if role == Role::Plant {
         c.arg("--pacing")
             .arg(args.pacing.as_str())

@@ -8,7 +8,7 @@
 //! 2. A sample reaches only the subscribers that exist when it is sent, and
 //!    the processes start in any order; so whenever a process sees a sender it
 //!    had not seen, it sends its own Hello again (the newcomer's subscriber
-//!    exists by then) and notifies. Every wait also re-checks every 200 ms.
+//!    exists by then) and notifies. Every wait also re-checks once a second.
 //! 3. The controller and the analyzer wait for the plant's Hello and compare
 //!    it with their own Bundle: schema, version, scenario hash, Bundle
 //!    content hash, rate and tick count must agree, or they refuse with one
@@ -145,7 +145,8 @@ pub struct Handshake {
     warned: Vec<u32>,
 }
 
-const RECHECK: Duration = Duration::from_millis(200);
+/// Waits also wake this often to re-deliver and re-check (notifications do the real work).
+const RECHECK: Duration = Duration::from_secs(1);
 
 fn open_error(run: &Run, what: &str, e: impl std::fmt::Debug) -> TransportError {
     let detail = format!("{e:?}");

@@ -43,7 +43,8 @@ pub use ports::{
 };
 pub use run::{
     Ipc, LastOneOut, MAX_RUN_ID_LEN, NodeInfo, PeerState, RUN_ROOT, Role, Run, SHM_DIR,
-    default_out_dir, remove_run_files, run_files, run_prefix, run_root, validate_run_id,
+    default_out_dir, process_alive, process_usage, remove_run_files, run_files, run_prefix,
+    run_root, validate_run_id,
 };
 pub use signal::{install_signal_handlers, request_stop, stop_requested};
 

@@ -254,6 +254,21 @@ impl Run {
         }
     }
 
+    /// Is the process `pid` of `role` (from its Hello) still there? Cheap
+    /// (`kill(pid, 0)` and its `/proc` state, a few microseconds): fit for
+    /// every timeout. Only a process found gone is looked up in the node
+    /// registry, to tell a crash (dead node) from a clean exit.
+    pub fn peer_by_pid(&self, role: Role, pid: u32) -> PeerState {
+        if process_alive(pid) {
+            return PeerState::Alive(pid as i32);
+        }
+        match self.peer(role) {
+            PeerState::Alive(p) if p != pid as i32 => PeerState::Alive(p),
+            PeerState::Dead(p) => PeerState::Dead(p),
+            _ => PeerState::Absent,
+        }
+    }
+
     /// Remove the stale resources of this run's dead nodes; returns them.
     pub fn cleanup_dead_nodes(&self) -> Vec<NodeInfo> {
         let mut dead = vec![];
@@ -302,6 +317,35 @@ impl Run {
         self.cleanup_dead_nodes();
         remove_run_files(&self.id);
         true
+    }
+}
+
+/// This process's CPU time (user + system) [s] and peak resident set [KiB].
+pub fn process_usage() -> (f64, u64) {
+    // SAFETY: getrusage fills the plain struct it is given.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return (f64::NAN, 0);
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (s(ru.ru_utime) + s(ru.ru_stime), ru.ru_maxrss as u64)
+}
+
+/// True while process `pid` exists and is not a zombie.
+pub fn process_alive(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks for existence and permission.
+    let exists = unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+        || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+    if !exists {
+        return false;
+    }
+    // "pid (comm) S ...": the state follows the last ')'.
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_none_or(|state| state != 'Z' && state != 'X'),
+        Err(_) => true,
     }
 }
 
