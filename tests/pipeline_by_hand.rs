@@ -118,3 +118,67 @@ fn a_controller_with_another_bundle_is_refused_with_both_hashes_named() {
     assert!(fp.stderr.contains("gave up after 3 s"), "{}", fp.stderr);
     assert_run_gone(&id);
 }
+
+#[test]
+fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples() {
+    let mut g = Guard::new("stall");
+    let id = g.run_id("stall");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let prepared = g
+        .run(
+            "prepare",
+            &["prepare", "--out", &out_s, "--json"],
+            Duration::from_secs(60),
+        )
+        .ok()
+        .json();
+    let bundle = prepared["path"].as_str().unwrap().to_owned();
+    let common = [
+        "--run-id",
+        id.as_str(),
+        "--bundle",
+        bundle.as_str(),
+        "--quiet",
+    ];
+    let args = |role: &str, extra: &[&str]| -> Vec<String> {
+        let mut v = vec![role.to_owned()];
+        v.extend(common.iter().chain(extra).map(|s| s.to_string()));
+        v
+    };
+    // 20 episodes: 60020 samples, far more than the analyzer's lockstep buffer (8192).
+    let a = g.start("analyzer", &strs(&args("analyzer", &["--out", &out_s])));
+    let c = g.start("controller", &strs(&args("controller", &[])));
+    let p = g.start(
+        "plant",
+        &strs(&args("plant", &["--out", &out_s, "--episodes", "20"])),
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !out.join("plant-trace.csv").exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    // SAFETY: kill has no memory effects.
+    unsafe { libc::kill(g.pid(a), libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: as above.
+    unsafe { libc::kill(g.pid(a), libc::SIGCONT) };
+    g.wait(p, Duration::from_secs(120)).ok();
+    g.wait(c, Duration::from_secs(60)).ok();
+    g.wait(a, Duration::from_secs(60)).ok();
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(plant["samples"], 20 * 3001);
+    assert!(plant["flow_waits"].as_u64().unwrap() >= 1, "{plant}");
+    assert_eq!(summary["samples"], 20 * 3001, "{summary}");
+    assert_eq!(summary["counters"]["sample_gaps"], 0, "{summary}");
+    assert_eq!(summary["counters"]["command_gaps"], 0, "{summary}");
+    assert_bit_identical(&out, 20);
+    assert_run_gone(&id);
+}

@@ -9,7 +9,8 @@
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
 //! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
 //! * [`pipeline_isolation`] — two runs at once; Ctrl-C and a killed controller leave nothing behind
-//! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a mismatching
+//! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a stalled
+//!   analyzer makes a long lockstep run wait, not lose samples; a mismatching
 //!   Bundle is refused naming both hashes
 
 mod pipeline_by_hand;

@@ -219,6 +219,7 @@ impl<'b, const NX: usize, const NU: usize> Analyzer<'b, NX, NU> {
             eps_z: row.eps_z,
             prediction_error,
             round_trip_ns: self.latency.last_round_trip_ns(),
+            analyzed: 0,
         })
     }
 

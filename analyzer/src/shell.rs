@@ -23,7 +23,7 @@ use refspread::bundle::LoadedBundle;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::transport::{
     AnalyzerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, stop_requested,
+    TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, process_usage, stop_requested,
 };
 use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
 use std::collections::BTreeMap;
@@ -83,6 +83,10 @@ pub struct AnalyzerReport {
     pub corrected_at_period_ns: Option<u64>,
     /// The science of every episode (the last may be partial if the run stopped early).
     pub episodes: Vec<Summary>,
+    /// CPU time of the process (user + system) [s].
+    pub cpu_s: f64,
+    /// Peak resident set of the process [KiB].
+    pub max_rss_kib: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -100,6 +104,7 @@ struct Episodes<'b> {
     finished: Vec<(Vec<TraceRow>, Summary, Counters)>,
     stray: u64,
     samples: u64,
+    taken: u64,
 }
 
 impl<'b> Episodes<'b> {
@@ -147,10 +152,12 @@ impl<'b> Episodes<'b> {
         while let Some(s) = ports.receive_state()? {
             let received = monotonic_ns();
             n += 1;
+            self.taken += 1;
             self.feed_commands(ports, Some(s.tick))?;
             if s.flags & flags::DOMAIN_EXIT == 0 {
                 self.samples += 1;
-                if let Some(r) = self.an.on_sample(&s, received) {
+                if let Some(mut r) = self.an.on_sample(&s, received) {
+                    r.analyzed = self.taken;
                     ports.publish_report(&r)?;
                 }
             }
@@ -241,6 +248,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         finished: vec![],
         stray: 0,
         samples: 0,
+        taken: 0,
     };
     let mut last_data = Instant::now();
     let outcome: Result<()> = loop {
@@ -263,7 +271,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
                 Ok(Wake::Notified) => {}
                 Ok(Wake::Quiet) => {
                     if last_data.elapsed() >= Duration::from_secs(1)
-                        && !matches!(run.peer(Role::Plant), PeerState::Alive(_))
+                        && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
                     {
                         break Err(TransportError::PeerGone(format!(
                             "analyzer: run {}: the plant (pid {}) is gone after {} episode(s); reports flushed",
@@ -330,6 +338,8 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             .collect(),
         corrected_at_period_ns: period,
         episodes: eps.finished.iter().map(|(_, s, _)| s.clone()).collect(),
+        cpu_s: process_usage().0,
+        max_rss_kib: process_usage().1,
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files,
     };

@@ -28,8 +28,8 @@ use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
 use refspread::transport::{
     Handshake, Identity, Limits, Pacing, PeerState, PlantPorts, Result, Role, Run, TransportError,
-    Wake, default_out_dir, open_bundle, pin_to_cpu, set_timer_slack_ns, stop_requested,
-    wait_until_ns,
+    Wake, default_out_dir, open_bundle, pin_to_cpu, process_usage, set_timer_slack_ns,
+    stop_requested, wait_until_ns,
 };
 use refspread::wire::{Command, StateSample, flags, monotonic_ns, phase};
 use std::io::Write;
@@ -137,6 +137,8 @@ pub struct PlantReport {
     pub stale_commands: u64,
     /// Publications that reached fewer than the two readers.
     pub short_deliveries: u64,
+    /// Lockstep: times the plant waited for the analyzer to catch up (flow control).
+    pub flow_waits: u64,
     /// Realtime: times the plant was more than one period behind and re-anchored its schedule.
     pub overruns: u64,
     /// Realtime: total schedule slip from overruns [ms].
@@ -149,6 +151,10 @@ pub struct PlantReport {
     pub wake_lateness_us: Micros,
     /// FNV-1a over every sample's science digest, in order.
     pub digest: String,
+    /// CPU time of the process (user + system) [s].
+    pub cpu_s: f64,
+    /// Peak resident set of the process [KiB].
+    pub max_rss_kib: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -194,6 +200,7 @@ struct Counters {
     samples: u64,
     completed: u32,
     digest: u64,
+    flow_waits: u64,
 }
 
 /// Everything the tick loop needs.
@@ -205,6 +212,11 @@ struct Loop<'a> {
     period_ns: u64,
     spin_ns: u64,
     controller_pid: u32,
+    analyzer_pid: u32,
+    /// Lockstep flow control on the analyzer's progress is on.
+    flow: bool,
+    /// The analyzer's progress: samples it has taken.
+    analyzed: u64,
     c: Counters,
     rt: Histogram<u64>,
     lateness: Histogram<u64>,
@@ -232,7 +244,7 @@ impl Loop<'_> {
             // Ctrl-C in a terminal stops the controller too: not its fault.
             return Some(TransportError::Terminated);
         }
-        match self.run.peer(Role::Controller) {
+        match self.run.peer_by_pid(Role::Controller, self.controller_pid) {
             PeerState::Alive(_) => None,
             state => Some(TransportError::PeerGone(format!(
                 "plant: run {}: the controller (pid {}) is {} at tick {k}; stopping",
@@ -288,7 +300,48 @@ impl Loop<'_> {
         }
     }
 
+    /// Lockstep runs longer than the analyzer's buffer: wait until the
+    /// analyzer has caught up enough that the next samples fit.
+    fn pace_on_analyzer(&mut self) -> Result<()> {
+        if let Some(a) = self.ports.analyzer_progress()? {
+            self.analyzed = self.analyzed.max(a);
+        }
+        let high = self.limits.flow_high_water();
+        if self.c.samples.saturating_sub(self.analyzed) < high {
+            return Ok(());
+        }
+        self.c.flow_waits += 1;
+        let started = Instant::now();
+        self.ports.notify_analyzer()?;
+        loop {
+            self.ports.wait_analyzer(Duration::from_secs(1))?;
+            if let Some(a) = self.ports.analyzer_progress()? {
+                self.analyzed = self.analyzed.max(a);
+            }
+            if self.c.samples.saturating_sub(self.analyzed) <= high / 2 {
+                return Ok(());
+            }
+            let waited = started.elapsed();
+            let alive = refspread::transport::process_alive(self.analyzer_pid);
+            if waited >= Duration::from_secs(1)
+                && (!alive || waited.as_secs_f64() > self.args.silence_timeout)
+            {
+                eprintln!(
+                    "plant: run {}: the analyzer (pid {}) {}; carrying on without waiting for it",
+                    self.run.id(),
+                    self.analyzer_pid,
+                    if alive { "does not keep up" } else { "is gone" }
+                );
+                self.flow = false;
+                return Ok(());
+            }
+        }
+    }
+
     fn publish(&mut self, sample: &mut StateSample<8, 3>, k_global: u64, last: bool) -> Result<()> {
+        if self.flow && k_global.is_multiple_of(self.limits.flow_check_every()) {
+            self.pace_on_analyzer()?;
+        }
         sample.sent_ns = monotonic_ns();
         let reached = self.ports.publish(sample)?;
         self.c.samples += 1;
@@ -472,6 +525,9 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         period_ns,
         spin_ns: ((args.spin_us * 1e3) as u64).min(period_ns / 4),
         controller_pid: peers.controller.pid,
+        analyzer_pid: peers.analyzer.pid,
+        flow: limits.flow_control,
+        analyzed: 0,
         c: Counters {
             late: 0,
             missed: 0,
@@ -483,6 +539,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             samples: 0,
             completed: 0,
             digest: 0xcbf2_9ce4_8422_2325,
+            flow_waits: 0,
         },
         rt: hist(),
         lateness: hist(),
@@ -548,12 +605,15 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         refused_by_controller: lp.c.refused,
         stale_commands: lp.c.stale,
         short_deliveries: lp.c.short,
+        flow_waits: lp.c.flow_waits,
         overruns: lp.c.overruns,
         slip_ms: lp.c.slip_ns as f64 / 1e6,
         wall_s: wall,
         round_trip_us: Micros::of(&lp.rt),
         wake_lateness_us: Micros::of(&lp.lateness),
         digest: format!("{:016x}", lp.c.digest),
+        cpu_s: process_usage().0,
+        max_rss_kib: process_usage().1,
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files: vec![
             trace_path.display().to_string(),

@@ -4,11 +4,11 @@
 //! |---|---|---|---|
 //! | `state` | pub-sub [`StateSample`] | plant | controller (buffer 8), analyzer (buffer [`Limits::analyzer_buffer`]) |
 //! | `command` | pub-sub [`Command`] | controller | plant (buffer 8), analyzer (buffer [`Limits::analyzer_buffer`]) |
-//! | `report` | pub-sub [`Report`] | analyzer | optional live viewers |
+//! | `report` | pub-sub [`Report`] | analyzer | plant (lockstep flow control), optional live viewers |
 //! | `state` | event | plant, every tick | controller |
 //! | `command` | event | controller, every command | plant |
 //! | `analyzer` | event | plant, every [`Limits::wake_every`] ticks and at the last | analyzer |
-//! | `report` | event | analyzer, after each batch | optional live viewers |
+//! | `report` | event | analyzer, after each batch | plant, optional live viewers |
 //!
 //! Settings, the same in every process (an opener asking for more than the
 //! creator allowed fails, so they are derived from the plant's Hello):
@@ -101,20 +101,26 @@ pub struct Limits {
     pub link_buffer: usize,
     /// The plant wakes the analyzer every this many ticks (and at the last).
     pub wake_every: u64,
+    /// Lockstep runs longer than the analyzer's buffer: the plant never runs
+    /// more than the buffer ahead of the analyzer's progress (checked every
+    /// [`Limits::flow_check_every`] ticks), so the analyzer loses nothing.
+    pub flow_control: bool,
 }
 
-/// Longest lockstep buffer: a whole episode up to this size (8 MiB of samples per reader).
-const LOCKSTEP_BUFFER_MAX: usize = 32_768;
+/// Longest lockstep buffer (2 MiB of samples per reader); longer lockstep
+/// runs are paced by the plant on the analyzer's progress ([`Report::analyzed`]).
+const LOCKSTEP_BUFFER_MAX: usize = 8192;
 
 impl Limits {
     /// Limits for `episodes` episodes of `ticks` ticks at `rate_hz`.
     ///
     /// Realtime: the analyzer's buffer holds 0.5 s of ticks (at least 1024):
-    /// it survives a 250 ms VM stall with margin. Lockstep has no rate, so
-    /// the buffer holds the whole run up to 32768 samples (a lockstep run is
-    /// also the reference the analyzer's science is checked against, so it
-    /// must not lose a sample). The analyzer is woken every ~5 ms of ticks
-    /// (realtime) or every 64 ticks (lockstep).
+    /// it survives a 250 ms VM stall with margin; a sample that finds it full
+    /// is dropped for the analyzer only, and counted. Lockstep has no rate:
+    /// the buffer holds the whole run up to 8192 samples, and longer runs
+    /// are flow-controlled (a lockstep run is the reference the science is
+    /// checked against, so the analyzer must not lose a sample). The analyzer
+    /// is woken every ~5 ms of ticks (realtime) or every 64 ticks (lockstep).
     pub fn new(pacing: Pacing, rate_hz: f64, ticks: u32, episodes: u32) -> Limits {
         let samples = (ticks as usize + 1) * episodes.max(1) as usize;
         let (analyzer_buffer, wake_every) = match pacing {
@@ -127,11 +133,25 @@ impl Limits {
                 )
             }
         };
+        let analyzer_buffer = analyzer_buffer.max(16);
         Limits {
-            analyzer_buffer: analyzer_buffer.max(16),
+            analyzer_buffer,
             link_buffer: 8,
             wake_every,
+            flow_control: pacing == Pacing::Lockstep && samples > analyzer_buffer,
         }
+    }
+
+    /// How often a flow-controlled plant looks at the analyzer's progress.
+    pub fn flow_check_every(&self) -> u64 {
+        self.wake_every.min(self.analyzer_buffer as u64 / 4).max(1)
+    }
+
+    /// A flow-controlled plant waits when this many samples are unanalyzed.
+    pub fn flow_high_water(&self) -> u64 {
+        (self.analyzer_buffer as u64)
+            .saturating_sub(2 * self.flow_check_every())
+            .max(1)
     }
 }
 
@@ -287,7 +307,7 @@ impl<const NX: usize, const NU: usize> Services<NX, NU> {
         Ok(Self {
             state: pubsub(node, run, "state", b)?,
             command: pubsub(node, run, "command", b)?,
-            report: pubsub(node, run, "report", b.min(4096))?,
+            report: pubsub(node, run, "report", b)?,
             state_ev: event_service(node, run, "state")?,
             command_ev: event_service(node, run, "command")?,
             analyzer_ev: event_service(node, run, "analyzer")?,
@@ -304,6 +324,7 @@ impl<const NX: usize, const NU: usize> Services<NX, NU> {
             state_listeners: self.state_ev.dynamic_config().number_of_listeners(),
             command_notifiers: self.command_ev.dynamic_config().number_of_notifiers(),
             analyzer_listeners: self.analyzer_ev.dynamic_config().number_of_listeners(),
+            report_publishers: self.report.dynamic_config().number_of_publishers(),
         }
     }
 }
@@ -323,6 +344,8 @@ pub struct Connections {
     pub command_notifiers: usize,
     /// Listeners of the `analyzer` event (analyzer).
     pub analyzer_listeners: usize,
+    /// Publishers of `report` (analyzer).
+    pub report_publishers: usize,
 }
 
 impl Connections {
@@ -347,6 +370,9 @@ impl Connections {
         if self.analyzer_listeners < 1 {
             m.push("analyzer listener (analyzer)");
         }
+        if self.report_publishers < 1 {
+            m.push("report publisher (analyzer)");
+        }
         m
     }
 }
@@ -359,6 +385,8 @@ pub struct PlantPorts<const NX: usize, const NU: usize> {
     to_controller: Notifier<Ipc>,
     to_analyzer: Notifier<Ipc>,
     from_controller: Listener<Ipc>,
+    reports: Subscriber<Ipc, Report, ()>,
+    from_analyzer: Listener<Ipc>,
 }
 
 impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
@@ -371,6 +399,8 @@ impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
             to_controller: notifier(&services.state_ev, "state event")?,
             to_analyzer: notifier(&services.analyzer_ev, "analyzer event")?,
             from_controller: listener(&services.command_ev, "command event")?,
+            reports: subscriber(&services.report, limits.analyzer_buffer, "report")?,
+            from_analyzer: listener(&services.report_ev, "report event")?,
             services,
         })
     }
@@ -378,6 +408,21 @@ impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
     /// Who is connected.
     pub fn connections(&self) -> Connections {
         self.services.connections()
+    }
+
+    /// Drain the analyzer's reports; returns the largest
+    /// [`Report::analyzed`] among them (its progress), if any came.
+    pub fn analyzer_progress(&self) -> Result<Option<u64>> {
+        let mut best = None;
+        while let Some(r) = take(&self.reports, "report")? {
+            best = Some(best.unwrap_or(0).max(r.analyzed));
+        }
+        Ok(best)
+    }
+
+    /// Wait for the analyzer's batch notification.
+    pub fn wait_analyzer(&self, timeout: Duration) -> Result<Wake> {
+        wait_on(&self.from_analyzer, timeout, "report event")
     }
 
     /// Publish a sample (zero-copy); returns the readers it reached.

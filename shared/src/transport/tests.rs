@@ -106,10 +106,16 @@ fn limits_hold_half_a_second_of_ticks_in_realtime_and_the_whole_lockstep_run() {
     assert_eq!((l.analyzer_buffer, l.wake_every), (1024, 5));
     let l = Limits::new(Pacing::Realtime, 100.0, 300, 1);
     assert_eq!((l.analyzer_buffer, l.wake_every), (301, 1));
+    assert!(!l.flow_control);
     let l = Limits::new(Pacing::Lockstep, 1000.0, 3000, 1);
     assert_eq!((l.analyzer_buffer, l.wake_every), (3001, 64));
+    assert!(!l.flow_control, "the whole run fits");
     let l = Limits::new(Pacing::Lockstep, 1000.0, 3000, 12);
-    assert_eq!(l.analyzer_buffer, 32_768);
+    assert_eq!(l.analyzer_buffer, 8192);
+    assert!(l.flow_control);
+    assert_eq!((l.flow_check_every(), l.flow_high_water()), (64, 8192 - 128));
+    let l = Limits::new(Pacing::Lockstep, 1000.0, 5, 1);
+    assert_eq!((l.analyzer_buffer, l.flow_check_every()), (16, 4));
     assert_eq!("realtime".parse::<Pacing>(), Ok(Pacing::Realtime));
     assert!("fast".parse::<Pacing>().unwrap_err().contains("lockstep"));
 }

@@ -250,4 +250,8 @@ pub struct Report {
     pub prediction_error: f64,
     /// Round trip plant -> controller -> plant of the previous tick [ns] (0 if unknown).
     pub round_trip_ns: u64,
+    /// Samples the analyzer has taken from the state stream so far in this
+    /// run (set by the analyzer process; a lockstep plant paces itself on it
+    /// so that the analyzer's buffer never overflows).
+    pub analyzed: u64,
 }
