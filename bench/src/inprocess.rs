@@ -3,7 +3,7 @@
 //! component. One code path computes; only the transport differs, and both
 //! transports give bit-identical plant traces.
 
-use crossbeam_channel::{bounded, select};
+use crossbeam_channel::bounded;
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
 use refspread::scenario::UnspecifiedStrategy;
@@ -145,18 +145,32 @@ impl InProcess<'_> {
                 }
             });
             let analyzer_thread = scope.spawn(move || {
-                let (mut s_open, mut c_open) = (true, true);
-                while s_open || c_open {
-                    select! {
-                        recv(an_s) -> m => match m {
-                            Ok(s) => { analyzer.on_sample(&s, monotonic_ns()); }
-                            Err(_) => s_open = false,
-                        },
-                        recv(an_c) -> m => match m {
-                            Ok(c) => analyzer.on_command(&c, monotonic_ns()),
-                            Err(_) => c_open = false,
-                        },
+                // Merge the two streams in the direct runner's order: before
+                // sample k, the commands of ticks below k. (Taking whichever
+                // channel is ready let a lagging analyzer see the streams
+                // more than the latency ring's 64 ticks apart, and lose
+                // round trips.) Command k is sent to the analyzer before the
+                // plant can integrate tick k, so it is queued by then.
+                let mut pending: Option<Command<8, 3>> = None;
+                for s in an_s.iter() {
+                    loop {
+                        let c = match pending.take() {
+                            Some(c) => c,
+                            None => match an_c.try_recv() {
+                                Ok(c) => c,
+                                Err(_) => break,
+                            },
+                        };
+                        if c.tick >= s.tick {
+                            pending = Some(c);
+                            break;
+                        }
+                        analyzer.on_command(&c, monotonic_ns());
                     }
+                    analyzer.on_sample(&s, monotonic_ns());
+                }
+                for c in pending.into_iter().chain(an_c.iter()) {
+                    analyzer.on_command(&c, monotonic_ns());
                 }
                 (analyzer.trace().to_vec(), analyzer.summary())
             });
