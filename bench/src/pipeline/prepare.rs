@@ -20,7 +20,7 @@ pub struct ScenarioArgs {
     pub case: Option<Case>,
     /// Perturbation size eps, overriding perturbation.eps: x(t0) = alpha(t0) + eps * direction
     /// [default: 1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
     /// Control rate [Hz], overriding control.rate_hz (the Bundle's tick grid) [default: the
     /// scenario's, 1000 for thesis].

@@ -52,11 +52,15 @@ pub struct RunArgs {
     /// Use this Bundle (from `refspread prepare`) instead of building one.
     #[arg(long)]
     pub bundle: Option<PathBuf>,
-    /// CPU placement: `auto` (plant and controller on the first allowed CPU, analyzer on the
-    /// second: a lockstep hand-off on one vCPU costs ~10 us instead of 50-110 us across), `none`,
-    /// or three CPU numbers `P,C,A`.
+    /// CPU placement: `auto` (plant and controller share the first allowed CPU, the analyzer gets
+    /// the second: a hand-off on one vCPU avoids waking an idle vCPU, 30-110 us here; at 10 kHz
+    /// this cut late ticks from 60 % to 5 %), `none`, or three CPU numbers `P,C,A`.
     #[arg(long, default_value = "auto")]
     pub pin: String,
+    /// Realtime: the plant sleeps until this many microseconds before each deadline, then spins
+    /// on the clock (capped at a quarter period; 0: sleep only).
+    #[arg(long, default_value_t = 100.0)]
+    pub spin_us: f64,
     /// Seconds the processes wait for each other at start-up.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
@@ -122,7 +126,9 @@ fn role_command(
         c.arg("--pacing")
             .arg(args.pacing.as_str())
             .arg("--episodes")
-            .arg(args.episodes.to_string());
+            .arg(args.episodes.to_string())
+            .arg("--spin-us")
+            .arg(args.spin_us.to_string());
     }
     if let Some(cpu) = cpu {
         c.arg("--cpu").arg(cpu.to_string());
