@@ -394,7 +394,7 @@ impl Loop<'_> {
                     self.c.overruns += 1;
                     self.c.slip_ns += now - deadline;
                     base += now - deadline;
-                    self.lateness.record(1).ok();
+                    self.lateness.record(now - deadline).ok();
                 } else {
                     let woke = wait_until_ns(deadline, self.spin_ns, stop_requested);
                     self.lateness
@@ -418,7 +418,7 @@ impl Loop<'_> {
                 (Some(c), r)
             };
             let mut extra = 0;
-            if let Some(_c) = &cmd {
+            if cmd.is_some() {
                 let rt = received.saturating_sub(sample.sent_ns).max(1);
                 if realtime {
                     self.rt.record_correct(rt, self.period_ns).ok();

@@ -113,7 +113,10 @@ fn limits_hold_half_a_second_of_ticks_in_realtime_and_the_whole_lockstep_run() {
     let l = Limits::new(Pacing::Lockstep, 1000.0, 3000, 12);
     assert_eq!(l.analyzer_buffer, 8192);
     assert!(l.flow_control);
-    assert_eq!((l.flow_check_every(), l.flow_high_water()), (64, 8192 - 128));
+    assert_eq!(
+        (l.flow_check_every(), l.flow_high_water()),
+        (64, 8192 - 128)
+    );
     let l = Limits::new(Pacing::Lockstep, 1000.0, 5, 1);
     assert_eq!((l.analyzer_buffer, l.flow_check_every()), (16, 4));
     assert_eq!("realtime".parse::<Pacing>(), Ok(Pacing::Realtime));
