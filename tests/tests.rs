@@ -1,7 +1,9 @@
 //! End-to-end tests of the `refspread` binary: every test starts the real
 //! executable (`CARGO_BIN_EXE_refspread`) and checks what a user sees on
-//! stdout, stderr and in the exit code. Wired into the `refspread-bench`
-//! package as the single integration test binary `e2e` (ripgrep style).
+//! stdout, stderr, in files and in the exit code. Wired into the
+//! `refspread-bench` package as the single integration test binary `e2e`
+//! (ripgrep style). Tests that start pipeline processes reap them and remove
+//! their run's iceoryx2 files, also when they fail ([`pipeline_support::Guard`]).
 //!
 //! Index:
 //! * [`util`]          — running the binary, parsing its JSON, scratch dirs, scenario files
@@ -13,6 +15,13 @@
 //! * [`cli_sweep`]     — `sweep`: CSV + PNG on a tiny range, breakdown report
 //! * [`cli_errors`]    — bad input as a new user would type it: one line on stderr, exit 2, no panic
 //! * [`cli_reproduce`] — `reproduce --only`: PNG + CSV + report.md sections; `simulate --control sampled`
+//! * [`pipeline_support`]   — start/reap processes, run ids, traces, in-process reference
+//! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
+//! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
+//! * [`pipeline_isolation`] — two runs at once; Ctrl-C and a killed controller leave nothing behind
+//! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a stalled
+//!   analyzer makes a long lockstep run wait, not lose samples; a mismatching
+//!   Bundle is refused naming both hashes
 
 mod cli_errors;
 mod cli_help;
@@ -22,4 +31,9 @@ mod cli_reproduce;
 mod cli_simulate;
 mod cli_sweep;
 mod cli_timestep;
+mod pipeline_by_hand;
+mod pipeline_isolation;
+mod pipeline_lockstep;
+mod pipeline_realtime;
+mod pipeline_support;
 mod util;

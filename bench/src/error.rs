@@ -19,6 +19,8 @@ use refspread::study::SetupError;
 pub const EXIT_BAD_INPUT: i32 = 2;
 /// Exit code of an internal failure.
 pub const EXIT_INTERNAL: i32 = 1;
+/// Exit code after Ctrl-C / SIGTERM (after cleaning up).
+pub const EXIT_INTERRUPTED: i32 = 130;
 
 /// What went wrong, and whose fault it is.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -27,6 +29,8 @@ pub enum CliError {
     BadInput(String),
     /// refspread failed (exit code 1).
     Internal(String),
+    /// Stopped by SIGINT/SIGTERM after cleaning up (exit code 130).
+    Interrupted(String),
 }
 
 impl CliError {
@@ -40,18 +44,24 @@ impl CliError {
         CliError::Internal(one_line(&msg.into()))
     }
 
+    /// Stopped by a signal.
+    pub fn interrupted(msg: impl Into<String>) -> Self {
+        CliError::Interrupted(one_line(&msg.into()))
+    }
+
     /// The process exit code.
     pub fn exit_code(&self) -> i32 {
         match self {
             CliError::BadInput(_) => EXIT_BAD_INPUT,
             CliError::Internal(_) => EXIT_INTERNAL,
+            CliError::Interrupted(_) => EXIT_INTERRUPTED,
         }
     }
 
     /// The message without the `error:` prefix.
     pub fn message(&self) -> &str {
         match self {
-            CliError::BadInput(m) | CliError::Internal(m) => m,
+            CliError::BadInput(m) | CliError::Internal(m) | CliError::Interrupted(m) => m,
         }
     }
 }
@@ -69,6 +79,16 @@ fn one_line(s: &str) -> String {
     s.chars()
         .map(|c| if c.is_control() { ' ' } else { c })
         .collect()
+}
+
+impl From<refspread::transport::TransportError> for CliError {
+    fn from(e: refspread::transport::TransportError) -> Self {
+        match e.exit_code() {
+            refspread::transport::EXIT_REFUSED => CliError::bad(e.to_string()),
+            refspread::transport::EXIT_TERMINATED => CliError::interrupted(e.to_string()),
+            _ => CliError::internal(e.to_string()),
+        }
+    }
 }
 
 impl From<ScenarioError> for CliError {

@@ -11,6 +11,7 @@ pub mod error;
 pub mod inprocess;
 pub mod jump_gains;
 pub mod output;
+pub mod pipeline;
 pub mod reference;
 pub mod reproduce;
 pub mod simulate;
@@ -65,6 +66,18 @@ pub enum Command {
     Sweep(sweep::SweepCmd),
     CompareTimestep(compare_timestep::CompareTimestepCmd),
     Reproduce(reproduce::ReproduceCmd),
+    /// Build a scenario's Bundle (reference, feedforward, gains, jump gains, local-model
+    /// transitions on the tick grid) that every pipeline process memory-maps.
+    Prepare(pipeline::prepare::PrepareArgs),
+    /// Run the three-process pipeline: plant, controller and analyzer exchanging state through
+    /// iceoryx2 shared memory; prints the latency table and the science summary.
+    Run(pipeline::run::RunArgs),
+    /// The plant process of a run (started by `run`, or by hand with --run-id and --bundle).
+    Plant(pipeline::roles::PlantArgs),
+    /// The controller process of a run (started by `run`, or by hand).
+    Controller(pipeline::roles::ControllerArgs),
+    /// The analyzer process of a run (started by `run`, or by hand).
+    Analyzer(pipeline::roles::AnalyzerArgs),
 }
 
 impl Cli {
@@ -77,6 +90,11 @@ impl Cli {
             Command::Sweep(c) => c.run(),
             Command::CompareTimestep(c) => c.run(),
             Command::Reproduce(c) => c.run(),
+            Command::Prepare(a) => pipeline::prepare::main(a),
+            Command::Run(a) => pipeline::run::main(a),
+            Command::Plant(a) => pipeline::roles::plant(a),
+            Command::Controller(a) => pipeline::roles::controller(a),
+            Command::Analyzer(a) => pipeline::roles::analyzer(a),
         }
     }
 }
