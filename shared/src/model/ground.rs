@@ -4,6 +4,7 @@
 //! boundary conditions apply unchanged. Its jump gains are all equal (E.13),
 //! which makes it the linear counterpart of the plank-block.
 
+use super::corners::BlockCorners;
 use super::{DomainViolation, MechanicalSystem};
 use crate::hybrid::Mode;
 use crate::math::Real;
@@ -43,6 +44,15 @@ impl Ground {
         }
     }
 
+    /// The block's corners above the floor.
+    fn corners(&self) -> BlockCorners {
+        BlockCorners {
+            half_length: 0.5 * self.block_length,
+            half_height: 0.5 * self.block_height,
+            surface: self.floor_height,
+        }
+    }
+
     /// `[L_B/2, L_P - L_B/2]`, as for the plank.
     pub fn x_range(&self) -> (f64, f64) {
         (
@@ -74,28 +84,17 @@ impl MechanicalSystem<3, 2, 3> for Ground {
     }
 
     fn contact_distances<T: Real>(&self, q: &Vector3<T>) -> Vector2<T> {
-        let (y, th) = (q[1], q[2]);
-        let base = y - self.floor_height - th.cos() * (0.5 * self.block_height);
-        let lever = th.sin() * (0.5 * self.block_length);
-        Vector2::new(base - lever, base + lever)
+        self.corners().distances(q[1], q[2])
     }
 
     fn contact_jacobian<T: Real>(&self, q: &Vector3<T>) -> Matrix3x2<T> {
-        let th = q[2];
-        let (s, c) = (th.sin(), th.cos());
-        let hb = 0.5 * self.block_height;
-        let lb = 0.5 * self.block_length;
+        let d = self.corners().d_theta(q[2]);
         let (z, o) = (T::zero(), T::one());
-        Matrix3x2::new(z, z, o, o, s * hb - c * lb, s * hb + c * lb)
+        Matrix3x2::new(z, z, o, o, d[0], d[1])
     }
 
     fn contact_curvature<T: Real>(&self, q: &Vector3<T>, v: &Vector3<T>) -> Vector2<T> {
-        let th = q[2];
-        let thd2 = v[2] * v[2];
-        let (s, c) = (th.sin(), th.cos());
-        let hb = 0.5 * self.block_height;
-        let lb = 0.5 * self.block_length;
-        Vector2::new(thd2 * (c * hb + s * lb), thd2 * (c * hb - s * lb))
+        self.corners().curvature(q[2], v[2])
     }
 
     fn energy(&self, q: &Vector3<f64>, v: &Vector3<f64>) -> f64 {

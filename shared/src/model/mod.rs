@@ -10,6 +10,7 @@
 //! The hybrid layer ([`crate::hybrid`]) builds mode vector fields, guards and
 //! jump maps from these terms without knowing which system it is.
 
+mod corners;
 mod ground;
 mod plank_block;
 mod plank_block_global;

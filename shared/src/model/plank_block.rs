@@ -7,6 +7,7 @@
 //! module compare them with the Lagrangian in global coordinates transformed
 //! by (C.17), see [`super::GlobalPlankBlock`].
 
+use super::corners::BlockCorners;
 use super::{DomainViolation, MechanicalSystem};
 use crate::hybrid::Mode;
 use crate::math::Real;
@@ -77,6 +78,15 @@ impl PlankBlock {
         )
     }
 
+    /// The block's corners above the plank's top surface.
+    fn corners(&self) -> BlockCorners {
+        BlockCorners {
+            half_length: 0.5 * self.block_length,
+            half_height: 0.5 * self.block_height,
+            surface: 0.5 * self.plank_height,
+        }
+    }
+
     /// Total inertia about the hinge with the block resting at `x_l`, (F.3).
     pub fn total_inertia(&self, x_l: f64) -> f64 {
         let a = self.contact_height();
@@ -143,28 +153,17 @@ impl MechanicalSystem<4, 2, 3> for PlankBlock {
 
     /// (5.7): left corner `C_L` (guard 1) and right corner `C_R` (guard 2).
     fn contact_distances<T: Real>(&self, q: &Vector4<T>) -> Vector2<T> {
-        let (y, th) = (q[1], q[2]);
-        let base = y - 0.5 * self.plank_height - th.cos() * (0.5 * self.block_height);
-        let lever = th.sin() * (0.5 * self.block_length);
-        Vector2::new(base - lever, base + lever)
+        self.corners().distances(q[1], q[2])
     }
 
     fn contact_jacobian<T: Real>(&self, q: &Vector4<T>) -> Matrix4x2<T> {
-        let th = q[2];
-        let (s, c) = (th.sin(), th.cos());
-        let hb = 0.5 * self.block_height;
-        let lb = 0.5 * self.block_length;
+        let d = self.corners().d_theta(q[2]);
         let (z, o) = (T::zero(), T::one());
-        Matrix4x2::new(z, z, o, o, s * hb - c * lb, s * hb + c * lb, z, z)
+        Matrix4x2::new(z, z, o, o, d[0], d[1], z, z)
     }
 
     fn contact_curvature<T: Real>(&self, q: &Vector4<T>, v: &Vector4<T>) -> Vector2<T> {
-        let th = q[2];
-        let thd2 = v[2] * v[2];
-        let (s, c) = (th.sin(), th.cos());
-        let hb = 0.5 * self.block_height;
-        let lb = 0.5 * self.block_length;
-        Vector2::new(thd2 * (c * hb + s * lb), thd2 * (c * hb - s * lb))
+        self.corners().curvature(q[2], v[2])
     }
 
     fn energy(&self, q: &Vector4<f64>, v: &Vector4<f64>) -> f64 {

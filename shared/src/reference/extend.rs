@@ -6,7 +6,7 @@
 //! `tau`: far from it the ante-event feedforward, designed for free flight,
 //! drives the single-contact motion far from anything physical.
 
-use super::Segment;
+use super::{ExtendedReference, Segment, SegmentKey};
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::MechanicalSystem;
 use crate::sim::{DenseTrajectory, IntegrationError, Tolerances};
@@ -62,4 +62,61 @@ where
         trajectory: DenseTrajectory::join(back, fwd),
         input,
     })
+}
+
+/// Half-width of the window around `tau` on which the unspecified modes'
+/// extended segments are integrated [s]: perturbed events happen within a few
+/// tenths of a second of `tau` (0.84-0.90 s for case2 and 1.05-1.12 s for
+/// case3 at eps = 1).
+pub const UNSPECIFIED_WINDOW: f64 = 0.5;
+
+/// Add the extended segment of every unspecified mode of nominal event
+/// `event` (1-based): each mode strictly between the event's ante- and
+/// post-event modes starts at `g^{sigma <- sigma_0}(alpha(tau-))` (unique by
+/// associativity, Assumption 4.1) and flows under the ante-event feedforward
+/// `ante` (B.28) on `tau +- UNSPECIFIED_WINDOW`. Works for any number of guards.
+pub fn insert_unspecified_segments<
+    S,
+    const NQ: usize,
+    const NX: usize,
+    const NC: usize,
+    const NU: usize,
+>(
+    reference: &mut ExtendedReference<NX, NU>,
+    model: &HybridModel<S, NQ, NX, NC, NU>,
+    event: usize,
+    ante: Arc<dyn Fn(f64) -> SVector<f64, NU> + Send + Sync>,
+    tol: Tolerances,
+) -> Result<(), IntegrationError>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    let e = reference.events[event - 1];
+    let pre = reference.pre_event(event);
+    let window = (
+        (e.tau - UNSPECIFIED_WINDOW).max(reference.t0),
+        (e.tau + UNSPECIFIED_WINDOW).min(reference.tf),
+    );
+    let unspecified = (0..(1u64 << NC)).map(|m| Mode(m as u32)).filter(|m| {
+        e.before.is_subset_of(*m) && m.is_subset_of(e.after) && *m != e.before && *m != e.after
+    });
+    for mode in unspecified {
+        let seg = extend_by_integration(
+            model,
+            mode,
+            e.tau,
+            &model.jump_map(mode, &pre),
+            window,
+            ante.clone(),
+            tol,
+        )?;
+        reference.insert(
+            SegmentKey {
+                macro_index: event as u32,
+                mode,
+            },
+            Box::new(seg),
+        );
+    }
+    Ok(())
 }

@@ -7,7 +7,7 @@
 
 use super::{
     ExtendedReference, NominalEvent, Quintic, Segment, SegmentKey, constrained_inverse_dynamics,
-    extend_by_integration,
+    insert_unspecified_segments,
 };
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::Ground;
@@ -117,27 +117,16 @@ pub fn design(
         },
         Box::new(contact),
     );
-    for mode in [Mode::guard(0), Mode::guard(1)] {
-        let seg = extend_by_integration(
-            model,
-            mode,
-            tau,
-            &model.jump_map(mode, &pre),
-            (t0, tf),
-            ante.clone(),
-            Tolerances {
-                rtol: 1e-13,
-                atol: 1e-13,
-            },
-        )?;
-        r.insert(
-            SegmentKey {
-                macro_index: 1,
-                mode,
-            },
-            Box::new(seg),
-        );
-    }
+    insert_unspecified_segments(
+        &mut r,
+        model,
+        1,
+        ante,
+        Tolerances {
+            rtol: 1e-13,
+            atol: 1e-13,
+        },
+    )?;
     Ok(r)
 }
 

@@ -14,7 +14,9 @@ mod inverse_dynamics;
 pub mod plank_block;
 mod quintic;
 
-pub use extend::{NumericSegment, extend_by_integration};
+pub use extend::{
+    NumericSegment, UNSPECIFIED_WINDOW, extend_by_integration, insert_unspecified_segments,
+};
 pub use inverse_dynamics::constrained_inverse_dynamics;
 pub use quintic::{Jet, Quintic};
 

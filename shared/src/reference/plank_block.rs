@@ -20,7 +20,7 @@
 
 use super::{
     ExtendedReference, NominalEvent, Quintic, Segment, SegmentKey, constrained_inverse_dynamics,
-    extend_by_integration,
+    insert_unspecified_segments,
 };
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::{GlobalPlankBlock, PlankBlock, superfluous_contact_angle};
@@ -35,12 +35,6 @@ pub type PlankBlockModel = HybridModel<PlankBlock, 4, 8, 2, 3>;
 pub type State = SVector<f64, 8>;
 /// Plank-block input `(F_1, F_2, tau_rot)` (5.6).
 pub type Input = Vector3<f64>;
-
-/// Half-width of the window around `tau` on which the unspecified modes'
-/// extended segments are integrated [s]: perturbed events happen within a few
-/// tenths of a second of `tau` (0.84-0.90 s for case2 and 1.05-1.12 s for
-/// case3 at eps = 1).
-pub const UNSPECIFIED_WINDOW: f64 = 0.5;
 
 /// Why the reference could not be designed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -291,28 +285,7 @@ pub fn design(
         },
         Box::new(contact),
     );
-    for mode in [Mode::guard(0), Mode::guard(1)] {
-        let x_tau = model.jump_map(mode, &pre);
-        let seg = extend_by_integration(
-            model,
-            mode,
-            tau,
-            &x_tau,
-            (
-                (tau - UNSPECIFIED_WINDOW).max(t0),
-                (tau + UNSPECIFIED_WINDOW).min(tf),
-            ),
-            ante.clone(),
-            tol,
-        )?;
-        reference.insert(
-            SegmentKey {
-                macro_index: 1,
-                mode,
-            },
-            Box::new(seg),
-        );
-    }
+    insert_unspecified_segments(&mut reference, model, 1, ante, tol)?;
     let mut psi_gradient = State::zeros();
     psi_gradient
         .fixed_rows_mut::<4>(0)
