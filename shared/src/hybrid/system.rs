@@ -3,7 +3,7 @@
 use super::Mode;
 use crate::math::{Real, SpdFactor};
 use crate::model::MechanicalSystem;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
 /// Baumgarte constraint stabilization (F.1): `xi_dot + 2 eta beta xi + eta^2 h = 0`
 /// for every closed contact.
@@ -105,19 +105,8 @@ where
         let kappa = self.system.contact_curvature(&q, &v);
         let wa = w.transpose() * a0;
         let (eta, beta) = (self.baumgarte.eta, self.baumgarte.beta);
-        let mut b = SVector::<T, NC>::zeros();
-        for i in 0..NC {
-            if mode.is_closed(i) {
-                b[i] = -(wa[i] + kappa[i] + xi[i] * (2.0 * eta * beta) + h[i] * (eta * eta));
-            } else {
-                for j in 0..NC {
-                    g[(i, j)] = T::zero();
-                    g[(j, i)] = T::zero();
-                }
-                g[(i, i)] = T::one();
-            }
-        }
-        let lambda = SpdFactor::new(&g)?.solve(&b);
+        let b = -(wa + kappa + xi * T::from(2.0 * eta * beta) + h * T::from(eta * eta));
+        let lambda = solve_closed(&mut g, b, mode)?;
         Some(ConstrainedDynamics {
             acceleration: a0 + y * lambda,
             contact_forces: lambda,
@@ -191,23 +180,30 @@ where
         let y = m.solve(&w);
         let mut g = w.transpose() * y;
         let xi = w.transpose() * v;
-        let mut b = SVector::<T, NC>::zeros();
-        for i in 0..NC {
-            if post.is_closed(i) {
-                b[i] = -xi[i];
-            } else {
-                for j in 0..NC {
-                    g[(i, j)] = T::zero();
-                    g[(j, i)] = T::zero();
-                }
-                g[(i, i)] = T::one();
-            }
-        }
-        let lambda = SpdFactor::new(&g)
-            .expect("contact directions must be independent")
-            .solve(&b);
+        let lambda =
+            solve_closed(&mut g, -xi, post).expect("contact directions must be independent");
         (y * lambda, lambda)
     }
+}
+
+/// Solve `G_c lambda_c = b_c` on the closed contacts of `mode` (the rows of
+/// the Delassus matrix `G = W^T M^-1 W` that belong to open contacts are
+/// replaced by identity rows with a zero right-hand side, so the system keeps
+/// its fixed size `NC` for every mode and `lambda` is zero on open contacts).
+fn solve_closed<T: Real, const NC: usize>(
+    g: &mut SMatrix<T, NC, NC>,
+    mut b: SVector<T, NC>,
+    mode: Mode,
+) -> Option<SVector<T, NC>> {
+    for i in (0..NC).filter(|&i| !mode.is_closed(i)) {
+        for j in 0..NC {
+            g[(i, j)] = T::zero();
+            g[(j, i)] = T::zero();
+        }
+        g[(i, i)] = T::one();
+        b[i] = T::zero();
+    }
+    Some(SpdFactor::new(g)?.solve(&b))
 }
 
 #[cfg(test)]
