@@ -155,3 +155,22 @@ fn human_output_names_the_corners_and_the_thesis_times() {
     assert!(r.stdout.contains("1.0515"), "{}", r.stdout);
     assert!(r.stdout.contains("pulled"));
 }
+
+#[test]
+fn the_local_models_cone_predicts_the_impact_sequence_and_times_to_first_order() {
+    // (4.36)-(4.41): for small eps the impacts happen at tau + eps Delta of the selected cone.
+    for (case, sequence) in [("case2", "11<-10<-00"), ("case3", "11<-01<-00")] {
+        let r = refspread(&[
+            "simulate", "--case", case, "--eps", "1e-4", "--tol", "1e-12", "--json",
+        ]);
+        let v = r.json();
+        assert_eq!(v["cone"]["sequence"], sequence, "{case}");
+        assert_eq!(v["cone"]["tie"], false);
+        let ev = events(&v);
+        let first = v["cone"]["predicted_first_impact"].as_f64().unwrap();
+        let last = v["cone"]["predicted_final_impact"].as_f64().unwrap();
+        // O(eps^2) = 1e-8 s agreement.
+        assert!((ev[0].2 - first).abs() < 1e-7, "{case}: {ev:?} vs {first}");
+        assert!((ev[1].2 - last).abs() < 1e-7, "{case}: {ev:?} vs {last}");
+    }
+}

@@ -7,11 +7,13 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 use nalgebra::SVector;
 use refspread::control::RsLaw;
+use refspread::homogenization::Selection;
 use refspread::hybrid::Mode;
 use refspread::model::{DomainViolation, MechanicalSystem};
 use refspread::reference::plank_block::PlankBlockModel;
 use refspread::sim::{
     ContactForceLog, Event, EventSimulator, InputLaw, IntegrationError, MoreauJean, SimError,
+    SimOptions, Tolerances,
 };
 use refspread::study::{Episode, PlankBlockSetup, Sample, run_episode};
 use refspread::thesis::{IMPACT_TIMES_CASE2, IMPACT_TIMES_CASE3};
@@ -141,6 +143,10 @@ pub struct SimulateCmd {
     /// impact (one jump (5.17); event entries share t). Event-based engine.
     #[arg(long, value_name = "S", default_value_t = crate::common::SIMULTANEITY)]
     simultaneity: f64,
+    /// Relative and absolute tolerance of the event-based integrator
+    /// (Dormand-Prince 5(4)); the thesis used 1e-3 (Section 5.2).
+    #[arg(long, value_name = "TOL", default_value_t = 1e-10)]
+    tol: f64,
     /// Sample times [s], comma separated (default 0.8,1.2,1.8,3.0 as in Figures 5.12-5.24).
     #[arg(long, value_delimiter = ',', value_name = "T,T,...")]
     times: Option<Vec<f64>>,
@@ -208,6 +214,12 @@ impl SimulateCmd {
             }
             check_dt(self.dt, scenario.reference.tf - scenario.reference.t0)?;
         }
+        if !(self.tol.is_finite() && (1e-14..=1e-2).contains(&self.tol)) {
+            return Err(CliError::bad(format!(
+                "--tol: must be in [1e-14, 1e-2] (got {})",
+                self.tol
+            )));
+        }
         if !(self.simultaneity.is_finite() && (0.0..=1e-3).contains(&self.simultaneity)) {
             return Err(CliError::bad(format!(
                 "--simultaneity: must be in [0, 1e-3] s (got {})",
@@ -256,15 +268,20 @@ impl SimulateCmd {
         times.dedup();
 
         let closed = self.loop_ == LoopArg::Closed;
+        let options = SimOptions {
+            tol: Tolerances {
+                rtol: self.tol,
+                atol: self.tol,
+            },
+            ..sim_options(!self.ignore_domain, self.simultaneity)
+        };
+        // The local model's cone at tau: which impact sequence it predicts and
+        // when (tau + eps Delta, (4.36)-(4.41)).
+        let cone = local_trajectory(&setup, closed)?.jumps.first().map(|j| j.2);
         let run = match (self.control, self.engine) {
             (ControlArg::Sampled, _) => {
                 let bundle = sampled::bundle_of(&setup)?;
-                let r = sampled::run(
-                    &setup,
-                    &bundle,
-                    sim_options(!self.ignore_domain, self.simultaneity),
-                    &x0,
-                );
+                let r = sampled::run(&setup, &bundle, options, &x0);
                 let mut picked: Vec<usize> =
                     samples_at.iter().filter_map(|&t| r.nearest(t)).collect();
                 picked.dedup();
@@ -281,10 +298,7 @@ impl SimulateCmd {
             }
             (ControlArg::Continuous, EngineArg::Event) => {
                 let traj = local_trajectory(&setup, closed)?;
-                let mut sim = EventSimulator::new(
-                    setup.model.clone(),
-                    sim_options(!self.ignore_domain, self.simultaneity),
-                );
+                let mut sim = EventSimulator::new(setup.model.clone(), options);
                 let mut law = law(&setup, self.loop_);
                 let episode = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
                 let ez = episode
@@ -314,6 +328,7 @@ impl SimulateCmd {
             setup: &setup,
             eps,
             run: &run,
+            cone,
         };
         if self.json {
             print_json(&report.json())?;
@@ -548,6 +563,7 @@ struct Report<'a> {
     setup: &'a PlankBlockSetup,
     eps: f64,
     run: &'a Run,
+    cone: Option<Selection>,
 }
 
 impl Report<'_> {
@@ -637,6 +653,15 @@ impl Report<'_> {
         if let Some(r) = self.run.rate_hz {
             obj["rate_hz"] = num(r);
         }
+        if let Some(c) = self.cone {
+            let tau = self.setup.jump_gains.tau;
+            obj["cone"] = json!({
+                "sequence": self.setup.jump_gains.sequences[c.sequence].sequence.notation(2),
+                "tie": c.tie,
+                "predicted_first_impact": num(tau + self.eps * c.first_shift),
+                "predicted_final_impact": num(tau + self.eps * c.completion_shift),
+            });
+        }
         if let Some(e) = &ep.stopped {
             obj["error"] = Value::String(sim_error(e).to_string());
         }
@@ -696,6 +721,20 @@ impl Report<'_> {
             print!(
                 "{}",
                 table(&["t [s]", "guard", "contact", "mode entered"], &rows)
+            );
+        }
+        if let Some(c) = self.cone {
+            let g = &self.setup.jump_gains;
+            println!(
+                "local model: cone {}{}, first-order impact times tau + eps Delta (4.36): {:.6} s then {:.6} s",
+                g.sequences[c.sequence].sequence.notation(2),
+                if c.tie {
+                    " (on a cone boundary: the lowest guard was taken)"
+                } else {
+                    ""
+                },
+                g.tau + self.eps * c.first_shift,
+                g.tau + self.eps * c.completion_shift
             );
         }
         if let Some(th) = self.thesis_times() {
