@@ -33,6 +33,7 @@ mod handshake;
 pub mod ports;
 mod run;
 mod signal;
+mod timer_floor;
 
 pub use bundle::{open_bundle, scenario_from_json, scenario_of};
 pub use clock::{allowed_cpus, pin_to_cpu, set_timer_slack_ns, sleep_until_ns, wait_until_ns};
@@ -47,6 +48,7 @@ pub use run::{
     run_root, validate_run_id,
 };
 pub use signal::{install_signal_handlers, request_stop, stop_requested};
+pub use timer_floor::{TimerFloor, timer_floor};
 
 /// Start-up of every pipeline process: iceoryx2 logs only errors unless
 /// `IOX2_LOG_LEVEL` says otherwise (this silences the "no config file"
