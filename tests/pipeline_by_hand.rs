@@ -4,6 +4,27 @@
 use crate::pipeline_support::{Guard, assert_bit_identical, assert_run_gone, bundle_in};
 use std::time::Duration;
 
+/// CPU time (utime + stime, in clock ticks) of process `pid`; None once it is gone.
+fn cpu_ticks(pid: i32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
+}
+
+/// Return once `pid` used no CPU over 300 ms (it blocks), or it is gone, or after `cap`.
+fn wait_until_blocked(pid: i32, cap: Duration) {
+    let end = std::time::Instant::now() + cap;
+    let mut last = cpu_ticks(pid);
+    while std::time::Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(300));
+        let now = cpu_ticks(pid);
+        if now.is_none() || now == last {
+            return;
+        }
+        last = now;
+    }
+}
+
 fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
@@ -164,7 +185,11 @@ fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples()
     std::thread::sleep(Duration::from_millis(50));
     // SAFETY: kill has no memory effects.
     unsafe { libc::kill(g.pid(a), libc::SIGSTOP) };
-    std::thread::sleep(Duration::from_millis(700));
+    // Keep the analyzer stopped until the plant blocks (its CPU time stops
+    // growing): on a loaded machine a fixed stall may end before the plant
+    // has filled the analyzer's buffer. A plant that never blocks finishes
+    // the run and fails the flow_waits assertion below.
+    wait_until_blocked(g.pid(p), Duration::from_secs(30));
     // SAFETY: as above.
     unsafe { libc::kill(g.pid(a), libc::SIGCONT) };
     g.wait(p, Duration::from_secs(120)).ok();
