@@ -582,11 +582,9 @@ impl Report<'_> {
         self.run
             .episode
             .forces
-            .min_by_mode
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .map(|(m, &v)| (label(Mode(m as u32)), v))
+            .visited_minima()
+            .into_iter()
+            .map(|(m, v)| (label(m), v))
             .collect()
     }
 

@@ -225,11 +225,9 @@ impl PlantRun {
     /// The minimum contact force per visited mode, e.g. `[("01", -3.26), ("11", 56.4)]`.
     pub fn min_forces(&self) -> Vec<(String, f64)> {
         self.forces
-            .min_by_mode
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .map(|(m, &v)| (label(Mode(m as u32)), v))
+            .visited_minima()
+            .into_iter()
+            .map(|(m, v)| (label(m), v))
             .collect()
     }
 

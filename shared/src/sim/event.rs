@@ -131,6 +131,16 @@ impl ContactForceLog {
         }
     }
 
+    /// The minimum contact force of every visited mode, in bitmask order.
+    pub fn visited_minima(&self) -> Vec<(Mode, f64)> {
+        self.min_by_mode
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .map(|(m, &v)| (Mode(m as u32), v))
+            .collect()
+    }
+
     /// Start a new observation window (e.g. a control tick).
     pub fn clear_recent(&mut self) {
         self.pulled = false;
