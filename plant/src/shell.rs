@@ -71,6 +71,52 @@ pub struct PlantArgs {
     /// Print nothing on success.
     #[arg(long)]
     pub quiet: bool,
+    /// Soak: each episode starts from `alpha(t0) + eps * direction` drawn from (seed, episode):
+    /// direction `a (5.27) + (1 - a) (5.32)` with `a` uniform in [0, 1], eps uniform in
+    /// [0.05, 1] (general 8-D directions leave the validity domain for most draws at the
+    /// scenario's gains). Recorded per episode in plant.json (`perturbations`).
+    #[arg(long)]
+    pub perturb_seed: Option<u64>,
+}
+
+/// One episode's seeded perturbation (`--perturb-seed`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Perturbation {
+    /// Episode (1-based).
+    pub episode: u32,
+    /// Weight of the (5.27) direction; (5.32) has `1 - a`.
+    pub a: f64,
+    /// Size.
+    pub eps: f64,
+    /// Direction, state order of (5.19).
+    pub direction: [f64; 8],
+}
+
+impl Perturbation {
+    /// The perturbation of `episode` under `seed` (splitmix64 of both: reproducible).
+    pub fn draw(seed: u64, episode: u32) -> Perturbation {
+        let mut z = seed ^ (u64::from(episode)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        let mut next = || {
+            z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut x = z;
+            x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((x ^ (x >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let a = next();
+        let eps = 0.05 + 0.95 * next();
+        let (c1, c3) = (
+            refspread::scenario::Case::Case1.direction(),
+            refspread::scenario::Case::Case3.direction(),
+        );
+        let direction = std::array::from_fn(|i| a * c1[i] + (1.0 - a) * c3[i]);
+        Perturbation {
+            episode,
+            a,
+            eps,
+            direction,
+        }
+    }
 }
 
 /// Percentiles in microseconds.
@@ -159,6 +205,9 @@ pub struct PlantReport {
     pub error: Option<String>,
     /// Files written.
     pub files: Vec<String>,
+    /// `--perturb-seed`: every episode's initial perturbation.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub perturbations: Vec<Perturbation>,
 }
 
 fn hist() -> Histogram<u64> {
@@ -559,7 +608,16 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     let (mut held, mut fallback, mut rejected) = (0, 0, 0);
     let mut k_global = 0u64;
     let mut outcome: Result<()> = Ok(());
+    let mut perturbations = vec![];
     for ep in 1..=args.episodes {
+        let x0 = match args.perturb_seed {
+            Some(seed) => {
+                let p = Perturbation::draw(seed, ep);
+                perturbations.push(p);
+                setup.initial_state(p.eps, &p.direction)
+            }
+            None => x0,
+        };
         let mut plant =
             PlankBlockPlant::new(setup.model.clone(), SimOptions::default(), &bundle, x0);
         lp.trace.clear();
@@ -619,6 +677,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             trace_path.display().to_string(),
             out.join("plant.json").display().to_string(),
         ],
+        perturbations,
     };
     let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
     std::fs::write(out.join("plant.json"), json + "\n").map_err(|e| {
