@@ -15,6 +15,7 @@ pub mod pipeline;
 pub mod reference;
 pub mod reproduce;
 pub mod simulate;
+pub mod soak;
 pub mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -78,6 +79,9 @@ pub enum Command {
     Controller(pipeline::roles::ControllerArgs),
     /// The analyzer process of a run (started by `run`, or by hand).
     Analyzer(pipeline::roles::AnalyzerArgs),
+    /// Run the pipeline for a long time, episodes back to back from seeded perturbations, next
+    /// to a timer-only baseline; report per-minute latency, RSS over time, late/missed/lost ticks.
+    Soak(soak::SoakArgs),
 }
 
 impl Cli {
@@ -95,6 +99,7 @@ impl Cli {
             Command::Plant(a) => pipeline::roles::plant(a),
             Command::Controller(a) => pipeline::roles::controller(a),
             Command::Analyzer(a) => pipeline::roles::analyzer(a),
+            Command::Soak(a) => soak::main(a),
         }
     }
 }

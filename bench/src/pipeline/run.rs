@@ -70,7 +70,7 @@ pub struct RunArgs {
     pub json: bool,
 }
 
-fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
+pub(crate) fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
     match pin {
         "none" => Ok([None; 3]),
         "auto" => {
@@ -101,7 +101,7 @@ fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
     }
 }
 
-fn role_command(
+pub(crate) fn role_command(
     exe: &Path,
     role: Role,
     run_id: &str,
@@ -136,7 +136,7 @@ fn role_command(
     c
 }
 
-fn default_run_id() -> String {
+pub(crate) fn default_run_id() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())

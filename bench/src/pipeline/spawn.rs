@@ -88,6 +88,11 @@ impl Children {
         Ok(())
     }
 
+    /// Every child started so far, with its pid (also those that ended).
+    pub fn pids(&self) -> &[(Role, i32)] {
+        &self.pids
+    }
+
     fn running(&self) -> Vec<(Role, i32)> {
         self.pids
             .iter()
