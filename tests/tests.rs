@@ -15,6 +15,8 @@
 //! * [`cli_sweep`]     — `sweep`: CSV + PNG on a tiny range, breakdown report
 //! * [`cli_errors`]    — bad input as a new user would type it: one line on stderr, exit 2, no panic
 //! * [`cli_reproduce`] — `reproduce --only`: PNG + CSV + report.md sections; `simulate --control sampled`
+//! * [`cli_soak`]      — `soak`: short soaks (also `--stress`, Ctrl-C) write soak.json/md/png, lose
+//!   no tick, count episodes consistently, leave nothing behind
 //! * [`pipeline_support`]   — start/reap processes, run ids, traces, in-process reference
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
 //! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
@@ -29,6 +31,7 @@ mod cli_jump_gains;
 mod cli_reference;
 mod cli_reproduce;
 mod cli_simulate;
+mod cli_soak;
 mod cli_sweep;
 mod cli_timestep;
 mod pipeline_by_hand;

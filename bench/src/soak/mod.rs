@@ -104,8 +104,10 @@ pub struct SoakArgs {
     /// Width of the latency/late/missed buckets of the report.
     #[arg(long, default_value = "1m", value_parser = parse_duration)]
     pub bucket: Duration,
-    /// An episode converged when its final |e_R| is below this.
-    #[arg(long, default_value_t = 0.2)]
+    /// An episode converged when its final |e_R| is below this (the thesis case3 at eps 1
+    /// ends at 0.134); it did not track when its final |e_R| is above this and no smaller
+    /// than its initial error.
+    #[arg(long, default_value_t = 0.25)]
     pub converged_below: f64,
     /// CPU placement, as for `run`: auto, none, or P,C,A.
     #[arg(long, default_value = "auto")]

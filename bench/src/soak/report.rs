@@ -6,7 +6,7 @@
 use super::{Outcome, PROCS};
 use crate::error::CliError;
 use hdrhistogram::Histogram;
-use refspread::plot::{Figure, Scale, Series, Style, palette};
+use refspread::plot::{Figure, Marker, Scale, Series, Style, palette};
 use serde_json::{Value, json};
 use std::fmt::Write;
 
@@ -73,8 +73,10 @@ pub fn soak_json(o: &Outcome) -> Value {
         let e0 = eps * dir_norm;
         let ef = num(&s["e_r_final"]);
         let conv = ef.is_finite() && ef < threshold;
-        // The gains did not track: the error ended no smaller than it started.
-        let tracked = ef.is_finite() && !(ef >= e0);
+        // The gains did not track: the error ended above the threshold and no
+        // smaller than it started (a small perturbation ending at the error
+        // floor of ~0.03 is not counted).
+        let tracked = ef.is_finite() && ef < e0.max(threshold);
         converged += u32::from(conv);
         not_tracking += u32::from(!tracked);
         list.push(json!({
@@ -229,7 +231,7 @@ pub fn soak_md(j: &Value) -> String {
     );
     let _ = writeln!(
         s,
-        "Episodes: {} run, {} completed, {} converged (final |e_R| < {}), {} did not track (final |e_R| >= initial).\n",
+        "Episodes: {} run, {} completed, {} converged (final |e_R| < {}), {} did not track (final |e_R| >= max(initial, threshold)).\n",
         ep["run"], ep["completed"], ep["converged"], ep["converged_below"], ep["not_tracking"]
     );
     let _ = writeln!(
@@ -343,6 +345,7 @@ pub fn soak_png(j: &Value, path: &std::path::Path) -> Result<(), refspread::plot
     );
     let mut fig = Figure::new(&title, 2, 1).size(1000, 800);
     let bucket_s = num(&j["bucket_s"]);
+    let wall = num(&j["wall_s"]);
     let lat = fig
         .panel_mut(0, 0)
         .title(format!("round trip per {} s bucket", f(&j["bucket_s"])))
@@ -354,13 +357,18 @@ pub fn soak_png(j: &Value, path: &std::path::Path) -> Result<(), refspread::plot
         let pts: Vec<(f64, f64)> = buckets
             .iter()
             .map(|b| {
+                let t0 = num(&b["t_start_s"]);
                 (
-                    (num(&b["t_start_s"]) + 0.5 * bucket_s) / 60.0,
+                    (t0 + 0.5 * bucket_s.min(wall - t0).max(0.0)) / 60.0,
                     num(&b["round_trip_us"][*key]),
                 )
             })
             .collect();
-        lat.add(Series::new(*key, pts, Style::solid(palette(i)).width(2)));
+        lat.add(Series::new(
+            *key,
+            pts,
+            Style::solid(palette(i)).width(2).marker(Marker::Circle),
+        ));
     }
     let mem = fig
         .panel_mut(1, 0)

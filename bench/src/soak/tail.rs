@@ -334,7 +334,7 @@ mod tests {
         std::fs::write(&path, &text).unwrap();
         let mut t = TraceTail::new(path.clone(), 3, ms, true, 2 * ms);
         t.poll().unwrap();
-        assert_eq!(t.rows, 7);
+        assert_eq!(t.rows, 8, "the duplicate is read too");
         assert_eq!((t.late, t.missed), (1, 1));
         assert_eq!(t.lost, 2, "tick 1 and tick 3 of episode 2");
         assert_eq!(t.duplicates, 1);
@@ -346,7 +346,7 @@ mod tests {
         assert_eq!(t.buckets[0].ticks, 2);
         std::fs::write(&path, text + ",0,0,0,0,0,0,8000000,7010000,0\n").unwrap();
         t.poll().unwrap();
-        assert_eq!(t.rows, 8);
+        assert_eq!(t.rows, 9);
         assert_eq!(t.malformed, 0);
         assert_eq!(t.round_trip.len(), 3);
         std::fs::remove_dir_all(&dir).unwrap();

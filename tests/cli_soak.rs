@@ -1,0 +1,260 @@
+//! `refspread soak`: short soaks write soak.json / soak.md / soak.png with
+//! every key, lose no tick, count episodes consistently across the plant, the
+//! analyzer and the report, and leave nothing behind (also with `--stress`
+//! and after Ctrl-C).
+
+use crate::pipeline_support::{Guard, assert_run_gone, plant_trace};
+use serde_json::Value;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).expect("file")).expect("JSON")
+}
+
+/// The report's keys and the counts that must agree whatever the timing.
+fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
+    let j = read_json(&out.join("soak.json"));
+    for k in [
+        "run_id",
+        "pacing",
+        "rate_hz",
+        "seed",
+        "stress",
+        "duration_s",
+        "wall_s",
+        "episodes",
+        "ticks",
+        "baseline",
+        "round_trip_us",
+        "bucket_s",
+        "buckets",
+        "rss",
+        "rss_samples",
+    ] {
+        assert!(j.get(k).is_some(), "soak.json lacks {k}: {j}");
+    }
+    let ep = &j["episodes"];
+    assert_eq!(ep["planned"], episodes, "{ep}");
+    assert_eq!(ep["run"], episodes, "{ep}");
+    assert_eq!(ep["completed"], episodes, "{ep}");
+    assert_eq!(ep["plant_completed"], episodes, "{ep}");
+    assert_eq!(ep["analyzed"], episodes, "{ep}");
+    let list = ep["list"].as_array().expect("episode list");
+    assert_eq!(list.len() as u64, episodes);
+    let converged = list.iter().filter(|e| e["converged"] == true).count() as u64;
+    let not_tracking = list.iter().filter(|e| e["tracked"] == false).count() as u64;
+    assert_eq!(ep["converged"], converged);
+    assert_eq!(ep["not_tracking"], not_tracking);
+    for e in list {
+        let eps = e["eps"].as_f64().unwrap();
+        assert!((0.05..=1.0).contains(&eps), "{e}");
+        assert!(e["e_R_final"].as_f64().unwrap().is_finite(), "{e}");
+    }
+
+    let tk = &j["ticks"];
+    let expected = episodes * 3001;
+    assert_eq!(tk["recorded"], expected, "{tk}");
+    assert_eq!(tk["expected_in_completed_episodes"], expected, "{tk}");
+    assert_eq!(tk["plant_samples"], expected, "{tk}");
+    assert_eq!(tk["lost"], 0, "{tk}");
+    assert_eq!(tk["duplicates"], 0, "{tk}");
+    assert_eq!(tk["malformed"], 0, "{tk}");
+    // The plant's own counters agree with the trace's flags.
+    let plant = read_json(&out.join("plant.json"));
+    assert_eq!(tk["late"], plant["late"], "{tk} vs plant.json");
+    assert_eq!(tk["missed"], plant["missed"], "{tk} vs plant.json");
+    assert_eq!(
+        plant["perturbations"].as_array().map(Vec::len),
+        Some(episodes as usize)
+    );
+    // Every recorded tick lands in one bucket.
+    let in_buckets: u64 = j["buckets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["ticks"].as_u64().unwrap())
+        .sum();
+    assert_eq!(in_buckets, expected);
+    // One round trip per tick but the last of each episode, plus the ticks a
+    // stalled round trip hid (coordinated-omission correction), minus missed.
+    let rt = j["round_trip_us"]["count"].as_u64().unwrap();
+    let missed = tk["missed"].as_u64().unwrap();
+    assert!(rt + missed >= episodes * 3000, "{}", j["round_trip_us"]);
+    for p in ["plant", "controller", "analyzer", "launcher"] {
+        let r = &j["rss"][p];
+        assert!(r["max_kib"].as_u64().unwrap() > 1000, "{p}: {r}");
+        assert!(r["growth_kib"].is_i64(), "{p}: {r}");
+    }
+    assert!(!j["rss_samples"].as_array().unwrap().is_empty());
+
+    let md = std::fs::read_to_string(out.join("soak.md")).expect("soak.md");
+    for needle in [
+        "# refspread soak",
+        "| pipeline |",
+        "| timer-only baseline |",
+        "## Round trip per",
+        "## RSS [KiB]",
+        "| analyzer |",
+        "soak.png",
+    ] {
+        assert!(md.contains(needle), "soak.md lacks {needle:?}:\n{md}");
+    }
+    let png = std::fs::read(out.join("soak.png")).expect("soak.png");
+    assert!(png.starts_with(b"\x89PNG"));
+    j
+}
+
+#[test]
+fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
+    let mut g = Guard::new("soak");
+    let id = g.run_id("soak");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    // 5 s: two episodes of 3.001 s, after a 5 s timer-only baseline.
+    let r = g
+        .run(
+            "soak",
+            &[
+                "soak",
+                "--duration",
+                "5s",
+                "--rate",
+                "1000",
+                "--seed",
+                "7",
+                "--run-id",
+                &id,
+                "--out",
+                &out_s,
+            ],
+            Duration::from_secs(120),
+        )
+        .ok();
+    assert!(
+        r.stdout.contains("2 episode(s) completed of 2 planned"),
+        "{}",
+        r.stdout
+    );
+    assert!(r.stdout.contains("timer-only baseline"), "{}", r.stdout);
+    assert!(
+        r.stderr.contains("soak: timer-only baseline"),
+        "{}",
+        r.stderr
+    );
+    let j = assert_consistent_report(&out, 2);
+    assert_eq!(j["seed"], 7);
+    assert_eq!(j["stress"], false);
+    assert_eq!(j["pacing"], "realtime");
+    let b = &j["baseline"];
+    assert_eq!(b["ticks"], 5000, "{b}");
+    for k in ["late", "missed", "late_fraction", "missed_fraction"] {
+        assert!(b[k].is_number(), "{k}: {b}");
+    }
+    // The two episodes started from different perturbations.
+    let list = j["episodes"]["list"].as_array().unwrap();
+    assert_ne!(list[0]["eps"], list[1]["eps"]);
+    // The trace the report streamed has every tick once.
+    let ticks: Vec<(u32, u64)> = plant_trace(&out).iter().map(|r| (r.0, r.1)).collect();
+    let want: Vec<(u32, u64)> = (1..=2)
+        .flat_map(|e| (0..=3000).map(move |t| (e, t)))
+        .collect();
+    assert_eq!(ticks, want);
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_soak_under_stress_still_reports_and_stops_its_cpu_hog() {
+    let mut g = Guard::new("soak-stress");
+    let id = g.run_id("soak-stress");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let i = g.start(
+        "soak",
+        &[
+            "soak",
+            "--duration",
+            "3s",
+            "--stress",
+            "--run-id",
+            &id,
+            "--out",
+            &out_s,
+        ],
+    );
+    let pid = g.pid(i);
+    let r = g.wait(i, Duration::from_secs(120)).ok();
+    assert!(
+        r.stdout.contains("1 episode(s) completed of 1 planned"),
+        "{}",
+        r.stdout
+    );
+    let j = assert_consistent_report(&out, 1);
+    assert_eq!(j["stress"], true);
+    assert!(
+        std::fs::read_to_string(out.join("soak.md"))
+            .unwrap()
+            .contains("CPU hog")
+    );
+    // The launcher (and with it the hog thread) is gone.
+    assert!(
+        !Path::new(&format!("/proc/{pid}")).exists() || {
+            let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            s.contains(") Z")
+        }
+    );
+    assert_run_gone(&id);
+}
+
+#[test]
+fn ctrl_c_stops_a_soak_cleanly_and_still_writes_the_report() {
+    let mut g = Guard::new("soak-int");
+    let id = g.run_id("soak-int");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let i = g.start(
+        "soak",
+        &[
+            "soak",
+            "--duration",
+            "1h",
+            "--no-timer-baseline",
+            "--run-id",
+            &id,
+            "--out",
+            &out_s,
+        ],
+    );
+    // Wait for the first episode's rows (written at its end, ~4 s in).
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::fs::metadata(out.join("plant-trace.csv")).map_or(0, |m| m.len()) < 100_000 {
+        assert!(Instant::now() < deadline, "no trace after 60 s");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // SAFETY: kill has no memory effects; the pid is our child.
+    unsafe { libc::kill(g.pid(i), libc::SIGINT) };
+    let r = g.wait(i, Duration::from_secs(30));
+    assert_eq!(r.code, 130, "stdout:\n{}\nstderr:\n{}", r.stdout, r.stderr);
+    assert!(r.stderr.contains("interrupted"), "{}", r.stderr);
+    let j = read_json(&out.join("soak.json"));
+    assert_eq!(j["interrupted"], true);
+    assert_eq!(j["episodes"]["planned"], 1200);
+    let done = j["episodes"]["completed"].as_u64().unwrap();
+    assert!(done >= 1, "{}", j["episodes"]);
+    assert_eq!(j["ticks"]["lost"], 0, "{}", j["ticks"]);
+    assert!(out.join("soak.md").exists() && out.join("soak.png").exists());
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_bad_duration_is_refused_in_one_line() {
+    let mut g = Guard::new("soak-bad");
+    let r = g.run(
+        "soak",
+        &["soak", "--duration", "10 parsecs"],
+        Duration::from_secs(30),
+    );
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert_eq!(r.stderr.trim().lines().count(), 1, "{}", r.stderr);
+    assert!(r.stderr.contains("--duration"), "{}", r.stderr);
+}
