@@ -95,7 +95,7 @@ pub struct SoakArgs {
     /// included: the degraded figures.
     #[arg(long)]
     pub stress: bool,
-    /// Run the timer-only baseline before the soak (the default).
+    /// Run the timer-only baseline before the soak (the default; realtime only).
     #[arg(long, overrides_with = "no_timer_baseline")]
     pub timer_baseline: bool,
     /// Skip the timer-only baseline.
@@ -304,7 +304,8 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
 
     // The timer-only baseline.
     let mut baseline = None;
-    if !args.no_timer_baseline {
+    // Lockstep has no deadlines: nothing to compare with a timer.
+    if !args.no_timer_baseline && realtime {
         let n = (args.duration.as_secs_f64() * rate_hz).round() as u64;
         let started = Instant::now();
         let th = std::thread::spawn(move || {
