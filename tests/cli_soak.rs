@@ -31,6 +31,7 @@ fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
         "buckets",
         "rss",
         "rss_samples",
+        "checks",
     ] {
         assert!(j.get(k).is_some(), "soak.json lacks {k}: {j}");
     }
@@ -58,6 +59,14 @@ fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
     assert_eq!(tk["expected_in_completed_episodes"], expected, "{tk}");
     assert_eq!(tk["plant_samples"], expected, "{tk}");
     assert_eq!(tk["lost"], 0, "{tk}");
+    assert_eq!(j["checks"]["zero_lost"], true, "{}", j["checks"]);
+    for p in ["plant", "controller", "analyzer"] {
+        assert!(
+            j["checks"]["rss_growth_under_1_mib"][p].is_boolean(),
+            "{}",
+            j["checks"]
+        );
+    }
     assert_eq!(tk["duplicates"], 0, "{tk}");
     assert_eq!(tk["malformed"], 0, "{tk}");
     // The plant's own counters agree with the trace's flags.
@@ -93,6 +102,7 @@ fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
         "# refspread soak",
         "| pipeline |",
         "| timer-only baseline |",
+        "Checks: zero lost ticks: yes",
         "## Round trip per",
         "## RSS [KiB]",
         "| analyzer |",
@@ -151,6 +161,12 @@ fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
     for k in ["late", "missed", "late_fraction", "missed_fraction"] {
         assert!(b[k].is_number(), "{k}: {b}");
     }
+    for k in [
+        "late_not_worse_than_baseline",
+        "missed_not_worse_than_baseline",
+    ] {
+        assert!(j["checks"][k].is_boolean(), "{k}: {}", j["checks"]);
+    }
     // The two episodes started from different perturbations.
     let list = j["episodes"]["list"].as_array().unwrap();
     assert_ne!(list[0]["eps"], list[1]["eps"]);
@@ -191,6 +207,10 @@ fn a_soak_under_stress_still_reports_and_stops_its_cpu_hog() {
     );
     let j = assert_consistent_report(&out, 1);
     assert_eq!(j["stress"], true);
+    assert_eq!(
+        j["stress_cpu"], j["plant_cpu"],
+        "the hog shares the plant's CPU"
+    );
     assert!(
         std::fs::read_to_string(out.join("soak.md"))
             .unwrap()

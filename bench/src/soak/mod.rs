@@ -95,6 +95,9 @@ pub struct SoakArgs {
     /// included: the degraded figures.
     #[arg(long)]
     pub stress: bool,
+    /// `--stress` on this CPU instead of the plant's (e.g. the analyzer's).
+    #[arg(long, requires = "stress")]
+    pub stress_cpu: Option<usize>,
     /// Run the timer-only baseline before the soak (the default; realtime only).
     #[arg(long, overrides_with = "no_timer_baseline")]
     pub timer_baseline: bool,
@@ -231,6 +234,10 @@ pub struct Outcome {
     pub out: PathBuf,
     /// Control rate [Hz].
     pub rate_hz: f64,
+    /// The CPU the hog spins on (`--stress`).
+    pub hog_cpu: Option<usize>,
+    /// The plant's CPU.
+    pub plant_cpu: Option<usize>,
     /// Episodes asked of the plant.
     pub episodes_planned: u32,
     /// The baseline, if run.
@@ -283,7 +290,8 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
     let spin_ns = ((args.spin_us * 1e3) as u64).min(period_ns / 4);
     let realtime = args.pacing == Pacing::Realtime;
 
-    let _hog = args.stress.then(|| Hog::start(plant_cpu));
+    let hog_cpu = args.stress_cpu.or(plant_cpu);
+    let _hog = args.stress.then(|| Hog::start(hog_cpu));
     let mut progress = Progress {
         tty: std::io::stderr().is_terminal(),
         last: None,
@@ -295,9 +303,12 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         args.pacing,
         args.seed,
         if args.stress {
-            ", CPU hog on the plant's CPU"
+            format!(
+                ", CPU hog on CPU {}",
+                hog_cpu.map_or("?".to_owned(), |c| c.to_string())
+            )
         } else {
-            ""
+            String::new()
         },
         out.display()
     );
@@ -350,6 +361,8 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         out: out.clone(),
         rate_hz,
         episodes_planned: episodes,
+        hog_cpu: args.stress.then_some(hog_cpu).flatten(),
+        plant_cpu,
         baseline,
         tail: TraceTail::new(PathBuf::new(), ticks, period_ns, realtime, 1),
         rss: vec![],

@@ -143,12 +143,28 @@ pub fn soak_json(o: &Outcome) -> Value {
         })
     });
 
+    // The acceptance criteria, evaluated on this run.
+    let growth = |p: &str| rss[p]["growth_kib"].as_i64();
+    let under_1_mib: serde_json::Map<String, Value> = ["plant", "controller", "analyzer"]
+        .iter()
+        .map(|p| ((*p).to_owned(), json!(growth(p).map(|g| g < 1024))))
+        .collect();
+    let not_worse = |n: u64, key: &str| baseline.as_ref().map(|b| frac(n, t.rows) <= num(&b[key]));
+    let checks = json!({
+        "zero_lost": t.lost == 0 && t.duplicates == 0 && t.rows > 0,
+        "late_not_worse_than_baseline": not_worse(t.late, "late_fraction"),
+        "missed_not_worse_than_baseline": not_worse(t.missed, "missed_fraction"),
+        "rss_growth_under_1_mib": under_1_mib,
+    });
     json!({
         "run_id": o.run_id,
         "pacing": o.args.pacing.as_str(),
         "rate_hz": o.rate_hz,
         "seed": o.args.seed,
         "stress": o.args.stress,
+        "stress_cpu": o.hog_cpu,
+        "plant_cpu": o.plant_cpu,
+        "checks": checks,
         "duration_s": o.args.duration.as_secs_f64(),
         "wall_s": o.wall_s,
         "interrupted": o.interrupted,
@@ -214,9 +230,12 @@ pub fn soak_md(j: &Value) -> String {
         f(&j["rate_hz"]),
         j["seed"],
         if j["stress"].as_bool() == Some(true) {
-            "CPU hog on the plant's CPU, "
+            format!(
+                "CPU hog on CPU {} (the plant's: {}), ",
+                j["stress_cpu"], j["plant_cpu"]
+            )
         } else {
-            ""
+            String::new()
         },
         f(&j["duration_s"]),
         num(&j["wall_s"]),
@@ -233,6 +252,23 @@ pub fn soak_md(j: &Value) -> String {
         s,
         "Episodes: {} run, {} completed, {} converged (final |e_R| < {}), {} did not track (final |e_R| >= max(initial, threshold)).\n",
         ep["run"], ep["completed"], ep["converged"], ep["converged_below"], ep["not_tracking"]
+    );
+    let c = &j["checks"];
+    let yes = |v: &Value| match v.as_bool() {
+        Some(true) => "yes",
+        Some(false) => "**no**",
+        None => "-",
+    };
+    let r = &c["rss_growth_under_1_mib"];
+    let _ = writeln!(
+        s,
+        "Checks: zero lost ticks: {}; late fraction no worse than the timer-only loop: {}; missed: {}; RSS growth under 1 MiB: plant {}, controller {}, analyzer {}.\n",
+        yes(&c["zero_lost"]),
+        yes(&c["late_not_worse_than_baseline"]),
+        yes(&c["missed_not_worse_than_baseline"]),
+        yes(&r["plant"]),
+        yes(&r["controller"]),
+        yes(&r["analyzer"])
     );
     let _ = writeln!(
         s,
