@@ -10,6 +10,7 @@ pub mod compare_timestep;
 pub mod error;
 pub mod inprocess;
 pub mod jump_gains;
+pub mod latency;
 pub mod output;
 pub mod pipeline;
 pub mod reference;
@@ -78,6 +79,13 @@ pub enum Command {
     Controller(pipeline::roles::ControllerArgs),
     /// The analyzer process of a run (started by `run`, or by hand).
     Analyzer(pipeline::roles::AnalyzerArgs),
+    /// The pipeline's latency against the floors of this machine, in one invocation: a raw
+    /// iceoryx2 three-process ring, the timer-only loop, the in-process pipeline and the real
+    /// three-process pipeline; ratios against the issue-6 targets.
+    Latency(latency::LatencyArgs),
+    /// One node of `latency`'s raw iceoryx2 ring (started by `refspread latency`).
+    #[command(hide = true)]
+    LatencyNode(latency::ring::RingNodeArgs),
 }
 
 impl Cli {
@@ -95,6 +103,8 @@ impl Cli {
             Command::Plant(a) => pipeline::roles::plant(a),
             Command::Controller(a) => pipeline::roles::controller(a),
             Command::Analyzer(a) => pipeline::roles::analyzer(a),
+            Command::Latency(a) => latency::main(a),
+            Command::LatencyNode(a) => latency::ring::main(a),
         }
     }
 }

@@ -43,6 +43,10 @@ pub struct ControllerArgs {
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Poll the event for up to this many microseconds before blocking on it (bounded
+    /// spin-then-block; 0: block at once).
+    #[arg(long, default_value_t = 0.0)]
+    pub wait_spin_us: f64,
     /// Print nothing on success.
     #[arg(long)]
     pub quiet: bool,
@@ -161,6 +165,7 @@ fn serve(
 /// Run the controller process.
 pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     refspread::transport::init();
+    refspread::transport::set_wait_spin_us(args.wait_spin_us);
     if let Some(cpu) = args.cpu
         && let Err(e) = pin_to_cpu(cpu)
     {

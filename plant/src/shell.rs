@@ -68,6 +68,10 @@ pub struct PlantArgs {
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Poll the event for up to this many microseconds before blocking on it (bounded
+    /// spin-then-block; 0: block at once).
+    #[arg(long, default_value_t = 0.0)]
+    pub wait_spin_us: f64,
     /// Print nothing on success.
     #[arg(long)]
     pub quiet: bool,
@@ -468,6 +472,7 @@ fn fold_digest(h: u64, d: u64) -> u64 {
 /// Run the plant process; the report is also written to `plant.json`.
 pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     refspread::transport::init();
+    refspread::transport::set_wait_spin_us(args.wait_spin_us);
     if let Some(cpu) = args.cpu
         && let Err(e) = pin_to_cpu(cpu)
     {

@@ -8,4 +8,4 @@ pub mod prepare;
 mod report;
 pub mod roles;
 pub mod run;
-mod spawn;
+pub(crate) mod spawn;

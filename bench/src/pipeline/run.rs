@@ -61,6 +61,15 @@ pub struct RunArgs {
     /// on the clock (capped at a quarter period; 0: sleep only).
     #[arg(long, default_value_t = 100.0)]
     pub spin_us: f64,
+    /// Plant and controller: poll the event for up to this many microseconds before blocking
+    /// on it (bounded spin-then-block; 0: block at once). Measured with `refspread latency`
+    /// (BENCHMARKS.md).
+    #[arg(long, default_value_t = crate::latency::DEFAULT_WAIT_SPIN_US)]
+    pub wait_spin_us: f64,
+    /// Run every process with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an
+    /// RLIMIT_RTPRIO; refused with exit code 2 when not permitted).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=99))]
+    pub rt_priority: Option<u32>,
     /// Seconds the processes wait for each other at start-up.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
@@ -70,7 +79,7 @@ pub struct RunArgs {
     pub json: bool,
 }
 
-fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
+pub(crate) fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
     match pin {
         "none" => Ok([None; 3]),
         "auto" => {
@@ -122,6 +131,9 @@ fn role_command(
         .stdin(Stdio::null())
         .stdout(Stdio::null());
     c.arg("--out").arg(out);
+    if role != Role::Analyzer {
+        c.arg("--wait-spin-us").arg(args.wait_spin_us.to_string());
+    }
     if role == Role::Plant {
         c.arg("--pacing")
             .arg(args.pacing.as_str())
@@ -136,7 +148,7 @@ fn role_command(
     c
 }
 
-fn default_run_id() -> String {
+pub(crate) fn default_run_id() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
@@ -146,7 +158,21 @@ fn default_run_id() -> String {
 
 /// `refspread run`.
 pub fn main(args: &RunArgs) -> Result<(), CliError> {
+    let j = execute(args)?;
+    if args.json {
+        println!("{j}");
+    } else {
+        print!("{}", run_text(&j));
+    }
+    Ok(())
+}
+
+/// Run the pipeline and return the `run --json` object (also used by `refspread latency`).
+pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     install_signal_handlers();
+    if let Some(p) = args.rt_priority {
+        crate::latency::set_rt_priority(p)?;
+    }
     let run_id = args.run_id.clone().unwrap_or_else(default_run_id);
     validate_run_id(&run_id)?;
     let pins = placement(&args.pin)?;
@@ -243,11 +269,5 @@ pub fn main(args: &RunArgs) -> Result<(), CliError> {
     } else {
         None
     };
-    let j = run_json(&files, &out, bit_identical, &scenario, &run_id);
-    if args.json {
-        println!("{j}");
-    } else {
-        print!("{}", run_text(&j));
-    }
-    Ok(())
+    Ok(run_json(&files, &out, bit_identical, &scenario, &run_id))
 }

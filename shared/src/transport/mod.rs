@@ -40,7 +40,8 @@ pub use clock::{allowed_cpus, pin_to_cpu, set_timer_slack_ns, sleep_until_ns, wa
 pub use error::{EXIT_FAILED, EXIT_REFUSED, EXIT_TERMINATED, Result, TransportError};
 pub use handshake::{Handshake, Identity, Peers, compare};
 pub use ports::{
-    AnalyzerPorts, Connections, ControllerPorts, Limits, Pacing, PlantPorts, Wake, wait_on,
+    AnalyzerPorts, Connections, ControllerPorts, Limits, Pacing, PlantPorts, Wake,
+    set_wait_spin_us, wait_on, wait_spin_ns,
 };
 pub use run::{
     Ipc, LastOneOut, MAX_RUN_ID_LEN, NodeInfo, PeerState, RUN_ROOT, Role, Run, SHM_DIR,

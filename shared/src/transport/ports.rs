@@ -34,6 +34,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use std::fmt::Debug;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 /// How the plant paces the run.
@@ -269,23 +270,75 @@ pub enum Wake {
     Quiet,
 }
 
-/// Block on `l` for at most `timeout`, draining what is pending. SIGINT or
-/// SIGTERM gives [`TransportError::Terminated`].
-pub fn wait_on(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake> {
-    if stop_requested() {
-        return Err(TransportError::Terminated);
-    }
-    match l.timed_wait(|_| {}, timeout) {
-        Ok(0) => Ok(Wake::Quiet),
-        Ok(_) => Ok(Wake::Notified),
-        Err(ListenerWaitError::InterruptSignal) => {
+/// This process's spin budget before an event wait blocks [ns] (0: block at once).
+static WAIT_SPIN_NS: AtomicU64 = AtomicU64::new(0);
+
+/// Set the spin budget of every [`wait_on`] of this process: poll the
+/// listener (`try_wait`) for up to `us` microseconds, then block on the
+/// event. 0 (the default) blocks at once. Measured with `refspread latency
+/// --wait-spin-us` (BENCHMARKS.md): spinning only pays when the waker runs on
+/// another CPU that is not needed by the spinner's peers.
+pub fn set_wait_spin_us(us: f64) {
+    let ns = if us.is_finite() && us > 0.0 {
+        (us * 1e3) as u64
+    } else {
+        0
+    };
+    WAIT_SPIN_NS.store(ns, Ordering::Relaxed);
+}
+
+/// The spin budget set by [`set_wait_spin_us`] [ns].
+pub fn wait_spin_ns() -> u64 {
+    WAIT_SPIN_NS.load(Ordering::Relaxed)
+}
+
+fn wait_error(e: ListenerWaitError, what: &str) -> Result<Wake> {
+    match e {
+        ListenerWaitError::InterruptSignal => {
             if stop_requested() {
                 Err(TransportError::Terminated)
             } else {
                 Ok(Wake::Quiet)
             }
         }
-        Err(e) => Err(TransportError::iceoryx(format!("wait on {what}"), e)),
+        e => Err(TransportError::iceoryx(format!("wait on {what}"), e)),
+    }
+}
+
+/// Block on `l` for at most `timeout`, draining what is pending. SIGINT or
+/// SIGTERM gives [`TransportError::Terminated`]. With a spin budget
+/// ([`set_wait_spin_us`]) the listener is polled without blocking for up to
+/// that long first (bounded spin-then-block): a notification that comes
+/// within the budget is taken without a sleep/wake-up of the thread.
+pub fn wait_on(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake> {
+    if stop_requested() {
+        return Err(TransportError::Terminated);
+    }
+    let mut timeout = timeout;
+    let spin = wait_spin_ns().min(timeout.as_nanos() as u64);
+    if spin > 0 {
+        let start = crate::wire::monotonic_ns();
+        loop {
+            match l.try_wait(|_| {}) {
+                Ok(0) => {}
+                Ok(_) => return Ok(Wake::Notified),
+                Err(e) => return wait_error(e, what),
+            }
+            let spent = crate::wire::monotonic_ns().saturating_sub(start);
+            if spent >= spin {
+                timeout = timeout.saturating_sub(Duration::from_nanos(spent));
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        if timeout.is_zero() {
+            return Ok(Wake::Quiet);
+        }
+    }
+    match l.timed_wait(|_| {}, timeout) {
+        Ok(0) => Ok(Wake::Quiet),
+        Ok(_) => Ok(Wake::Notified),
+        Err(e) => wait_error(e, what),
     }
 }
 

@@ -1,0 +1,458 @@
+//! The raw iceoryx2 floor: three processes (`refspread latency-node --role
+//! plant|controller|analyzer`, hidden) with the pipeline's topology, ports,
+//! payloads and wake-ups but no computation.
+//!
+//! They use the very port sets of the pipeline ([`PlantPorts`],
+//! [`ControllerPorts`], [`AnalyzerPorts`]): the same services under the same
+//! per-run iceoryx2 configuration ([`Run`]), the same `StateSample<8, 3>` /
+//! `Command<8, 3>` payloads written in place, the same buffer sizes
+//! ([`Limits`]) and the same event waits ([`refspread::transport::wait_on`],
+//! including its spin budget). Per tick the plant publishes sample k and
+//! notifies the controller (and the analyzer every `wake_every` ticks); the
+//! controller answers with command k and notifies the plant; the analyzer
+//! drains both streams on its batch events and reports its progress (lockstep
+//! flow control, as in the pipeline). In realtime the plant waits for the
+//! absolute deadlines exactly as the pipeline's plant does. What is left out
+//! is exactly the pipeline's own work: integration, control law, local
+//! model, handshake, trace.
+//!
+//! Each node writes one JSON report (`--report`): the plant the round trip,
+//! the two hops and the tick counters, the analyzer its lag.
+
+use super::dist::{Dist, hist};
+use crate::error::CliError;
+use refspread::transport::{
+    AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Role, Run, TransportError, Wake,
+    pin_to_cpu, process_usage, set_timer_slack_ns, set_wait_spin_us, stop_requested, wait_until_ns,
+};
+use refspread::wire::{
+    Command, MAX_EVENTS_PER_TICK, Report, SCHEMA_VERSION, StateSample, TickEvent, flags,
+    monotonic_ns, phase,
+};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// `refspread latency-node`: one node of the raw ring (started by `refspread latency`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct RingNodeArgs {
+    /// plant, controller or analyzer.
+    #[arg(long)]
+    pub role: String,
+    /// Run id (services refspread/<run-id>/..., own iceoryx2 files).
+    #[arg(long)]
+    pub run_id: String,
+    /// lockstep or realtime.
+    #[arg(long, default_value = "lockstep")]
+    pub pacing: Pacing,
+    /// Tick rate [Hz] (realtime deadlines, late/missed thresholds, buffer sizes).
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Samples the plant publishes (ticks 0..samples-1).
+    #[arg(long, default_value_t = 3001)]
+    pub samples: u64,
+    /// Realtime: spin the last this many microseconds before each deadline.
+    #[arg(long, default_value_t = 100.0)]
+    pub spin_us: f64,
+    /// Spin budget of every event wait [us] (0: block at once).
+    #[arg(long, default_value_t = 0.0)]
+    pub wait_spin_us: f64,
+    /// Pin to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Where to write this node's JSON report.
+    #[arg(long)]
+    pub report: PathBuf,
+    /// Seconds to wait for the other nodes (and for a silent peer).
+    #[arg(long, default_value_t = 30.0)]
+    pub connect_timeout: f64,
+}
+
+/// What the ring's plant measured.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub struct RingPlantReport {
+    /// Samples published.
+    pub ticks: u64,
+    /// Commands later than 0.2 period after their sample (counted in both pacings).
+    pub late: u64,
+    /// Realtime: no command within one period.
+    pub missed: u64,
+    /// Realtime: the plant was more than one period behind and re-anchored.
+    pub overruns: u64,
+    /// Lockstep: waits for the analyzer (flow control).
+    pub flow_waits: u64,
+    /// Tick 0 to the last sample [s].
+    pub wall_s: f64,
+    /// Sample published -> its command received by the plant.
+    pub round_trip: Dist,
+    /// Sample published -> received by the controller.
+    pub plant_to_controller: Dist,
+    /// Command published -> received by the plant.
+    pub controller_to_plant: Dist,
+    /// Realtime: publication minus deadline.
+    pub wake_lateness: Dist,
+    /// CPU time [s].
+    pub cpu_s: f64,
+    /// Peak RSS [KiB].
+    pub max_rss_kib: u64,
+}
+
+/// What the ring's controller or analyzer measured.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub struct RingPeerReport {
+    /// Samples taken.
+    pub samples: u64,
+    /// Commands sent (controller) or taken (analyzer).
+    pub commands: u64,
+    /// Analyzer: sample published -> received by the analyzer.
+    pub analyzer_lag: Dist,
+    /// CPU time [s].
+    pub cpu_s: f64,
+    /// Peak RSS [KiB].
+    pub max_rss_kib: u64,
+}
+
+fn empty_sample() -> StateSample<8, 3> {
+    StateSample {
+        schema: SCHEMA_VERSION,
+        flags: 0,
+        tick: 0,
+        t: 0.0,
+        x: [0.0; 8],
+        mode: 0,
+        macro_index: 0,
+        micro_index: 0,
+        n_events: 0,
+        events: [TickEvent::NONE; MAX_EVENTS_PER_TICK],
+        u_applied: [0.0; 3],
+        feedback_applied: [0.0; 3],
+        command_tick: u64::MAX,
+        min_contact_force: f64::INFINITY,
+        sent_ns: 0,
+        command_received_ns: 0,
+    }
+}
+
+fn write_report(path: &PathBuf, v: &impl serde::Serialize) -> Result<(), CliError> {
+    let text = serde_json::to_string(v).expect("plain data serializes");
+    std::fs::write(path, text)
+        .map_err(|e| CliError::internal(format!("cannot write {}: {e}", path.display())))
+}
+
+fn silent(what: &str, run: &Run, secs: f64) -> CliError {
+    CliError::internal(format!(
+        "latency-node: run {}: {what} for {secs:.0} s; giving up",
+        run.id()
+    ))
+}
+
+/// `refspread latency-node`.
+pub fn main(args: &RingNodeArgs) -> Result<(), CliError> {
+    refspread::transport::init();
+    set_wait_spin_us(args.wait_spin_us);
+    if let Some(cpu) = args.cpu
+        && let Err(e) = pin_to_cpu(cpu)
+    {
+        eprintln!("latency-node: cannot pin to CPU {cpu}: {e}; running unpinned");
+    }
+    let role = match args.role.as_str() {
+        "plant" => Role::Plant,
+        "controller" => Role::Controller,
+        "analyzer" => Role::Analyzer,
+        r => {
+            return Err(CliError::bad(format!(
+                "--role {r}: expected plant, controller or analyzer"
+            )));
+        }
+    };
+    let samples = args.samples.max(2);
+    let run = Run::new(&args.run_id)?;
+    let limits = Limits::new(args.pacing, args.rate, (samples - 1) as u32, 1);
+    let _cleanup = run.remove_files_when_done();
+    let node = run.node(role)?;
+    match role {
+        Role::Plant => {
+            let ports = PlantPorts::<8, 3>::open(&node, &run, &limits)?;
+            let r = plant(args, &run, &ports, &limits, samples)?;
+            write_report(&args.report, &r)
+        }
+        Role::Controller => {
+            let ports = ControllerPorts::<8, 3>::open(&node, &run, &limits)?;
+            let r = controller(args, &run, &ports)?;
+            write_report(&args.report, &r)
+        }
+        Role::Analyzer => {
+            let ports = AnalyzerPorts::<8, 3>::open(&node, &run, &limits)?;
+            let r = analyzer(args, &run, &ports, args.pacing, args.rate)?;
+            write_report(&args.report, &r)
+        }
+    }
+}
+
+fn plant(
+    args: &RingNodeArgs,
+    run: &Run,
+    ports: &PlantPorts<8, 3>,
+    limits: &Limits,
+    samples: u64,
+) -> Result<RingPlantReport, CliError> {
+    let timeout = Duration::from_secs_f64(args.connect_timeout);
+    let started = Instant::now();
+    while !ports.connections().missing_for_plant().is_empty() {
+        if stop_requested() {
+            return Err(TransportError::Terminated.into());
+        }
+        if started.elapsed() > timeout {
+            return Err(CliError::internal(format!(
+                "latency-node: run {}: missing after {:.0} s: {}",
+                run.id(),
+                args.connect_timeout,
+                ports.connections().missing_for_plant().join(", ")
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let realtime = args.pacing == Pacing::Realtime;
+    let period_ns = (1e9 / args.rate).round() as u64;
+    let spin_ns = ((args.spin_us * 1e3) as u64).min(period_ns / 4);
+    if realtime {
+        set_timer_slack_ns(1);
+    }
+    let (mut rt, mut p2c, mut c2p, mut wake) = (hist(), hist(), hist(), hist());
+    let mut r = RingPlantReport::default();
+    let mut analyzed = 0u64;
+    let mut sample = empty_sample();
+    let t0 = monotonic_ns();
+    let mut base = t0 + period_ns;
+    for k in 0..samples {
+        if stop_requested() {
+            return Err(TransportError::Terminated.into());
+        }
+        if realtime {
+            let deadline = base + k * period_ns;
+            let now = monotonic_ns();
+            if now > deadline + period_ns {
+                r.overruns += 1;
+                base += now - deadline;
+                wake.record(now - deadline).ok();
+            } else {
+                let woke = wait_until_ns(deadline, spin_ns, stop_requested);
+                wake.record(woke.saturating_sub(deadline).max(1)).ok();
+            }
+        }
+        // Lockstep flow control on the analyzer's progress, as the pipeline's plant does.
+        if limits.flow_control && k.is_multiple_of(limits.flow_check_every()) {
+            if let Some(a) = ports.analyzer_progress()? {
+                analyzed = analyzed.max(a);
+            }
+            let high = limits.flow_high_water();
+            if k.saturating_sub(analyzed) >= high {
+                r.flow_waits += 1;
+                ports.notify_analyzer()?;
+                let waited = Instant::now();
+                while k.saturating_sub(analyzed) > high / 2 {
+                    ports.wait_analyzer(Duration::from_secs(1))?;
+                    if let Some(a) = ports.analyzer_progress()? {
+                        analyzed = analyzed.max(a);
+                    }
+                    if waited.elapsed() > timeout {
+                        return Err(silent(
+                            "the analyzer does not keep up",
+                            run,
+                            args.connect_timeout,
+                        ));
+                    }
+                }
+            }
+        }
+        let last = k + 1 == samples;
+        sample.tick = k;
+        sample.flags = if last { flags::FINAL } else { 0 };
+        sample.sent_ns = monotonic_ns();
+        ports.publish(&sample)?;
+        ports.notify_controller()?;
+        if k.is_multiple_of(limits.wake_every) || last {
+            ports.notify_analyzer()?;
+        }
+        r.ticks += 1;
+        if last {
+            break;
+        }
+        // Command k: lockstep waits for it, realtime until one period after the publication.
+        let bound = sample.sent_ns + if realtime { period_ns } else { u64::MAX / 4 };
+        let waited = Instant::now();
+        let got = loop {
+            let mut found = None;
+            while let Some(c) = ports.receive_command()? {
+                if c.tick == k && c.phase != phase::EPISODE_END {
+                    found = Some((c, monotonic_ns()));
+                    break;
+                }
+            }
+            if found.is_some() {
+                break found;
+            }
+            let now = monotonic_ns();
+            if now >= bound {
+                break None;
+            }
+            let left = Duration::from_nanos((bound - now).min(1_000_000_000));
+            if ports.wait_command(left)? == Wake::Quiet && waited.elapsed() > timeout {
+                return Err(silent(
+                    "the controller is silent",
+                    run,
+                    args.connect_timeout,
+                ));
+            }
+        };
+        match got {
+            Some((c, received)) => {
+                let v = received.saturating_sub(sample.sent_ns).max(1);
+                if realtime {
+                    rt.record_correct(v, period_ns).ok();
+                } else {
+                    rt.record(v).ok();
+                }
+                r.late += u64::from(v * 5 > period_ns);
+                p2c.record(c.sample_received_ns.saturating_sub(sample.sent_ns).max(1))
+                    .ok();
+                c2p.record(received.saturating_sub(c.sent_ns).max(1)).ok();
+                sample.command_tick = k;
+                sample.command_received_ns = received;
+            }
+            None => {
+                r.missed += 1;
+                sample.command_tick = u64::MAX;
+                sample.command_received_ns = 0;
+            }
+        }
+    }
+    r.wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
+    r.round_trip = Dist::of(&rt, period_ns);
+    r.plant_to_controller = Dist::of(&p2c, period_ns);
+    r.controller_to_plant = Dist::of(&c2p, period_ns);
+    r.wake_lateness = Dist::of(&wake, period_ns);
+    (r.cpu_s, r.max_rss_kib) = process_usage();
+    Ok(r)
+}
+
+fn controller(
+    args: &RingNodeArgs,
+    run: &Run,
+    ports: &ControllerPorts<8, 3>,
+) -> Result<RingPeerReport, CliError> {
+    let mut r = RingPeerReport::default();
+    let mut quiet = Instant::now();
+    loop {
+        let mut newest = None;
+        while let Some(s) = ports.receive_state()? {
+            r.samples += 1;
+            newest = Some((s, monotonic_ns()));
+            if s.flags & flags::FINAL != 0 {
+                break;
+            }
+        }
+        let Some((s, received)) = newest else {
+            if ports.wait_state(Duration::from_secs(1))? == Wake::Notified {
+                quiet = Instant::now();
+            } else if quiet.elapsed().as_secs_f64() > args.connect_timeout {
+                return Err(silent(
+                    "no sample from the plant",
+                    run,
+                    args.connect_timeout,
+                ));
+            }
+            continue;
+        };
+        quiet = Instant::now();
+        if s.flags & flags::FINAL != 0 {
+            break;
+        }
+        let c = Command {
+            schema: SCHEMA_VERSION,
+            phase: phase::MEASURABLE,
+            tick: s.tick,
+            feedback: [0.0; 3],
+            e_r: [0.0; 8],
+            macro_index: 0,
+            mode: 0,
+            sample_received_ns: received,
+            sent_ns: monotonic_ns(),
+        };
+        ports.publish(&c)?;
+        ports.notify_plant()?;
+        r.commands += 1;
+    }
+    (r.cpu_s, r.max_rss_kib) = process_usage();
+    Ok(r)
+}
+
+fn analyzer(
+    args: &RingNodeArgs,
+    run: &Run,
+    ports: &AnalyzerPorts<8, 3>,
+    pacing: Pacing,
+    rate: f64,
+) -> Result<RingPeerReport, CliError> {
+    let period_ns = (1e9 / rate).round() as u64;
+    let _ = pacing;
+    let mut lag = hist();
+    let mut r = RingPeerReport::default();
+    let mut quiet = Instant::now();
+    loop {
+        let mut n = 0;
+        let mut done = false;
+        while let Some(s) = ports.receive_state()? {
+            let now = monotonic_ns();
+            lag.record(now.saturating_sub(s.sent_ns).max(1)).ok();
+            r.samples += 1;
+            n += 1;
+            if s.flags & flags::FINAL != 0 {
+                done = true;
+                break;
+            }
+        }
+        while ports.receive_command()?.is_some() {
+            r.commands += 1;
+        }
+        if n > 0 {
+            let report = Report {
+                analyzed: r.samples,
+                ..report_zero()
+            };
+            ports.publish_report(&report)?;
+            let _ = ports.notify_report();
+            quiet = Instant::now();
+        }
+        if done {
+            break;
+        }
+        if n == 0
+            && ports.wait_batch(Duration::from_secs(1))? == Wake::Quiet
+            && quiet.elapsed().as_secs_f64() > args.connect_timeout
+        {
+            return Err(silent(
+                "no sample from the plant",
+                run,
+                args.connect_timeout,
+            ));
+        }
+    }
+    r.analyzer_lag = Dist::of(&lag, period_ns);
+    (r.cpu_s, r.max_rss_kib) = process_usage();
+    Ok(r)
+}
+
+fn report_zero() -> Report {
+    Report {
+        schema: SCHEMA_VERSION,
+        mode: 0,
+        tick: 0,
+        t: 0.0,
+        e_r: 0.0,
+        e_euclid: 0.0,
+        eps_z: 0.0,
+        prediction_error: 0.0,
+        round_trip_ns: 0,
+        analyzed: 0,
+    }
+}
