@@ -15,6 +15,7 @@
 //! * [`cli_sweep`]     — `sweep`: CSV + PNG on a tiny range, breakdown report
 //! * [`cli_errors`]    — bad input as a new user would type it: one line on stderr, exit 2, no panic
 //! * [`cli_reproduce`] — `reproduce --only`: PNG + CSV + report.md sections; `simulate --control sampled`
+//! * [`cli_latency`]   — `latency`: raw ring, timer floor, in-process and pipeline in one run; keys, order, nothing left
 //! * [`pipeline_support`]   — start/reap processes, run ids, traces, in-process reference
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
 //! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
@@ -26,6 +27,7 @@
 mod cli_errors;
 mod cli_help;
 mod cli_jump_gains;
+mod cli_latency;
 mod cli_reference;
 mod cli_reproduce;
 mod cli_simulate;

@@ -1,0 +1,164 @@
+//! `refspread latency`: one invocation measures the raw iceoryx2 ring, the
+//! timer-only loop, the in-process and the three-process pipeline; its JSON
+//! has every key with ordered percentiles and sane counts, and nothing of
+//! either run (ring or pipeline) is left behind. Sizes are small: these
+//! check the machinery, the numbers are BENCHMARKS.md's business.
+
+use crate::pipeline_support::{Guard, assert_run_gone};
+use refspread::transport::remove_run_files;
+use serde_json::Value;
+use std::time::Duration;
+
+const SYSTEMS: [&str; 4] = ["raw_ring", "timer_only", "in_process", "pipeline"];
+
+/// Removes the ring's and the pipeline's iceoryx2 files even if the test fails.
+struct RunFiles(String);
+
+impl Drop for RunFiles {
+    fn drop(&mut self) {
+        remove_run_files(&format!("{}-ring", self.0));
+        remove_run_files(&format!("{}-pipe", self.0));
+    }
+}
+
+fn percentiles(v: &Value, what: &str) -> Vec<f64> {
+    ["p50_us", "p90_us", "p99_us", "p999_us", "max_us"]
+        .iter()
+        .map(|k| {
+            v[k].as_f64()
+                .unwrap_or_else(|| panic!("{what}.{k} missing or not a number: {v}"))
+        })
+        .collect()
+}
+
+fn assert_system(j: &Value, sys: &str) {
+    let v = &j[sys];
+    let p = percentiles(v, sys);
+    assert!(p.iter().all(|x| x.is_finite() && *x >= 0.0), "{sys}: {p:?}");
+    assert!(
+        p.windows(2).all(|w| w[0] <= w[1]),
+        "{sys} not ordered: {p:?}"
+    );
+    let late = v["late_fraction"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{sys}.late_fraction: {v}"));
+    assert!((0.0..=1.0).contains(&late), "{sys}.late_fraction {late}");
+    let hops = v["hops"].as_object().expect("hops");
+    assert!(!hops.is_empty(), "{sys}: no hops");
+    for (name, h) in hops {
+        let p = percentiles(h, &format!("{sys}.hops.{name}"));
+        assert!(p.windows(2).all(|w| w[0] <= w[1]), "{sys}.{name}: {p:?}");
+    }
+}
+
+fn run_latency(g: &mut Guard, tag: &str, extra: &[&str]) -> (Value, String) {
+    let base = format!("t{}-{tag}", std::process::id());
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let mut args = vec!["latency", "--run-id", &base, "--out", &out_s, "--json"];
+    args.extend_from_slice(extra);
+    let f = g.run("latency", &args, Duration::from_secs(180)).ok();
+    assert!(f.stderr.contains("(a) raw iceoryx2 ring"), "{}", f.stderr);
+    assert!(
+        f.stderr.contains("(d) three-process pipeline"),
+        "{}",
+        f.stderr
+    );
+    (f.json(), base)
+}
+
+#[test]
+fn lockstep_reports_every_system_with_ordered_percentiles_and_leaves_nothing_behind() {
+    let mut g = Guard::new("latency-lockstep");
+    let _files = RunFiles(format!("t{}-lls", std::process::id()));
+    let (j, base) = run_latency(&mut g, "lls", &["--max", "--samples", "500"]);
+    for sys in SYSTEMS {
+        assert_system(&j, sys);
+    }
+    assert_eq!(j["pacing"], "lockstep");
+    // The ring runs exactly the ticks asked for; in-process and pipeline whole 3 s episodes.
+    assert_eq!(j["raw_ring"]["ticks"], 500, "{j}");
+    assert_eq!(j["raw_ring"]["count"], 499, "{j}");
+    assert_eq!(j["timer_only"]["ticks"], 500, "{j}");
+    assert_eq!(j["in_process"]["ticks"], 3001, "{j}");
+    assert_eq!(j["pipeline"]["ticks"], 3001, "{j}");
+    assert_eq!(j["pipeline"]["count"], 3000, "{j}");
+    let ratio = j["ratio_p50_pipeline_over_raw"].as_f64().expect("ratio");
+    assert!(ratio.is_finite() && ratio > 0.0, "{ratio}");
+    let tps = j["ticks_per_s_lockstep"].as_f64().expect("ticks/s");
+    assert!(tps > 100.0, "{tps}");
+    assert!(
+        j["ticks_per_s_raw_ring_lockstep"]
+            .as_f64()
+            .expect("ring ticks/s")
+            > 100.0
+    );
+    for role in ["plant", "controller", "analyzer"] {
+        let rss = j["pipeline"]["max_rss_kib"][role].as_u64().expect("rss");
+        assert!(rss > 0, "{role} rss");
+    }
+    assert!(j["targets"]["p50_ratio_at_most_1_3"].is_boolean(), "{j}");
+    assert_run_gone(&format!("{base}-ring"));
+    assert_run_gone(&format!("{base}-pipe"));
+}
+
+#[test]
+fn realtime_counts_late_and_missed_ticks_against_the_timer_floor() {
+    let mut g = Guard::new("latency-realtime");
+    let _files = RunFiles(format!("t{}-lrt", std::process::id()));
+    let (j, base) = run_latency(
+        &mut g,
+        "lrt",
+        &["--pacing", "realtime", "--rate", "1000", "--samples", "300"],
+    );
+    for sys in SYSTEMS {
+        assert_system(&j, sys);
+    }
+    assert_eq!(j["pacing"], "realtime");
+    assert_eq!(j["raw_ring"]["ticks"], 300, "{j}");
+    assert_eq!(j["timer_only"]["ticks"], 300, "{j}");
+    for sys in ["raw_ring", "timer_only", "pipeline"] {
+        assert!(j[sys]["missed"].as_u64().is_some(), "{sys}.missed: {j}");
+    }
+    let excess = j["late_fraction_pipeline_minus_timer"]
+        .as_f64()
+        .expect("excess");
+    assert!((-1.0..=1.0).contains(&excess), "{excess}");
+    assert!(j["targets"]["zero_missed"].is_boolean(), "{j}");
+    assert!(
+        j["pipeline"]["hops"]["plant_wake_lateness"].is_object(),
+        "{j}"
+    );
+    assert_run_gone(&format!("{base}-ring"));
+    assert_run_gone(&format!("{base}-pipe"));
+}
+
+#[test]
+fn refused_options_are_one_line_with_exit_code_2() {
+    let r = crate::util::refspread(&["latency", "--max", "--pacing", "realtime"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert_eq!(r.stderr.lines().count(), 1, "{}", r.stderr);
+    crate::util::refspread(&["latency", "--rate", "0"]).refused(&["--rate"]);
+    crate::util::refspread(&["latency", "--pin", "1,2"]).refused(&["--pin"]);
+    // SCHED_FIFO without CAP_SYS_NICE (dropped from the bounding set) and RLIMIT_RTPRIO 0.
+    if std::path::Path::new("/usr/bin/setpriv").exists() {
+        let out = std::process::Command::new("/usr/bin/setpriv")
+            .args([
+                "--bounding-set",
+                "-sys_nice",
+                "--",
+                env!("CARGO_BIN_EXE_refspread"),
+            ])
+            .args(["latency", "--rt-priority", "50", "--samples", "10", "--out"])
+            .arg(crate::util::scratch("latency-rt-refused"))
+            .output()
+            .expect("setpriv");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        // Only meaningful where the limit does not permit it anyway.
+        if out.status.code() == Some(2) {
+            assert_eq!(stderr.lines().count(), 1, "{stderr}");
+            assert!(stderr.contains("--rt-priority 50"), "{stderr}");
+            assert!(stderr.contains("SCHED_FIFO"), "{stderr}");
+        }
+    }
+}
