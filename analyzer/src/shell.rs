@@ -101,7 +101,10 @@ struct Episodes<'b> {
     sample_episode: u32,
     cmd_episode: u32,
     peek: Option<Command<8, 3>>,
-    finished: Vec<(Vec<TraceRow>, Summary, Counters)>,
+    finished: Vec<(Summary, Counters)>,
+    /// Where the episodes' traces go, and the trace files written so far.
+    out: PathBuf,
+    trace_files: Vec<String>,
     stray: u64,
     samples: u64,
     taken: u64,
@@ -134,16 +137,27 @@ impl<'b> Episodes<'b> {
         }
     }
 
-    fn finish_episode(&mut self) {
+    /// Close the episode: its trace is written at once (`trace.csv`, then
+    /// `trace-epN.csv`) and dropped, so memory does not grow with the episodes.
+    fn finish_episode(&mut self) -> Result<()> {
         let summary = self.an.summary();
-        let trace = self.an.trace().to_vec();
+        let i = self.finished.len();
+        let name = if i == 0 {
+            "trace.csv".to_owned()
+        } else {
+            format!("trace-ep{}.csv", i + 1)
+        };
+        let path = self.out.join(name);
+        write_trace(&path, self.an.trace())?;
+        self.trace_files.push(path.display().to_string());
         let counters = self.an.counters;
         let fresh = PlankBlockAnalyzer::new(self.bundle, self.period, self.strategy);
         let mut old = std::mem::replace(&mut self.an, fresh);
         self.an.latency = std::mem::replace(&mut old.latency, Latency::new(None));
         self.an.latency.new_episode();
-        self.finished.push((trace, summary, counters));
+        self.finished.push((summary, counters));
         self.sample_episode += 1;
+        Ok(())
     }
 
     /// Drain both streams; returns (samples processed, run over).
@@ -162,7 +176,7 @@ impl<'b> Episodes<'b> {
                 }
             }
             if s.flags & flags::FINAL != 0 {
-                self.finish_episode();
+                self.finish_episode()?;
                 if s.flags & flags::DOMAIN_EXIT != 0 || self.finished.len() as u32 >= episodes {
                     return Ok((n, true));
                 }
@@ -246,6 +260,8 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         cmd_episode: 1,
         peek: None,
         finished: vec![],
+        out: out.clone(),
+        trace_files: vec![],
         stray: 0,
         samples: 0,
         taken: 0,
@@ -288,21 +304,13 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     let completed = eps.finished.len() as u32;
     if !eps.an.trace().is_empty() {
         // A partial episode (the run stopped early): report it too.
-        eps.finish_episode();
+        eps.finish_episode()?;
     }
 
     // Files.
-    let mut files = vec![];
+    let mut files = std::mem::take(&mut eps.trace_files);
     let mut total = Counters::default();
-    for (i, (trace, _, counters)) in eps.finished.iter().enumerate() {
-        let name = if i == 0 {
-            "trace.csv".to_owned()
-        } else {
-            format!("trace-ep{}.csv", i + 1)
-        };
-        let path = out.join(name);
-        write_trace(&path, trace)?;
-        files.push(path.display().to_string());
+    for (_, counters) in eps.finished.iter() {
         add(&mut total, counters);
     }
     let latency = &eps.an.latency;
@@ -337,7 +345,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             .map(|h| (h.key(), latency.percentiles(*h)))
             .collect(),
         corrected_at_period_ns: period,
-        episodes: eps.finished.iter().map(|(_, s, _)| s.clone()).collect(),
+        episodes: eps.finished.iter().map(|(s, _)| s.clone()).collect(),
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
         error: outcome.as_ref().err().map(|e| e.to_string()),

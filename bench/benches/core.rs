@@ -69,13 +69,29 @@ fn plant_at(
     (plant, controller, s)
 }
 
+/// The first tick of the closed-loop case3 episode whose integration has an impact inside.
+fn first_impact_tick(w: &World) -> u64 {
+    let (mut plant, mut controller, mut s) = plant_at(w, 0);
+    loop {
+        let cmd = controller.on_sample(&s, 0).unwrap();
+        let next = plant.step(Some(&cmd), 0, 0).unwrap();
+        if next.n_events > 0 {
+            return s.tick;
+        }
+        s = next;
+    }
+}
+
 fn components(c: &mut Criterion, w: &World) {
+    let impact = first_impact_tick(w);
     for (name, tick) in [
         ("plant tick without impact", 500),
-        ("plant tick with an impact", 1051),
+        ("plant tick with an impact", impact),
     ] {
         let (plant, mut controller, s) = plant_at(w, tick);
         let cmd = controller.on_sample(&s, 0).unwrap();
+        let probe = plant.clone().step(Some(&cmd), 0, 0).unwrap();
+        assert_eq!(probe.n_events > 0, tick == impact, "{name}: tick {tick}");
         c.bench_function(name, |b| {
             b.iter_batched(
                 || plant.clone(),
@@ -124,13 +140,17 @@ fn components(c: &mut Criterion, w: &World) {
 fn episodes(c: &mut Criterion, w: &World) {
     let mut g = c.benchmark_group("episode");
     g.sample_size(20);
+    let sc = Scenario::builtin("thesis").unwrap();
     g.bench_function(
         "bundle preparation (design + jump gains + tables, 1 kHz)",
-        |b| {
-            let sc = Scenario::builtin("thesis").unwrap();
-            b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap().bundle()))
-        },
+        |b| b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap().bundle())),
     );
+    g.bench_function("bundle preparation: design + jump gains only", |b| {
+        b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap()))
+    });
+    g.bench_function("bundle preparation: tables only (Bundle::build)", |b| {
+        b.iter(|| black_box(w.setup.bundle()))
+    });
     let x0 = w.setup.initial_state(1.0, &Case::Case3.direction());
     let runner = InProcess {
         setup: &w.setup,
