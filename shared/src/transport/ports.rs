@@ -329,7 +329,11 @@ pub fn wait_on(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake>
                 timeout = timeout.saturating_sub(Duration::from_nanos(spent));
                 break;
             }
-            std::hint::spin_loop();
+            // Yield rather than spin on the CPU: the peer that will notify
+            // may be runnable on this very CPU (plant and controller share
+            // one under `--pin auto`); with nothing else runnable here
+            // sched_yield returns at once and this is a plain poll.
+            std::thread::yield_now();
         }
         if timeout.is_zero() {
             return Ok(Wake::Quiet);
