@@ -321,6 +321,11 @@ impl Run {
 }
 
 /// This process's CPU time (user + system) [s] and peak resident set [KiB].
+///
+/// The peak is `VmHWM` of `/proc/self/status`, the high-water mark of this
+/// program's own address space. `getrusage`'s `ru_maxrss` survives `execve`:
+/// a child started by a launcher that had built a 10 kHz Bundle reported the
+/// launcher's ~100 MiB as its own. `ru_maxrss` is only the fallback.
 pub fn process_usage() -> (f64, u64) {
     // SAFETY: getrusage fills the plain struct it is given.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
@@ -328,7 +333,17 @@ pub fn process_usage() -> (f64, u64) {
         return (f64::NAN, 0);
     }
     let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    (s(ru.ru_utime) + s(ru.ru_stime), ru.ru_maxrss as u64)
+    let hwm = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|st| {
+            st.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        });
+    (
+        s(ru.ru_utime) + s(ru.ru_stime),
+        hwm.unwrap_or(ru.ru_maxrss as u64),
+    )
 }
 
 /// True while process `pid` exists and is not a zombie.
