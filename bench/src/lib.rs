@@ -82,6 +82,7 @@ pub enum Command {
     /// The pipeline's latency against the floors of this machine, in one invocation: a raw
     /// iceoryx2 three-process ring, the timer-only loop, the in-process pipeline and the real
     /// three-process pipeline; ratios against the issue-6 targets.
+    #[command(long_about = latency::LONG_ABOUT)]
     Latency(latency::LatencyArgs),
     /// One node of `latency`'s raw iceoryx2 ring (started by `refspread latency`).
     #[command(hide = true)]

@@ -41,10 +41,8 @@ use std::process::{Command, Stdio};
 /// [us], chosen by measurement (BENCHMARKS.md, "Wake-up strategy").
 pub const DEFAULT_WAIT_SPIN_US: f64 = 0.0;
 
-/// `refspread latency`.
-#[derive(Debug, Clone, clap::Args)]
-#[command(
-    long_about = "Measure the three-process pipeline against the floors of this machine, in ONE \
+/// The long help of `refspread latency` (on the subcommand, see lib.rs).
+pub const LONG_ABOUT: &str = "Measure the three-process pipeline against the floors of this machine, in ONE \
 invocation, with the same rate, pacing and CPU placement for all:\n\n  \
 (a) raw_ring    three processes with the pipeline's iceoryx2 ports, payloads (StateSample<8,3>, \
 Command<8,3>), buffers and event wake-ups, but no computation (the IPC floor)\n  \
@@ -57,21 +55,23 @@ its command received by the plant; for timer_only: wake-up lateness) with the fr
 0.2 period (`late`), then the targets of issue 6: lockstep round-trip p50 pipeline/raw ring <= \
 1.3 and ticks/s >= 70 % of the raw ring's; realtime late fraction pipeline - timer_only <= 1 \
 percentage point with zero missed ticks. Progress goes to stderr. The VM is noisy: repeat and \
-take medians (BENCHMARKS.md).",
-    after_help = "Examples:\n  \
+take medians (BENCHMARKS.md).";
+
+/// `refspread latency`.
+#[derive(Debug, Clone, clap::Args)]
+#[command(after_help = "Examples:\n  \
 refspread latency                               # lockstep (as fast as possible), 30010 ticks each\n  \
 refspread latency --pacing realtime --rate 1000 # 1 kHz on absolute deadlines, 3001 ticks each (~10 s)\n  \
 refspread latency --max --samples 3001 --json   # one episode each, one JSON object\n  \
 refspread latency --wait-spin-us 20 --pin none  # spin-then-block waits, no pinning\n  \
-refspread latency --rt-priority 50              # SCHED_FIFO (needs CAP_SYS_NICE or RLIMIT_RTPRIO)"
-)]
+refspread latency --rt-priority 50              # SCHED_FIFO (needs CAP_SYS_NICE or RLIMIT_RTPRIO)")]
 pub struct LatencyArgs {
     /// Control rate [Hz]: the realtime deadlines, the late threshold (0.2 period) and the
     /// pipeline's Bundle grid.
     #[arg(long, default_value_t = 1000.0, conflicts_with = "max")]
     pub rate: f64,
-    /// As fast as possible: lockstep pacing (the default pacing; the rate still sets the late
-    /// threshold at 1 kHz).
+    /// As fast as possible: lockstep pacing, the default (the late threshold stays 0.2 ms, 0.2
+    /// period at 1 kHz).
     #[arg(long, conflicts_with = "pacing")]
     pub max: bool,
     /// `lockstep` (each loop waits for its command: measures the IPC cost and the loop rate) or
