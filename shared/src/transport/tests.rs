@@ -298,3 +298,54 @@ fn the_handshake_passes_the_pacing_on_and_refuses_another_bundle() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_spin_budget_takes_notifications_without_blocking_and_still_honours_the_timeout() {
+    let id = unique("spin");
+    remove_run_files(&id);
+    let _files = Files(id.clone());
+    let run = Run::new(&id).unwrap();
+    {
+        let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
+        let np = run.node(Role::Plant).unwrap();
+        let nc = run.node(Role::Controller).unwrap();
+        let plant = PlantPorts::<8, 3>::open(&np, &run, &limits).unwrap();
+        let ctl = ControllerPorts::<8, 3>::open(&nc, &run, &limits).unwrap();
+        // The budget is process-wide; other tests only get a short poll before their waits.
+        set_wait_spin_us(2000.0);
+        assert_eq!(wait_spin_ns(), 2_000_000);
+
+        // A pending notification is taken by the poll, and drained.
+        assert_eq!(plant.notify_controller().unwrap(), 1);
+        assert_eq!(
+            ctl.wait_state(Duration::from_secs(5)).unwrap(),
+            Wake::Notified
+        );
+        // Nothing pending, timeout inside the budget: Quiet after the timeout, not the budget.
+        let t = std::time::Instant::now();
+        assert_eq!(
+            ctl.wait_state(Duration::from_micros(300)).unwrap(),
+            Wake::Quiet
+        );
+        let e = t.elapsed();
+        assert!(
+            e >= Duration::from_micros(300) && e < Duration::from_millis(100),
+            "{e:?}"
+        );
+        // Timeout beyond the budget: poll, then block for the rest.
+        let t = std::time::Instant::now();
+        assert_eq!(
+            ctl.wait_state(Duration::from_millis(20)).unwrap(),
+            Wake::Quiet
+        );
+        assert!(
+            t.elapsed() >= Duration::from_millis(20),
+            "{:?}",
+            t.elapsed()
+        );
+        set_wait_spin_us(0.0);
+        assert_eq!(wait_spin_ns(), 0);
+        set_wait_spin_us(f64::NAN);
+        assert_eq!(wait_spin_ns(), 0);
+    }
+}
