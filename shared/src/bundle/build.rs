@@ -65,7 +65,7 @@ pub fn build<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usi
     options: &BuildOptions,
 ) -> Bundle
 where
-    S: MechanicalSystem<NQ, NC, NU>,
+    S: MechanicalSystem<NQ, NC, NU> + Sync,
 {
     let (t0, tf) = (reference.t0, reference.tf);
     let n = tick_count(t0, tf, options.rate_hz);
@@ -75,43 +75,49 @@ where
     let ff_dt = h / per_ms;
     let m = (n as f64 * per_ms).round() as u32;
 
-    let segments = reference
-        .keys()
-        .into_iter()
-        .map(|key| {
-            let seg = reference.segment(key).expect("listed key");
-            let mut rec = SegmentRecord {
-                macro_index: key.macro_index,
-                mode: key.mode.0,
-                alpha: Vec::new(),
-                mu: Vec::new(),
-                gain: Vec::new(),
-                ff: Vec::new(),
-                ff_rate: Vec::new(),
-            };
-            let mut has_gain = true;
-            let mut gain = Vec::new();
-            for k in 0..=n {
-                let t = tick(k);
-                let a = seg.state(t);
-                rec.alpha.extend(a.iter());
-                rec.mu.extend(seg.input(t).iter());
-                match gains.gain(key, &a) {
-                    Some(g) if has_gain => flat(&g, &mut gain),
-                    _ => has_gain = false,
+    // The per-segment tables and the local-model transitions below are
+    // independent: the tables are built on a second thread while this one
+    // integrates the transitions (the same arithmetic either way, so the
+    // Bundle is bit-identical; Bundle preparation 105 -> see BENCHMARKS.md).
+    let build_segments = || -> Vec<SegmentRecord> {
+        reference
+            .keys()
+            .into_iter()
+            .map(|key| {
+                let seg = reference.segment(key).expect("listed key");
+                let mut rec = SegmentRecord {
+                    macro_index: key.macro_index,
+                    mode: key.mode.0,
+                    alpha: Vec::new(),
+                    mu: Vec::new(),
+                    gain: Vec::new(),
+                    ff: Vec::new(),
+                    ff_rate: Vec::new(),
+                };
+                let mut has_gain = true;
+                let mut gain = Vec::new();
+                for k in 0..=n {
+                    let t = tick(k);
+                    let a = seg.state(t);
+                    rec.alpha.extend(a.iter());
+                    rec.mu.extend(seg.input(t).iter());
+                    match gains.gain(key, &a) {
+                        Some(g) if has_gain => flat(&g, &mut gain),
+                        _ => has_gain = false,
+                    }
                 }
-            }
-            if has_gain {
-                rec.gain = gain;
-            }
-            for j in 0..=m {
-                let t = t0 + j as f64 * ff_dt;
-                rec.ff.extend(seg.input(t).iter());
-                rec.ff_rate.extend(seg.input_rate(t).iter());
-            }
-            rec
-        })
-        .collect();
+                if has_gain {
+                    rec.gain = gain;
+                }
+                for j in 0..=m {
+                    let t = t0 + j as f64 * ff_dt;
+                    rec.ff.extend(seg.input(t).iter());
+                    rec.ff_rate.extend(seg.input_rate(t).iter());
+                }
+                rec
+            })
+            .collect()
+    };
 
     let jump_records = jumps
         .iter()
@@ -163,48 +169,54 @@ where
     let event_tick = |e: &crate::reference::NominalEvent| {
         ((e.tau - t0) * options.rate_hz - 1e-9).ceil().max(1.0) as u32 - 1
     };
-    let mut local = Vec::with_capacity(n as usize);
-    let mut k = 0u32;
-    for done in 0..=events.len() {
-        let key = key_after(done);
-        let end = events.get(done).map_or(n, |e| event_tick(e).min(n));
-        local.extend(
-            grid_transitions(model, reference, key, tick(k), h, (end - k) as usize)
-                .iter()
-                .map(|t| record_tick(0, t, &TickTransition::<NX, NU>::identity())),
-        );
-        k = end;
-        if let Some(e) = events.get(done).filter(|_| k < n) {
-            let pa = transition(model, reference, key, tick(k), e.tau);
-            let pb = transition(model, reference, key_after(done + 1), e.tau, tick(k + 1));
-            local.push(record_tick((done + 1) as u32, &pa, &pb));
-            k += 1;
+    std::thread::scope(|scope| {
+        let segments_thread = scope.spawn(build_segments);
+        let mut local = Vec::with_capacity(n as usize);
+        let mut k = 0u32;
+        for done in 0..=events.len() {
+            let key = key_after(done);
+            let end = events.get(done).map_or(n, |e| event_tick(e).min(n));
+            local.extend(
+                grid_transitions(model, reference, key, tick(k), h, (end - k) as usize)
+                    .iter()
+                    .map(|t| record_tick(0, t, &TickTransition::<NX, NU>::identity())),
+            );
+            k = end;
+            if let Some(e) = events.get(done).filter(|_| k < n) {
+                let pa = transition(model, reference, key, tick(k), e.tau);
+                let pb = transition(model, reference, key_after(done + 1), e.tau, tick(k + 1));
+                local.push(record_tick((done + 1) as u32, &pa, &pb));
+                k += 1;
+            }
         }
-    }
 
-    Bundle {
-        schema: BUNDLE_SCHEMA,
-        scenario_hash: options.scenario_hash,
-        scenario_json: options.scenario_json.clone(),
-        model: options.model.clone(),
-        nx: NX as u32,
-        nu: NU as u32,
-        nc: NC as u32,
-        t0,
-        tf,
-        rate_hz: options.rate_hz,
-        ticks: n,
-        ff_dt,
-        events: events
-            .iter()
-            .map(|e| EventRecord {
-                tau: e.tau,
-                before: e.before.0,
-                after: e.after.0,
-            })
-            .collect(),
-        segments,
-        jumps: jump_records,
-        local,
-    }
+        let segments = segments_thread
+            .join()
+            .expect("the segment tables' thread panicked");
+        Bundle {
+            schema: BUNDLE_SCHEMA,
+            scenario_hash: options.scenario_hash,
+            scenario_json: options.scenario_json.clone(),
+            model: options.model.clone(),
+            nx: NX as u32,
+            nu: NU as u32,
+            nc: NC as u32,
+            t0,
+            tf,
+            rate_hz: options.rate_hz,
+            ticks: n,
+            ff_dt,
+            events: events
+                .iter()
+                .map(|e| EventRecord {
+                    tau: e.tau,
+                    before: e.before.0,
+                    after: e.after.0,
+                })
+                .collect(),
+            segments,
+            jumps: jump_records,
+            local,
+        }
+    })
 }
