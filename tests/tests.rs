@@ -17,6 +17,7 @@
 //! * [`cli_reproduce`] — `reproduce --only`: PNG + CSV + report.md sections; `simulate --control sampled`
 //! * [`cli_soak`]      — `soak`: short soaks (also `--stress`, Ctrl-C) write soak.json/md/png, lose
 //!   no tick, count episodes consistently, leave nothing behind
+//! * [`cli_latency`]   — `latency`: raw ring, timer floor, in-process and pipeline in one run; keys, order, nothing left
 //! * [`pipeline_support`]   — start/reap processes, run ids, traces, in-process reference
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
 //! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
@@ -28,6 +29,7 @@
 mod cli_errors;
 mod cli_help;
 mod cli_jump_gains;
+mod cli_latency;
 mod cli_reference;
 mod cli_reproduce;
 mod cli_simulate;

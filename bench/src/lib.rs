@@ -10,6 +10,7 @@ pub mod compare_timestep;
 pub mod error;
 pub mod inprocess;
 pub mod jump_gains;
+pub mod latency;
 pub mod output;
 pub mod pipeline;
 pub mod reference;
@@ -82,6 +83,14 @@ pub enum Command {
     /// Run the pipeline for a long time, episodes back to back from seeded perturbations, next
     /// to a timer-only baseline; report per-minute latency, RSS over time, late/missed/lost ticks.
     Soak(soak::SoakArgs),
+    /// The pipeline's latency against the floors of this machine, in one invocation: a raw
+    /// iceoryx2 three-process ring, the timer-only loop, the in-process pipeline and the real
+    /// three-process pipeline; ratios against the issue-6 targets.
+    #[command(long_about = latency::LONG_ABOUT)]
+    Latency(latency::LatencyArgs),
+    /// One node of `latency`'s raw iceoryx2 ring (started by `refspread latency`).
+    #[command(hide = true)]
+    LatencyNode(latency::ring::RingNodeArgs),
 }
 
 impl Cli {
@@ -100,6 +109,8 @@ impl Cli {
             Command::Controller(a) => pipeline::roles::controller(a),
             Command::Analyzer(a) => pipeline::roles::analyzer(a),
             Command::Soak(a) => soak::main(a),
+            Command::Latency(a) => latency::main(a),
+            Command::LatencyNode(a) => latency::ring::main(a),
         }
     }
 }

@@ -397,6 +397,8 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         bundle: Some(bundle_path.clone()),
         pin: args.pin.clone(),
         spin_us: args.spin_us,
+        wait_spin_us: crate::latency::DEFAULT_WAIT_SPIN_US,
+        rt_priority: None,
         connect_timeout: args.connect_timeout,
         json: false,
     };
