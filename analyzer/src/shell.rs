@@ -58,6 +58,10 @@ pub struct AnalyzerArgs {
     pub quiet: bool,
 }
 
+/// How soon the analyzer notices that the plant died (it checks the plant's
+/// pid whenever no batch came for this long).
+const PLANT_CHECK: Duration = Duration::from_millis(40);
+
 /// What the analyzer found (`summary.json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AnalyzerReport {
@@ -87,6 +91,12 @@ pub struct AnalyzerReport {
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
+    /// (episode, tick) of the first sample taken: not (1, 0) when this
+    /// analyzer joined a running run (a restart).
+    pub joined_at: Option<[u64; 2]>,
+    /// The local model was re-initialised from the plant's current e_R
+    /// because this analyzer joined a running run.
+    pub local_model_reinitialized: bool,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -105,6 +115,7 @@ struct Episodes<'b> {
     stray: u64,
     samples: u64,
     taken: u64,
+    joined_at: Option<[u64; 2]>,
 }
 
 impl<'b> Episodes<'b> {
@@ -147,23 +158,50 @@ impl<'b> Episodes<'b> {
     }
 
     /// Drain both streams; returns (samples processed, run over).
-    fn pump(&mut self, ports: &AnalyzerPorts<8, 3>, episodes: u32) -> Result<(usize, bool)> {
+    fn pump(&mut self, ports: &AnalyzerPorts<8, 3>, episodes: u32, run: &str) -> Result<(usize, bool)> {
         let mut n = 0;
         while let Some(s) = ports.receive_state()? {
             let received = monotonic_ns();
             n += 1;
             self.taken += 1;
+            if self.joined_at.is_none() && s.check().is_ok() {
+                self.joined_at = Some([s.episode as u64, s.tick]);
+                if s.episode > 1 || s.tick > 0 {
+                    // Restarted mid-run: start where the plant is.
+                    self.sample_episode = s.episode.max(1);
+                    self.cmd_episode = self.sample_episode;
+                    self.an.reinitialize();
+                    eprintln!(
+                        "analyzer: run {run}: joined the running run at episode {} tick {}; the local model is re-initialised from the current e_R",
+                        s.episode, s.tick
+                    );
+                }
+            }
             self.feed_commands(ports, Some(s.tick))?;
-            if s.flags & flags::DOMAIN_EXIT == 0 {
+            let exit = s.flags & flags::DOMAIN_EXIT != 0;
+            if !exit {
                 self.samples += 1;
-                if let Some(mut r) = self.an.on_sample(&s, received) {
-                    r.analyzed = self.taken;
-                    ports.publish_report(&r)?;
+                match self.an.on_sample(&s, received) {
+                    Some(mut r) => {
+                        r.analyzed = self.taken;
+                        ports.publish_report(&r)?;
+                    }
+                    // Refused (malformed, duplicate, out of order): counted, and
+                    // its flags mean nothing.
+                    None => {
+                        self.samples -= 1;
+                        continue;
+                    }
                 }
             }
             if s.flags & flags::FINAL != 0 {
+                let episode = if s.episode > 0 {
+                    s.episode
+                } else {
+                    self.sample_episode
+                };
                 self.finish_episode();
-                if s.flags & flags::DOMAIN_EXIT != 0 || self.finished.len() as u32 >= episodes {
+                if exit || episode >= episodes {
                     return Ok((n, true));
                 }
             }
@@ -249,13 +287,14 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         stray: 0,
         samples: 0,
         taken: 0,
+        joined_at: None,
     };
     let mut last_data = Instant::now();
     let outcome: Result<()> = loop {
         if stop_requested() {
             break Err(TransportError::Terminated);
         }
-        let (n, done) = match eps.pump(&ports, plant.episodes) {
+        let (n, done) = match eps.pump(&ports, plant.episodes, run.id()) {
             Ok(v) => v,
             Err(e) => break Err(e),
         };
@@ -267,10 +306,10 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             break Ok(());
         }
         if n == 0 {
-            match ports.wait_batch(Duration::from_secs(1)) {
+            match ports.wait_batch(PLANT_CHECK) {
                 Ok(Wake::Notified) => {}
                 Ok(Wake::Quiet) => {
-                    if last_data.elapsed() >= Duration::from_secs(1)
+                    if last_data.elapsed() >= PLANT_CHECK
                         && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
                     {
                         break Err(TransportError::PeerGone(format!(
@@ -340,6 +379,8 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         episodes: eps.finished.iter().map(|(_, s, _)| s.clone()).collect(),
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
+        joined_at: eps.joined_at,
+        local_model_reinitialized: eps.joined_at.is_some_and(|j| j != [1, 0]),
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files,
     };

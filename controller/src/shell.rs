@@ -21,7 +21,11 @@ use refspread::transport::{
     ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
     TransportError, Wake, open_bundle, pin_to_cpu, process_usage,
 };
-use refspread::wire::{Command, Hello, SCHEMA_VERSION, flags, hello_state, monotonic_ns, phase};
+use refspread::wire::inject::{Inject, InjectPlan};
+use refspread::wire::{
+    Command, Hello, Rejects, SCHEMA_VERSION, StateSample, WireError, flags, hello_state,
+    monotonic_ns, phase,
+};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -55,8 +59,17 @@ pub struct ControllerReport {
     pub run_id: String,
     /// Commands published.
     pub commands: u64,
-    /// Samples refused (answered with [`phase::REFUSED`]).
+    /// Samples refused and not answered: malformed (schema, non-finite), duplicate or
+    /// out-of-order ticks.
+    pub rejected: u64,
+    /// `rejected` by reason.
+    pub rejected_by_reason: Rejects,
+    /// Valid samples the controller component could not answer (answered with
+    /// [`phase::REFUSED`]: feedforward only).
     pub refused: u64,
+    /// (episode, tick) of the first sample answered: not (1, 0) when this
+    /// controller joined a running run (a restart).
+    pub first_sample: Option<[u64; 2]>,
     /// Samples skipped because a newer one was queued.
     pub skipped: u64,
     /// Episodes seen to their end.
@@ -83,6 +96,36 @@ fn refusal(tick: u64, received: u64) -> Command<8, 3> {
     }
 }
 
+/// How soon a controller notices that the plant died (it checks the
+/// plant's pid whenever no sample came for this long).
+const PLANT_CHECK: Duration = Duration::from_millis(40);
+
+/// The sample's place in the run: (episode, tick).
+fn key(s: &StateSample<8, 3>) -> (u32, u64) {
+    (s.episode, s.tick)
+}
+
+fn inject(
+    ports: &ControllerPorts<8, 3>,
+    plan: &InjectPlan,
+    episode: u32,
+    cmd: &Command<8, 3>,
+    previous: &Option<Command<8, 3>>,
+) -> Result<()> {
+    for kind in plan.at(episode, cmd.tick) {
+        let mut bad = *cmd;
+        match kind {
+            Inject::NonFinite => bad.feedback[0] = f64::NAN,
+            Inject::Schema => bad.schema = SCHEMA_VERSION + 1,
+            Inject::Duplicate => bad = previous.unwrap_or(*cmd),
+            Inject::OutOfOrder => bad.tick -= 3,
+        }
+        bad.sent_ns = monotonic_ns();
+        ports.publish(&bad)?;
+    }
+    Ok(())
+}
+
 /// Answer samples until the plant's episodes are over (or it is gone).
 fn serve(
     run: &Run,
@@ -90,15 +133,41 @@ fn serve(
     bundle: &LoadedBundle<8, 3>,
     strategy: UnspecifiedStrategy,
     plant: &Hello,
+    plan: &InjectPlan,
     report: &mut ControllerReport,
 ) -> Result<()> {
     let mut controller = PlankBlockController::new(bundle, strategy);
     let mut warned = false;
     let mut quiet_since = Instant::now();
+    let mut last: Option<(u32, u64)> = None;
+    let mut previous: Option<Command<8, 3>> = None;
     loop {
-        // The newest queued sample, stopping at an episode's last one.
-        let mut newest = None;
+        // The newest valid queued sample, stopping at an episode's last one;
+        // malformed, duplicate and out-of-order samples are refused and counted.
+        let mut newest: Option<(StateSample<8, 3>, u64)> = None;
         while let Some(s) = ports.receive_state()? {
+            let newest_key = newest.as_ref().map(|(n, _)| key(n)).or(last);
+            let verdict = s.check().and_then(|()| match newest_key {
+                Some(l) if key(&s) == l => Err(WireError::Duplicate(s.tick)),
+                Some(l) if key(&s) < l => Err(WireError::OutOfOrder {
+                    got: s.tick,
+                    expected: l.1 + 1,
+                }),
+                _ => Ok(()),
+            });
+            if let Err(e) = verdict {
+                report.rejected_by_reason.count(&e);
+                report.rejected += 1;
+                if !warned {
+                    warned = true;
+                    eprintln!(
+                        "controller: run {}: refused a sample (tick {}): {e}; not answered",
+                        run.id(),
+                        s.tick
+                    );
+                }
+                continue;
+            }
             if newest.is_some() {
                 report.skipped += 1;
             }
@@ -109,13 +178,13 @@ fn serve(
             }
         }
         let Some((s, received)) = newest else {
-            if ports.wait_state(Duration::from_secs(1))? == Wake::Notified {
+            if ports.wait_state(PLANT_CHECK)? == Wake::Notified {
                 quiet_since = Instant::now();
-            } else if quiet_since.elapsed() >= Duration::from_secs(1)
+            } else if quiet_since.elapsed() >= PLANT_CHECK
                 && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
             {
                 return Err(TransportError::PeerGone(format!(
-                    "controller: run {}: the plant (pid {}) is gone after {} episode(s); stopping",
+                    "controller: run {}: the plant (pid {}) is gone after {} episode(s); report flushed",
                     run.id(),
                     plant.pid,
                     report.episodes
@@ -124,13 +193,24 @@ fn serve(
             continue;
         };
         quiet_since = Instant::now();
+        last = Some(key(&s));
+        if report.first_sample.is_none() {
+            report.first_sample = Some([s.episode as u64, s.tick]);
+        }
         if s.flags & flags::FINAL != 0 {
             report.episodes += 1;
             let mut marker = refusal(s.tick, received);
             marker.phase = phase::EPISODE_END;
             marker.sent_ns = monotonic_ns();
             ports.publish(&marker)?;
-            if report.episodes >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
+            // The sample says which episode it ends (a restarted controller
+            // has not seen them all); 0 (unknown) falls back to counting.
+            let episode = if s.episode > 0 {
+                s.episode
+            } else {
+                report.episodes
+            };
+            if episode >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
                 return Ok(());
             }
             controller = PlankBlockController::new(bundle, strategy);
@@ -140,20 +220,21 @@ fn serve(
             Ok(c) => c,
             Err(e) => {
                 report.refused += 1;
-                if !warned {
-                    warned = true;
-                    eprintln!(
-                        "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
-                        run.id(),
-                        s.tick
-                    );
-                }
+                eprintln!(
+                    "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
+                    run.id(),
+                    s.tick
+                );
                 refusal(s.tick, received)
             }
         };
         cmd.sent_ns = monotonic_ns();
+        if !plan.is_empty() {
+            inject(ports, plan, s.episode, &cmd, &previous)?;
+        }
         ports.publish(&cmd)?;
         ports.notify_plant()?;
+        previous = Some(cmd);
         report.commands += 1;
     }
 }
@@ -169,6 +250,8 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     let run = Run::new(&args.run_id)?;
     let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
     let id = Identity::of(&bundle);
+    let plan = InjectPlan::from_env("REFSPREAD_TEST_INJECT_COMMANDS")
+        .map_err(|e| TransportError::Refused(format!("controller: {e}")))?;
     let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Controller)?;
     let mut hs = Handshake::open(
@@ -193,6 +276,7 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
         &bundle,
         scenario.control.unspecified,
         &plant,
+        &plan,
         &mut report,
     );
     (report.cpu_s, report.max_rss_kib) = process_usage();
@@ -209,10 +293,11 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     outcome?;
     if !args.quiet {
         println!(
-            "controller: run {}: {} commands over {} episode(s); refused {}, skipped {}",
+            "controller: run {}: {} commands over {} episode(s); rejected {}, refused {}, skipped {}",
             run.id(),
             report.commands,
             report.episodes,
+            report.rejected,
             report.refused,
             report.skipped
         );

@@ -128,6 +128,8 @@ where
             min_contact_force: self.sim.forces.recent_min,
             sent_ns: 0,
             command_received_ns,
+            episode: 0,
+            reserved: 0,
         }
     }
 

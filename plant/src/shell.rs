@@ -28,10 +28,14 @@ use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
 use refspread::transport::{
     Handshake, Identity, Limits, Pacing, PeerState, PlantPorts, Result, Role, Run, TransportError,
-    Wake, default_out_dir, open_bundle, pin_to_cpu, process_usage, set_timer_slack_ns,
-    stop_requested, wait_until_ns,
+    Wake, default_out_dir, open_bundle, pin_to_cpu, process_alive, process_usage,
+    set_timer_slack_ns, stop_requested, wait_until_ns,
 };
-use refspread::wire::{Command, StateSample, flags, monotonic_ns, phase};
+use refspread::wire::inject::{Inject, InjectPlan};
+use refspread::wire::{
+    Command, Rejects, SCHEMA_VERSION, StateSample, WireError, flags, hello_state, monotonic_ns,
+    phase, role,
+};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -129,8 +133,13 @@ pub struct PlantReport {
     pub held: u64,
     /// Ticks run on feedforward only.
     pub fallback: u64,
-    /// Commands the plant refused (bad tick, non-finite).
+    /// Commands the plant refused: malformed (schema, non-finite), duplicate or out-of-order
+    /// ticks (never applied; the plant waited on for the valid one).
     pub rejected: u64,
+    /// `rejected` by reason.
+    pub rejected_by_reason: Rejects,
+    /// Faults seen (a peer died or rejoined) and when the plant acted on them.
+    pub faults: Vec<Fault>,
     /// Samples the controller refused (it answered "refused": feedforward only).
     pub refused_by_controller: u64,
     /// Commands that came after their tick was over (realtime).
@@ -201,6 +210,36 @@ struct Counters {
     completed: u32,
     digest: u64,
     flow_waits: u64,
+    rejects: Rejects,
+}
+
+/// A fault the plant saw, or its end (`plant.json` `faults`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Fault {
+    /// `controller_died`, `controller_rejoined`, `closed_loop_resumed`,
+    /// `analyzer_died`, `analyzer_rejoined`.
+    pub event: String,
+    /// The peer's process id.
+    pub pid: u32,
+    /// Episode (1-based) and tick at which the plant acted on it.
+    pub episode: u32,
+    /// Tick.
+    pub tick: u64,
+    /// When the plant noticed it (`CLOCK_MONOTONIC` ns, comparable with the
+    /// trace's stamps and with a test's clock).
+    pub at_ns: u64,
+    /// `closed_loop_resumed`: when the restarted controller published its first command.
+    pub command_sent_ns: Option<u64>,
+}
+
+/// What waiting for command k gave.
+enum Got {
+    /// The command and when it arrived.
+    Command(Command<8, 3>, u64),
+    /// Realtime: no command within the period (the controller lives).
+    Missed,
+    /// The controller process is gone.
+    ControllerDead,
 }
 
 /// Everything the tick loop needs.
@@ -208,11 +247,15 @@ struct Loop<'a> {
     args: &'a PlantArgs,
     run: &'a Run,
     ports: &'a PlantPorts<8, 3>,
+    hs: Handshake,
     limits: Limits,
     period_ns: u64,
     spin_ns: u64,
-    controller_pid: u32,
-    analyzer_pid: u32,
+    /// The controller's pid while one is connected; `None`: the plant runs
+    /// on feedforward (FALLBACK) until a controller rejoins.
+    controller: Option<u32>,
+    /// The analyzer's pid while one is connected.
+    analyzer: Option<u32>,
     /// Lockstep flow control on the analyzer's progress is on.
     flow: bool,
     /// The analyzer's progress: samples it has taken.
@@ -221,88 +264,176 @@ struct Loop<'a> {
     rt: Histogram<u64>,
     lateness: Histogram<u64>,
     trace: Vec<StateSample<8, 3>>,
-    analyzer_warned: bool,
+    faults: Vec<Fault>,
+    /// A controller rejoined: the next command it sends resumes closed-loop control.
+    resume_pending: bool,
+    /// Tick of the last command applied in this episode.
+    last_applied: Option<u64>,
+    episode: u32,
+    inject: InjectPlan,
+    /// Lockstep without a controller: ticks are paced at the control period from here.
+    alone_base: Option<(u64, u64)>,
 }
 
 impl Loop<'_> {
-    /// The queued command for tick `k`, dropping stale ones and episode markers.
+    fn fault(&mut self, event: &str, pid: u32, tick: u64) {
+        self.faults.push(Fault {
+            event: event.into(),
+            pid,
+            episode: self.episode,
+            tick,
+            at_ns: monotonic_ns(),
+            command_sent_ns: None,
+        });
+    }
+
+    /// The queued command for tick `k`; refuses (and counts) malformed,
+    /// duplicate and out-of-order commands, drops stale ones (realtime: a
+    /// command for a tick that is over) and episode markers.
     fn take_command(&mut self, k: u64) -> Result<Option<Command<8, 3>>> {
         while let Some(c) = self.ports.receive_command()? {
             if c.phase == phase::EPISODE_END {
                 continue;
             }
+            if let Err(e) = c.check() {
+                self.c.rejects.count(&e);
+                continue;
+            }
             if c.tick == k {
                 return Ok(Some(c));
             }
-            self.c.stale += 1;
+            match self.last_applied {
+                Some(l) if c.tick == l => self.c.rejects.count(&WireError::Duplicate(c.tick)),
+                Some(l) if c.tick < l => self.c.rejects.count(&WireError::OutOfOrder {
+                    got: c.tick,
+                    expected: k,
+                }),
+                _ if c.tick > k => self.c.rejects.count(&WireError::OutOfOrder {
+                    got: c.tick,
+                    expected: k,
+                }),
+                _ => self.c.stale += 1,
+            }
         }
         Ok(None)
     }
 
-    fn controller_gone(&self, k: u64) -> Option<TransportError> {
-        if stop_requested() {
-            // Ctrl-C in a terminal stops the controller too: not its fault.
-            return Some(TransportError::Terminated);
-        }
-        match self.run.peer_by_pid(Role::Controller, self.controller_pid) {
-            PeerState::Alive(_) => None,
-            state => Some(TransportError::PeerGone(format!(
-                "plant: run {}: the controller (pid {}) is {} at tick {k}; stopping",
-                self.run.id(),
-                self.controller_pid,
-                if matches!(state, PeerState::Dead(_)) {
-                    "dead"
-                } else {
-                    "gone"
-                }
-            ))),
-        }
+    /// Is the controller (pid) gone? Cheap (`kill(pid, 0)` + /proc).
+    fn controller_dead(&self, pid: u32) -> bool {
+        !matches!(
+            self.run.peer_by_pid(Role::Controller, pid),
+            PeerState::Alive(_)
+        )
     }
 
-    /// Lockstep: block until command `k` arrives (the controller alive).
-    fn wait_lockstep(&mut self, k: u64) -> Result<(Command<8, 3>, u64)> {
+    /// Wait for command `k`: lockstep as long as the controller lives
+    /// (checking it every period, so its death is seen within about one
+    /// period, not after a long liveness poll), realtime until `bound_ns`.
+    fn wait_command(&mut self, k: u64, pid: u32, bound_ns: Option<u64>) -> Result<Got> {
         let started = Instant::now();
+        let poll = Duration::from_nanos(self.period_ns.max(100_000));
         loop {
             if let Some(c) = self.take_command(k)? {
-                return Ok((c, monotonic_ns()));
+                return Ok(Got::Command(c, monotonic_ns()));
             }
-            if self.ports.wait_command(Duration::from_secs(1))? == Wake::Quiet {
-                let silent = started.elapsed();
-                if silent >= Duration::from_secs(1) {
-                    if let Some(e) = self.controller_gone(k) {
-                        return Err(e);
-                    }
-                    if silent.as_secs_f64() > self.args.silence_timeout {
-                        return Err(TransportError::Timeout(format!(
-                            "plant: run {}: the controller (pid {}) is alive but has not answered tick {k} for {:.0} s (--silence-timeout)",
-                            self.run.id(),
-                            self.controller_pid,
-                            silent.as_secs_f64()
-                        )));
-                    }
-                }
-            }
-        }
-    }
-
-    /// Realtime: wait for command `k` until `bound_ns`.
-    fn wait_realtime(&mut self, k: u64, bound_ns: u64) -> Result<Option<(Command<8, 3>, u64)>> {
-        loop {
-            if let Some(c) = self.take_command(k)? {
-                return Ok(Some((c, monotonic_ns())));
+            if stop_requested() {
+                return Err(TransportError::Terminated);
             }
             let now = monotonic_ns();
-            if now >= bound_ns {
-                return Ok(None);
+            let timeout = match bound_ns {
+                Some(b) if now >= b => {
+                    return Ok(if self.controller_dead(pid) {
+                        Got::ControllerDead
+                    } else {
+                        Got::Missed
+                    });
+                }
+                Some(b) => Duration::from_nanos(b - now),
+                // A stalled but live controller: after 100 ms check every 10 ms.
+                None if started.elapsed() > Duration::from_millis(100) => {
+                    poll.max(Duration::from_millis(10))
+                }
+                None => poll,
+            };
+            if self.ports.wait_command(timeout)? == Wake::Quiet && bound_ns.is_none() {
+                if self.controller_dead(pid) {
+                    return Ok(Got::ControllerDead);
+                }
+                let silent = started.elapsed();
+                if silent.as_secs_f64() > self.args.silence_timeout {
+                    return Err(TransportError::Timeout(format!(
+                        "plant: run {}: the controller (pid {pid}) is alive but has not answered tick {k} for {:.0} s (--silence-timeout)",
+                        self.run.id(),
+                        silent.as_secs_f64()
+                    )));
+                }
             }
-            self.ports
-                .wait_command(Duration::from_nanos(bound_ns - now))?;
         }
+    }
+
+    /// While a peer is missing: take the Hellos of restarted peers.
+    fn watch_for_peers(&mut self, k: u64) -> Result<()> {
+        if self.controller.is_some() && self.analyzer.is_some() {
+            return Ok(());
+        }
+        for h in self.hs.newcomers()? {
+            if h.state != hello_state::READY || !process_alive(h.pid) {
+                continue;
+            }
+            if h.role == role::CONTROLLER && self.controller.is_none() {
+                self.controller = Some(h.pid);
+                self.resume_pending = true;
+                self.alone_base = None;
+                self.fault("controller_rejoined", h.pid, k);
+                eprintln!(
+                    "plant: run {}: a controller (pid {}) joined at episode {} tick {k}; closed-loop control resumes with its first command",
+                    self.run.id(),
+                    h.pid,
+                    self.episode
+                );
+            } else if h.role == role::ANALYZER && self.analyzer.is_none() {
+                self.analyzer = Some(h.pid);
+                self.fault("analyzer_rejoined", h.pid, k);
+                eprintln!(
+                    "plant: run {}: an analyzer (pid {}) joined at episode {} tick {k}",
+                    self.run.id(),
+                    h.pid,
+                    self.episode
+                );
+            }
+        }
+        Ok(())
+    }
+
+    fn controller_died(&mut self, pid: u32, k: u64) {
+        self.controller = None;
+        self.resume_pending = false;
+        self.fault("controller_died", pid, k);
+        eprintln!(
+            "plant: run {}: the controller (pid {pid}) died at episode {} tick {k}; running on the extended feedforward (flag FALLBACK) until a controller rejoins",
+            self.run.id(),
+            self.episode
+        );
+    }
+
+    fn analyzer_died(&mut self, pid: u32, k: u64) {
+        self.analyzer = None;
+        // A restarted analyzer counts its progress from zero: stop pacing on it.
+        self.flow = false;
+        self.fault("analyzer_died", pid, k);
+        eprintln!(
+            "plant: run {}: the analyzer (pid {pid}) died at episode {} tick {k}; carrying on without it",
+            self.run.id(),
+            self.episode
+        );
     }
 
     /// Lockstep runs longer than the analyzer's buffer: wait until the
     /// analyzer has caught up enough that the next samples fit.
     fn pace_on_analyzer(&mut self) -> Result<()> {
+        let Some(pid) = self.analyzer else {
+            return Ok(());
+        };
         if let Some(a) = self.ports.analyzer_progress()? {
             self.analyzed = self.analyzed.max(a);
         }
@@ -314,23 +445,23 @@ impl Loop<'_> {
         let started = Instant::now();
         self.ports.notify_analyzer()?;
         loop {
-            self.ports.wait_analyzer(Duration::from_secs(1))?;
+            self.ports.wait_analyzer(Duration::from_millis(10))?;
             if let Some(a) = self.ports.analyzer_progress()? {
                 self.analyzed = self.analyzed.max(a);
             }
             if self.c.samples.saturating_sub(self.analyzed) <= high / 2 {
                 return Ok(());
             }
+            if !process_alive(pid) {
+                let k = self.trace.last().map_or(0, |s| s.tick);
+                self.analyzer_died(pid, k);
+                return Ok(());
+            }
             let waited = started.elapsed();
-            let alive = refspread::transport::process_alive(self.analyzer_pid);
-            if waited >= Duration::from_secs(1)
-                && (!alive || waited.as_secs_f64() > self.args.silence_timeout)
-            {
+            if waited.as_secs_f64() > self.args.silence_timeout {
                 eprintln!(
-                    "plant: run {}: the analyzer (pid {}) {}; carrying on without waiting for it",
+                    "plant: run {}: the analyzer (pid {pid}) does not keep up; carrying on without waiting for it",
                     self.run.id(),
-                    self.analyzer_pid,
-                    if alive { "does not keep up" } else { "is gone" }
                 );
                 self.flow = false;
                 return Ok(());
@@ -338,12 +469,31 @@ impl Loop<'_> {
         }
     }
 
+    fn inject(&mut self, sample: &StateSample<8, 3>) -> Result<()> {
+        let kinds: Vec<Inject> = self.inject.at(self.episode, sample.tick).collect();
+        for kind in kinds {
+            let mut bad = *sample;
+            match kind {
+                Inject::NonFinite => bad.x[0] = f64::NAN,
+                Inject::Schema => bad.schema = SCHEMA_VERSION + 1,
+                Inject::Duplicate => {}
+                Inject::OutOfOrder => bad.tick -= 3,
+            }
+            self.ports.publish(&bad)?;
+        }
+        Ok(())
+    }
+
     fn publish(&mut self, sample: &mut StateSample<8, 3>, k_global: u64, last: bool) -> Result<()> {
         if self.flow && k_global.is_multiple_of(self.limits.flow_check_every()) {
             self.pace_on_analyzer()?;
         }
+        sample.episode = self.episode;
         sample.sent_ns = monotonic_ns();
         let reached = self.ports.publish(sample)?;
+        if !self.inject.is_empty() {
+            self.inject(sample)?;
+        }
         self.c.samples += 1;
         self.c.digest = fold_digest(self.c.digest, sample.science_digest());
         if self.trace.len() < self.trace.capacity() {
@@ -354,21 +504,18 @@ impl Loop<'_> {
         }
         let listeners = self.ports.notify_controller()?;
         if (k_global.is_multiple_of(self.limits.wake_every) || last)
+            && let Some(pid) = self.analyzer
             && self.ports.notify_analyzer()? == 0
-            && !self.analyzer_warned
+            && !process_alive(pid)
         {
-            self.analyzer_warned = true;
-            eprintln!(
-                "plant: run {}: the analyzer is not listening (tick {}); carrying on without it",
-                self.run.id(),
-                sample.tick
-            );
+            self.analyzer_died(pid, sample.tick);
         }
         if listeners == 0
             && !last
-            && let Some(e) = self.controller_gone(sample.tick)
+            && let Some(pid) = self.controller
+            && self.controller_dead(pid)
         {
-            return Err(e);
+            self.controller_died(pid, sample.tick);
         }
         Ok(())
     }
@@ -383,10 +530,12 @@ impl Loop<'_> {
         let mut sample = plant.initial_sample();
         let mut base = monotonic_ns() + self.period_ns;
         let mut k = 0u64;
+        self.last_applied = None;
         loop {
             if stop_requested() {
                 return Err(TransportError::Terminated);
             }
+            self.watch_for_peers(k)?;
             if realtime {
                 let deadline = base + k * self.period_ns;
                 let now = monotonic_ns();
@@ -401,6 +550,13 @@ impl Loop<'_> {
                         .record(woke.saturating_sub(deadline).max(1))
                         .ok();
                 }
+            } else if self.controller.is_none() {
+                // Lockstep without a controller keeps the control rate, so
+                // that a restarted controller can catch up with the run.
+                let (b, k0) = *self
+                    .alone_base
+                    .get_or_insert((monotonic_ns() + self.period_ns, k));
+                wait_until_ns(b + (k - k0) * self.period_ns, 0, stop_requested);
             }
             let last = plant.finished();
             self.publish(&mut sample, *k_global, last)?;
@@ -408,17 +564,24 @@ impl Loop<'_> {
             if last {
                 return Ok(None);
             }
-            let (cmd, received) = if realtime {
-                match self.wait_realtime(k, sample.sent_ns + self.period_ns)? {
-                    Some((c, r)) => (Some(c), r),
-                    None => (None, 0),
-                }
-            } else {
-                let (c, r) = self.wait_lockstep(k)?;
-                (Some(c), r)
-            };
             let mut extra = 0;
-            if cmd.is_some() {
+            let got = match self.controller {
+                None => Got::ControllerDead,
+                Some(pid) => {
+                    let bound = realtime.then_some(sample.sent_ns + self.period_ns);
+                    let g = self.wait_command(k, pid, bound)?;
+                    if matches!(g, Got::ControllerDead) {
+                        self.controller_died(pid, k);
+                        if realtime {
+                            // This tick's deadline passed without its command.
+                            self.c.missed += 1;
+                            extra |= flags::MISSED;
+                        }
+                    }
+                    g
+                }
+            };
+            if let Got::Command(c, received) = &got {
                 let rt = received.saturating_sub(sample.sent_ns).max(1);
                 if realtime {
                     self.rt.record_correct(rt, self.period_ns).ok();
@@ -429,17 +592,31 @@ impl Loop<'_> {
                 } else {
                     self.rt.record(rt).ok();
                 }
+                if self.resume_pending {
+                    self.resume_pending = false;
+                    let pid = self.controller.unwrap_or(0);
+                    self.fault("closed_loop_resumed", pid, k);
+                    if let Some(f) = self.faults.last_mut() {
+                        f.at_ns = *received;
+                        f.command_sent_ns = Some(c.sent_ns);
+                    }
+                }
             }
-            let next = match cmd {
-                Some(c) if c.phase == phase::REFUSED => {
+            let next = match got {
+                Got::Command(c, received) if c.phase == phase::REFUSED => {
                     self.c.refused += 1;
                     plant.step(None, received, extra)
                 }
-                Some(c) => plant.step(Some(&c), received, extra),
-                None => {
+                Got::Command(c, received) => {
+                    self.last_applied = Some(c.tick);
+                    plant.step(Some(&c), received, extra)
+                }
+                Got::Missed => {
                     self.c.missed += 1;
                     plant.step_holding(0, flags::MISSED)
                 }
+                // No controller: the extended feedforward mubar alone.
+                Got::ControllerDead => plant.step(None, 0, extra),
             };
             match next {
                 Ok(s) => sample = s,
@@ -488,6 +665,8 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         TransportError::Other(format!("plant: cannot create {}: {e}", out.display()))
     })?;
 
+    let inject = InjectPlan::from_env("REFSPREAD_TEST_INJECT_SAMPLES")
+        .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
     let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Plant)?;
     let ports = PlantPorts::<8, 3>::open(&node, &run, &limits)?;
@@ -524,8 +703,9 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         limits,
         period_ns,
         spin_ns: ((args.spin_us * 1e3) as u64).min(period_ns / 4),
-        controller_pid: peers.controller.pid,
-        analyzer_pid: peers.analyzer.pid,
+        hs,
+        controller: Some(peers.controller.pid),
+        analyzer: Some(peers.analyzer.pid),
         flow: limits.flow_control,
         analyzed: 0,
         c: Counters {
@@ -540,11 +720,17 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             completed: 0,
             digest: 0xcbf2_9ce4_8422_2325,
             flow_waits: 0,
+            rejects: Rejects::default(),
         },
         rt: hist(),
         lateness: hist(),
         trace: Vec::with_capacity(id.ticks as usize + 2),
-        analyzer_warned: false,
+        faults: vec![],
+        resume_pending: false,
+        last_applied: None,
+        episode: 0,
+        inject,
+        alone_base: None,
     };
 
     let trace_path = out.join("plant-trace.csv");
@@ -563,6 +749,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         let mut plant =
             PlankBlockPlant::new(setup.model.clone(), SimOptions::default(), &bundle, x0);
         lp.trace.clear();
+        lp.episode = ep;
         let r = lp.episode(&mut plant, &mut k_global);
         held += plant.held;
         fallback += plant.fallbacks;
@@ -601,7 +788,9 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         missed: lp.c.missed,
         held,
         fallback,
-        rejected,
+        rejected: rejected + lp.c.rejects.total(),
+        rejected_by_reason: lp.c.rejects,
+        faults: lp.faults.clone(),
         refused_by_controller: lp.c.refused,
         stale_commands: lp.c.stale,
         short_deliveries: lp.c.short,

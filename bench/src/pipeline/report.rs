@@ -58,6 +58,74 @@ pub fn read_plant_trace(path: &Path) -> Result<PlantTrace, CliError> {
     Ok(t)
 }
 
+/// Ticks missing from the plant's trace, and ticks that occur more than
+/// once: every episode in the trace (and every episode the plant completed)
+/// must hold ticks `0..=ticks_per_episode` exactly once (a partial last
+/// episode: `0..=` its last tick).
+pub fn lost_ticks(trace: &PlantTrace, ticks_per_episode: u64, completed: usize) -> (u64, u64) {
+    let (mut lost, mut dup) = (0, 0);
+    let episodes = trace.ticks.len().max(completed);
+    for ep in 0..episodes {
+        let ticks = trace.ticks.get(ep).map(Vec::as_slice).unwrap_or(&[]);
+        let complete = ep < completed;
+        let top = if complete {
+            ticks_per_episode
+        } else {
+            ticks.iter().copied().max().unwrap_or(0)
+        };
+        let mut seen = vec![0u32; top as usize + 1];
+        for &t in ticks {
+            match seen.get_mut(t as usize) {
+                Some(n) => *n += 1,
+                None => dup += 1,
+            }
+        }
+        lost += seen.iter().filter(|&&n| n == 0).count() as u64;
+        dup += seen.iter().map(|&n| n.saturating_sub(1) as u64).sum::<u64>();
+    }
+    (lost, dup)
+}
+
+/// Add the reliability keys to the `run --json` object: `lost` and
+/// `duplicate_ticks` (from the plant's trace: must be 0), `rejected`
+/// (malformed, duplicate or out-of-order messages refused, per receiver),
+/// `faults` (the plant's) and `restarts` (the launcher's).
+pub fn add_reliability(
+    j: &mut Value,
+    files: &RunFiles,
+    trace: &PlantTrace,
+    restarts: &[super::spawn::Restarted],
+) {
+    let p = &files.plant;
+    let (lost, dup) = lost_ticks(
+        trace,
+        p["ticks_per_episode"].as_u64().unwrap_or(0),
+        p["episodes_completed"].as_u64().unwrap_or(0) as usize,
+    );
+    let count = |role: refspread::transport::Role| {
+        restarts.iter().filter(|r| r.role == role).count()
+    };
+    let o = j.as_object_mut().expect("run_json is an object");
+    o.insert("lost".into(), json!(lost));
+    o.insert("duplicate_ticks".into(), json!(dup));
+    o.insert(
+        "rejected".into(),
+        json!({
+            "plant": p["rejected"],
+            "controller": files.controller["rejected"],
+            "analyzer": files.analyzer["counters"]["rejected"],
+        }),
+    );
+    o.insert("faults".into(), p["faults"].clone());
+    o.insert(
+        "restarts".into(),
+        json!({
+            "controller": count(refspread::transport::Role::Controller),
+            "analyzer": count(refspread::transport::Role::Analyzer),
+        }),
+    );
+}
+
 /// Compare every episode of the plant's trace with an in-process direct run.
 pub fn compare_with_in_process(
     scenario: &Scenario,
@@ -200,9 +268,19 @@ pub fn run_text(j: &Value) -> String {
         num(&j["wall_s"]),
     ));
     s.push_str(&format!(
-        "ticks: late {} (> 0.2 period), missed {} (> 1 period, last command held), overruns {}, analyzer gaps {}/{} (samples/commands)\n\n",
-        j["late"], j["missed"], j["overruns"], j["sample_gaps"], j["command_gaps"]
+        "ticks: lost {}, late {} (> 0.2 period), missed {} (> 1 period, last command held), fallback {} (feedforward only), overruns {}, analyzer gaps {}/{} (samples/commands)\n",
+        j["lost"], j["late"], j["missed"], j["fallback"], j["overruns"], j["sample_gaps"], j["command_gaps"]
     ));
+    let restarts = |r: &str| j["restarts"][r].as_u64().unwrap_or(0);
+    if restarts("controller") + restarts("analyzer") > 0 || j["faults"].as_array().is_some_and(|f| !f.is_empty()) {
+        s.push_str(&format!(
+            "faults: {} (restarts: controller {}, analyzer {})\n",
+            j["faults"].as_array().map(|f| f.iter().map(|x| format!("{} at episode {} tick {}", x["event"].as_str().unwrap_or("?"), x["episode"], x["tick"])).collect::<Vec<_>>().join("; ")).unwrap_or_default(),
+            restarts("controller"),
+            restarts("analyzer")
+        ));
+    }
+    s.push('\n');
     s.push_str(&format!(
         "{:<22} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}\n",
         "latency [us]", "count", "p50", "p90", "p99", "p99.9", "max"

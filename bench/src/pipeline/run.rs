@@ -19,9 +19,10 @@
 
 use super::prepare::{ScenarioArgs, prepare_bundle};
 use super::report::{
-    compare_with_in_process, read_plant_trace, read_run_files, run_json, run_text,
+    add_reliability, compare_with_in_process, read_plant_trace, read_run_files, run_json,
+    run_text,
 };
-use super::spawn::{Children, Waited};
+use super::spawn::{Children, Restart, Waited};
 use crate::error::CliError;
 use refspread::transport::{
     Pacing, Role, Run, allowed_cpus, default_out_dir, install_signal_handlers, open_bundle,
@@ -64,7 +65,14 @@ pub struct RunArgs {
     /// Seconds the processes wait for each other at start-up.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
-    /// Print one JSON object (keys: ticks, late, missed, latency_us, e_R_final,
+    /// Do not restart the controller or the analyzer when it dies mid-run (the plant then
+    /// carries on without it: feedforward only for a dead controller).
+    #[arg(long)]
+    pub no_restart: bool,
+    /// Restart the controller (and, separately, the analyzer) at most this many times.
+    #[arg(long, default_value_t = 3)]
+    pub max_restarts: u32,
+    /// Print one JSON object (keys: ticks, lost, late, missed, fallback, latency_us, e_R_final,
     /// pred_err_max_after_impact, peak_ratio_euclid_over_rs, bit_identical_to_in_process, ...).
     #[arg(long)]
     pub json: bool,
@@ -198,14 +206,23 @@ pub fn main(args: &RunArgs) -> Result<(), CliError> {
         (Role::Controller, pins[1]),
         (Role::Plant, pins[0]),
     ] {
+        let (exe, id, b, o, a) = (
+            exe.clone(),
+            run_id.clone(),
+            bundle_path.clone(),
+            out.clone(),
+            args.clone(),
+        );
+        let make = Box::new(move || role_command(&exe, role, &id, &b, &o, cpu, &a));
         children
-            .spawn(
-                role,
-                role_command(&exe, role, &run_id, &bundle_path, &out, cpu, args),
-            )
+            .spawn_role(role, make)
             .map_err(|e| CliError::internal(format!("cannot start the {role}: {e}")))?;
     }
-    let waited = children.wait();
+    let waited = children.wait(Restart {
+        enabled: !args.no_restart,
+        max: args.max_restarts,
+    });
+    let restarts = children.restarts.clone();
     drop(children); // reaps everything and removes the run's iceoryx2 files
     match waited {
         Waited::AllOk => {}
@@ -237,13 +254,14 @@ pub fn main(args: &RunArgs) -> Result<(), CliError> {
     }
 
     let files = read_run_files(&out)?;
+    let trace = read_plant_trace(&out.join("plant-trace.csv"))?;
     let bit_identical = if args.pacing == Pacing::Lockstep {
-        let trace = read_plant_trace(&out.join("plant-trace.csv"))?;
         Some(compare_with_in_process(&scenario, &bundle, &trace)?)
     } else {
         None
     };
-    let j = run_json(&files, &out, bit_identical, &scenario, &run_id);
+    let mut j = run_json(&files, &out, bit_identical, &scenario, &run_id);
+    add_reliability(&mut j, &files, &trace, &restarts);
     if args.json {
         println!("{j}");
     } else {

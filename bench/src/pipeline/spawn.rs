@@ -16,8 +16,42 @@ use std::time::{Duration, Instant};
 pub struct Ended {
     /// Which process.
     pub role: Role,
+    /// Its process id.
+    pub pid: i32,
     /// Its exit code, or `128 + signal`.
     pub code: i32,
+}
+
+/// What the launcher does when the controller or the analyzer dies while
+/// the plant runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Restart {
+    /// Restart it (else the plant carries on without it: feedforward for a
+    /// dead controller, no science for a dead analyzer).
+    pub enabled: bool,
+    /// At most this many restarts per role.
+    pub max: u32,
+}
+
+/// A restart the launcher made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Restarted {
+    /// Which process.
+    pub role: Role,
+    /// The pid that died.
+    pub died: i32,
+    /// Its exit code, or `128 + signal`.
+    pub code: i32,
+    /// The new process's pid.
+    pub pid: i32,
+}
+
+fn describe(code: i32) -> String {
+    if code > 128 {
+        format!("killed by signal {}", code - 128)
+    } else {
+        format!("exit code {code}")
+    }
 }
 
 fn code_of(s: ExitStatus) -> i32 {
@@ -28,6 +62,9 @@ fn code_of(s: ExitStatus) -> i32 {
 pub struct Children {
     run_id: String,
     pids: Vec<(Role, i32)>,
+    commands: Vec<(Role, Box<dyn Fn() -> Command>)>,
+    /// Restarts made so far.
+    pub restarts: Vec<Restarted>,
     waiters: Vec<JoinHandle<()>>,
     rx: mpsc::Receiver<Ended>,
     tx: mpsc::Sender<Ended>,
@@ -54,6 +91,8 @@ impl Children {
         Self {
             run_id: run_id.to_owned(),
             pids: vec![],
+            commands: vec![],
+            restarts: vec![],
             waiters: vec![],
             rx,
             tx,
@@ -62,8 +101,19 @@ impl Children {
         }
     }
 
+    /// Start `make()` as `role`, and again with `make()` for a restart.
+    pub fn spawn_role(
+        &mut self,
+        role: Role,
+        make: Box<dyn Fn() -> Command>,
+    ) -> std::io::Result<i32> {
+        let pid = self.spawn(role, make())?;
+        self.commands.push((role, make));
+        Ok(pid)
+    }
+
     /// Start `cmd` as `role`. The child gets SIGTERM if the launcher dies.
-    pub fn spawn(&mut self, role: Role, mut cmd: Command) -> std::io::Result<()> {
+    pub fn spawn(&mut self, role: Role, mut cmd: Command) -> std::io::Result<i32> {
         // SAFETY: prctl is async-signal-safe and touches no memory of the parent.
         unsafe {
             cmd.pre_exec(|| {
@@ -83,17 +133,75 @@ impl Children {
         let tx = self.tx.clone();
         self.waiters.push(std::thread::spawn(move || {
             let code = child.wait().map(code_of).unwrap_or(-1);
-            let _ = tx.send(Ended { role, code });
+            let _ = tx.send(Ended { role, pid, code });
         }));
-        Ok(())
+        Ok(pid)
     }
 
     fn running(&self) -> Vec<(Role, i32)> {
         self.pids
             .iter()
             .copied()
-            .filter(|(r, _)| !self.ended.iter().any(|e| e.role == *r))
+            .filter(|(_, p)| !self.ended.iter().any(|e| e.pid == *p))
             .collect()
+    }
+
+    fn plant_running(&self) -> bool {
+        self.running()
+            .iter()
+            .any(|(r, p)| *r == Role::Plant && refspread::transport::process_alive(*p as u32))
+    }
+
+    /// The controller or the analyzer ended badly while the plant runs:
+    /// restart it if allowed; true if the run goes on.
+    fn survive(&mut self, e: Ended, policy: Restart) -> bool {
+        if e.role == Role::Plant || stop_requested() || !self.plant_running() {
+            return false;
+        }
+        let id = self.run_id.clone();
+        let done = self.restarts.iter().filter(|r| r.role == e.role).count() as u32;
+        if policy.enabled && done < policy.max {
+            let Some(make) = self.commands.iter().find(|(r, _)| *r == e.role).map(|c| c.1()) else {
+                return false;
+            };
+            match self.spawn(e.role, make) {
+                Ok(pid) => {
+                    eprintln!(
+                        "refspread run {id}: the {} (pid {}) died ({}); restarted it as pid {pid} (restart {} of at most {})",
+                        e.role,
+                        e.pid,
+                        describe(e.code),
+                        done + 1,
+                        policy.max
+                    );
+                    self.restarts.push(Restarted {
+                        role: e.role,
+                        died: e.pid,
+                        code: e.code,
+                        pid,
+                    });
+                }
+                Err(err) => eprintln!(
+                    "refspread run {id}: the {} (pid {}) died ({}) and could not be restarted: {err}; the plant carries on without it",
+                    e.role,
+                    e.pid,
+                    describe(e.code)
+                ),
+            }
+        } else {
+            eprintln!(
+                "refspread run {id}: the {} (pid {}) died ({}); not restarted ({}); the plant carries on without it",
+                e.role,
+                e.pid,
+                describe(e.code),
+                if policy.enabled {
+                    "--max-restarts reached"
+                } else {
+                    "--no-restart"
+                }
+            );
+        }
+        true
     }
 
     fn signal(&self, sig: i32, only: Option<Role>) {
@@ -140,19 +248,31 @@ impl Children {
         }
     }
 
-    /// Wait for every child; the first failure or a Ctrl-C stops the others.
-    pub fn wait(&mut self) -> Waited {
+    /// Wait for every child. The death of the controller or the analyzer
+    /// while the plant runs is survived (`policy`); any other failure, or
+    /// a Ctrl-C, stops the others.
+    pub fn wait(&mut self, policy: Restart) -> Waited {
         while !self.running().is_empty() {
             match self.rx.recv_timeout(Duration::from_millis(100)) {
                 Ok(e) => {
                     self.ended.push(e);
                     if e.code != 0 {
+                        if self.survive(e, policy) {
+                            continue;
+                        }
                         self.stop_all();
                         if stop_requested() {
                             // Ctrl-C in a terminal reaches every process at once.
                             return Waited::Interrupted(self.ended.clone());
                         }
-                        return Waited::Failed(e, self.ended.clone());
+                        // The plant's failure is the cause when it failed too.
+                        let first = self
+                            .ended
+                            .iter()
+                            .copied()
+                            .find(|x| x.role == Role::Plant && x.code != 0)
+                            .unwrap_or(e);
+                        return Waited::Failed(first, self.ended.clone());
                     }
                 }
                 Err(mpsc::RecvTimeoutError::Timeout) => {

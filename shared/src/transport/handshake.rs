@@ -293,6 +293,28 @@ impl Handshake {
         }
     }
 
+    /// During a run: matching Hellos that arrived since the last call (a
+    /// controller or analyzer restarted mid-run announces itself here; the
+    /// newcomer is also sent our Hello again). A mismatching sender is
+    /// reported once on stderr and left out. Cheap (a few receives): the
+    /// plant calls it once per tick while a peer is missing.
+    pub fn newcomers(&mut self) -> Result<Vec<Hello>> {
+        let me = role::name(self.own.role);
+        let mut out = vec![];
+        for h in self.pump()? {
+            match compare(&self.own, &self.own_bundle, &h) {
+                Ok(()) => out.push(h),
+                Err(msg) => {
+                    if !self.warned.contains(&h.pid) {
+                        self.warned.push(h.pid);
+                        eprintln!("{me}: run {}: ignoring: {msg}", self.run_id);
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+
     /// Plant: wait until the controller and the analyzer are READY with
     /// matching Hellos and `missing()` (the data ports not yet connected) is
     /// empty. A peer with another Bundle is reported once and ignored (it

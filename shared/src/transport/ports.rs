@@ -124,7 +124,8 @@ impl Limits {
     pub fn new(pacing: Pacing, rate_hz: f64, ticks: u32, episodes: u32) -> Limits {
         let samples = (ticks as usize + 1) * episodes.max(1) as usize;
         let (analyzer_buffer, wake_every) = match pacing {
-            Pacing::Lockstep => (samples.min(LOCKSTEP_BUFFER_MAX), 64),
+            // Slack beyond the run for refused extra messages (bad input is counted, not fatal).
+            Pacing::Lockstep => ((samples + 64).min(LOCKSTEP_BUFFER_MAX), 64),
             Pacing::Realtime => {
                 let half_second = (rate_hz * 0.5).ceil() as usize;
                 (

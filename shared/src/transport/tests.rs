@@ -24,6 +24,8 @@ fn sample(tick: u64) -> StateSample<8, 3> {
         min_contact_force: f64::INFINITY,
         sent_ns: 7,
         command_received_ns: 0,
+        episode: 1,
+        reserved: 0,
     }
 }
 

@@ -99,3 +99,33 @@ impl<const NX: usize, const NU: usize> StateSample<NX, NU> {
         h
     }
 }
+
+/// Received messages refused, by reason (every receiver keeps one).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Rejects {
+    /// Another schema version.
+    pub schema: u64,
+    /// A NaN or infinite number.
+    pub non_finite: u64,
+    /// The tick already taken (the same message again).
+    pub duplicate: u64,
+    /// A tick older than the last one taken.
+    pub out_of_order: u64,
+}
+
+impl Rejects {
+    /// Count `e`.
+    pub fn count(&mut self, e: &WireError) {
+        match e {
+            WireError::Schema { .. } => self.schema += 1,
+            WireError::NonFinite(_) => self.non_finite += 1,
+            WireError::Duplicate(_) => self.duplicate += 1,
+            WireError::OutOfOrder { .. } => self.out_of_order += 1,
+        }
+    }
+
+    /// All refused messages.
+    pub fn total(&self) -> u64 {
+        self.schema + self.non_finite + self.duplicate + self.out_of_order
+    }
+}

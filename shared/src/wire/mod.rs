@@ -16,14 +16,15 @@
 
 mod check;
 mod clock;
+pub mod inject;
 
-pub use check::WireError;
+pub use check::{Rejects, WireError};
 pub use clock::monotonic_ns;
 
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever a payload's meaning or layout changes.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// At most this many events are reported per tick (one nominal event of up
 /// to four guards closing one at a time).
@@ -102,6 +103,12 @@ pub struct StateSample<const NX: usize, const NU: usize> {
     pub sent_ns: u64,
     /// When the plant received the command applied over the previous tick (0 if none).
     pub command_received_ns: u64,
+    /// The 1-based episode this sample belongs to (set by the plant process; 0 when unknown).
+    /// A controller or analyzer that joins a running run learns from it where the run is.
+    /// Not part of the science digest.
+    pub episode: u32,
+    /// Padding (zero).
+    pub reserved: u32,
 }
 
 /// The controller's answer to sample `tick`.
