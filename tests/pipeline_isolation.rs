@@ -102,7 +102,7 @@ fn ctrl_c_stops_a_run_reaps_every_process_and_removes_its_files() {
 }
 
 #[test]
-fn a_controller_killed_mid_run_fails_the_run_without_leaving_anything() {
+fn a_controller_killed_mid_run_leaves_nothing_behind() {
     let mut g = Guard::new("kill");
     let id = g.run_id("kill");
     let out = g.dir.join("out");
@@ -110,7 +110,18 @@ fn a_controller_killed_mid_run_fails_the_run_without_leaving_anything() {
     let i = g.start(
         "launcher",
         &[
-            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime",
+            "run",
+            "--run-id",
+            &id,
+            "--out",
+            &out_s,
+            "--pacing",
+            "realtime",
+            "--no-restart",
+            // Feedforward alone (open loop) from mid-run stays in the
+            // validity domain only without a perturbation.
+            "--eps",
+            "0",
         ],
     );
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -133,8 +144,10 @@ fn a_controller_killed_mid_run_fails_the_run_without_leaving_anything() {
     std::thread::sleep(Duration::from_millis(300));
     // SAFETY: kill has no memory effects.
     unsafe { libc::kill(controller, libc::SIGKILL) };
+    // A dead controller is a fault the run survives (pipeline_faults.rs):
+    // the plant finishes on feedforward.
     let f = g.wait(i, Duration::from_secs(30));
-    assert_eq!(f.code, 1, "stderr:\n{}", f.stderr);
+    assert_eq!(f.code, 0, "stderr:\n{}", f.stderr);
     assert!(f.stderr.contains("controller"), "{}", f.stderr);
     assert_run_gone(&id);
 }

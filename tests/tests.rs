@@ -19,6 +19,7 @@
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
 //! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
 //! * [`pipeline_isolation`] — two runs at once; Ctrl-C and a killed controller leave nothing behind
+//! * [`pipeline_faults`]    — SIGKILL of the controller, analyzer or plant mid-run: noticed, survived, restarted, flushed
 //! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a stalled
 //!   analyzer makes a long lockstep run wait, not lose samples; a mismatching
 //!   Bundle is refused naming both hashes
@@ -32,6 +33,7 @@ mod cli_simulate;
 mod cli_sweep;
 mod cli_timestep;
 mod pipeline_by_hand;
+mod pipeline_faults;
 mod pipeline_isolation;
 mod pipeline_lockstep;
 mod pipeline_realtime;

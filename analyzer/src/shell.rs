@@ -50,6 +50,10 @@ pub struct AnalyzerArgs {
     /// Do not draw latency.png.
     #[arg(long)]
     pub no_plot: bool,
+    /// When the plant dies, wait for a new plant of the run instead of exiting
+    /// (with a one-line message and exit code 1; the files are written either way).
+    #[arg(long)]
+    pub wait: bool,
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
@@ -97,6 +101,9 @@ pub struct AnalyzerReport {
     /// The local model was re-initialised from the plant's current e_R
     /// because this analyzer joined a running run.
     pub local_model_reinitialized: bool,
+    /// When it stopped taking samples (`CLOCK_MONOTONIC` ns): after the plant's
+    /// death, the moment it noticed.
+    pub ended_ns: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -158,7 +165,12 @@ impl<'b> Episodes<'b> {
     }
 
     /// Drain both streams; returns (samples processed, run over).
-    fn pump(&mut self, ports: &AnalyzerPorts<8, 3>, episodes: u32, run: &str) -> Result<(usize, bool)> {
+    fn pump(
+        &mut self,
+        ports: &AnalyzerPorts<8, 3>,
+        episodes: u32,
+        run: &str,
+    ) -> Result<(usize, bool)> {
         let mut n = 0;
         while let Some(s) = ports.receive_state()? {
             let received = monotonic_ns();
@@ -244,8 +256,21 @@ fn fmt_map(m: &BTreeMap<String, f64>) -> String {
 }
 
 /// Run the analyzer process; the report is also written to `summary.json`.
+/// With `--wait`, a plant's death is followed by waiting for a new plant.
 pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     refspread::transport::init();
+    loop {
+        match session(args) {
+            Err(TransportError::PeerGone(msg)) if args.wait => {
+                eprintln!("{msg}; waiting for a new plant (--wait)");
+            }
+            r => return r,
+        }
+    }
+}
+
+/// One connection to a plant, from the handshake to the files.
+fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     if let Some(cpu) = args.cpu
         && let Err(e) = pin_to_cpu(cpu)
     {
@@ -312,11 +337,14 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
                     if last_data.elapsed() >= PLANT_CHECK
                         && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
                     {
+                        // Remove what the dead plant left, so the next start finds a clean run.
+                        run.cleanup_dead_nodes_logged("analyzer");
                         break Err(TransportError::PeerGone(format!(
-                            "analyzer: run {}: the plant (pid {}) is gone after {} episode(s); reports flushed",
+                            "analyzer: run {}: the plant (pid {}) is gone after episode {} tick {}; reports flushed",
                             run.id(),
                             plant.pid,
-                            eps.finished.len()
+                            eps.sample_episode,
+                            eps.an.trace().last().map_or(0, |r| r.tick)
                         )));
                     }
                 }
@@ -324,6 +352,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             }
         }
     };
+    let ended_ns = monotonic_ns();
     let completed = eps.finished.len() as u32;
     if !eps.an.trace().is_empty() {
         // A partial episode (the run stopped early): report it too.
@@ -381,6 +410,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         max_rss_kib: process_usage().1,
         joined_at: eps.joined_at,
         local_model_reinitialized: eps.joined_at.is_some_and(|j| j != [1, 0]),
+        ended_ns,
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files,
     };

@@ -44,6 +44,10 @@ pub struct ControllerArgs {
     /// Seconds to wait for the plant to join.
     #[arg(long, default_value_t = 60.0)]
     pub connect_timeout: f64,
+    /// When the plant dies, wait for a new plant of the run instead of exiting
+    /// (with a one-line message and exit code 1).
+    #[arg(long)]
+    pub wait: bool,
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
@@ -78,6 +82,9 @@ pub struct ControllerReport {
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
+    /// When it stopped serving (`CLOCK_MONOTONIC` ns): after the plant's death, the
+    /// moment it noticed.
+    pub ended_ns: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
 }
@@ -183,11 +190,15 @@ fn serve(
             } else if quiet_since.elapsed() >= PLANT_CHECK
                 && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
             {
+                // Remove what the dead plant left, so the next start finds a clean run.
+                run.cleanup_dead_nodes_logged("controller");
+                let at = last.map_or("before its first sample".to_owned(), |(e, t)| {
+                    format!("after episode {e} tick {t}")
+                });
                 return Err(TransportError::PeerGone(format!(
-                    "controller: run {}: the plant (pid {}) is gone after {} episode(s); report flushed",
+                    "controller: run {}: the plant (pid {}) is gone {at}; report flushed",
                     run.id(),
                     plant.pid,
-                    report.episodes
                 )));
             }
             continue;
@@ -252,18 +263,39 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     let id = Identity::of(&bundle);
     let plan = InjectPlan::from_env("REFSPREAD_TEST_INJECT_COMMANDS")
         .map_err(|e| TransportError::Refused(format!("controller: {e}")))?;
+    loop {
+        let (report, outcome) = session(args, &run, &bundle, &scenario, &id, &plan)?;
+        match outcome {
+            Err(TransportError::PeerGone(msg)) if args.wait => {
+                eprintln!("{msg}; waiting for a new plant (--wait)");
+            }
+            Err(e) => return Err(e),
+            Ok(()) => return Ok(finish(args, &run, report)),
+        }
+    }
+}
+
+/// One connection to a plant: handshake, serve, write `controller.json`.
+fn session(
+    args: &ControllerArgs,
+    run: &Run,
+    bundle: &LoadedBundle<8, 3>,
+    scenario: &refspread::scenario::Scenario,
+    id: &Identity,
+    plan: &InjectPlan,
+) -> Result<(ControllerReport, Result<()>)> {
     let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Controller)?;
     let mut hs = Handshake::open(
         &node,
-        &run,
+        run,
         id.hello(Role::Controller, Pacing::Lockstep, 0),
         &id.bundle_path,
     )?;
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
-    let ports = ControllerPorts::<8, 3>::open(&node, &run, &limits)?;
+    let ports = ControllerPorts::<8, 3>::open(&node, run, &limits)?;
     hs.announce(hello_state::READY)?;
 
     let mut report = ControllerReport {
@@ -271,14 +303,15 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
         ..ControllerReport::default()
     };
     let outcome = serve(
-        &run,
+        run,
         &ports,
-        &bundle,
+        bundle,
         scenario.control.unspecified,
         &plant,
-        &plan,
+        plan,
         &mut report,
     );
+    report.ended_ns = monotonic_ns();
     (report.cpu_s, report.max_rss_kib) = process_usage();
     report.error = outcome.as_ref().err().map(|e| e.to_string());
     if let Some(out) = &args.out {
@@ -290,7 +323,10 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
                 TransportError::Other(format!("controller: cannot write {}: {e}", path.display()))
             })?;
     }
-    outcome?;
+    Ok((report, outcome))
+}
+
+fn finish(args: &ControllerArgs, run: &Run, report: ControllerReport) -> ControllerReport {
     if !args.quiet {
         println!(
             "controller: run {}: {} commands over {} episode(s); rejected {}, refused {}, skipped {}",
@@ -302,5 +338,5 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
             report.skipped
         );
     }
-    Ok(report)
+    report
 }

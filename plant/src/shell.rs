@@ -611,6 +611,12 @@ impl Loop<'_> {
                     self.last_applied = Some(c.tick);
                     plant.step(Some(&c), received, extra)
                 }
+                // A rejoined controller has not answered yet: what the plant
+                // held is the dead controller's last command; stay on feedforward.
+                Got::Missed if self.resume_pending => {
+                    self.c.missed += 1;
+                    plant.step(None, 0, flags::MISSED)
+                }
                 Got::Missed => {
                     self.c.missed += 1;
                     plant.step_holding(0, flags::MISSED)

@@ -81,7 +81,10 @@ pub fn lost_ticks(trace: &PlantTrace, ticks_per_episode: u64, completed: usize) 
             }
         }
         lost += seen.iter().filter(|&&n| n == 0).count() as u64;
-        dup += seen.iter().map(|&n| n.saturating_sub(1) as u64).sum::<u64>();
+        dup += seen
+            .iter()
+            .map(|&n| n.saturating_sub(1) as u64)
+            .sum::<u64>();
     }
     (lost, dup)
 }
@@ -102,9 +105,8 @@ pub fn add_reliability(
         p["ticks_per_episode"].as_u64().unwrap_or(0),
         p["episodes_completed"].as_u64().unwrap_or(0) as usize,
     );
-    let count = |role: refspread::transport::Role| {
-        restarts.iter().filter(|r| r.role == role).count()
-    };
+    let count =
+        |role: refspread::transport::Role| restarts.iter().filter(|r| r.role == role).count();
     let o = j.as_object_mut().expect("run_json is an object");
     o.insert("lost".into(), json!(lost));
     o.insert("duplicate_ticks".into(), json!(dup));
@@ -159,7 +161,8 @@ pub fn read_run_files(out: &Path) -> Result<RunFiles, CliError> {
     Ok(RunFiles {
         plant: read_json(&out.join("plant.json"))?,
         analyzer: read_json(&out.join("summary.json"))?,
-        controller: read_json(&out.join("controller.json"))?,
+        // A controller killed and not restarted wrote none.
+        controller: read_json(&out.join("controller.json")).unwrap_or(Value::Null),
     })
 }
 
@@ -272,10 +275,24 @@ pub fn run_text(j: &Value) -> String {
         j["lost"], j["late"], j["missed"], j["fallback"], j["overruns"], j["sample_gaps"], j["command_gaps"]
     ));
     let restarts = |r: &str| j["restarts"][r].as_u64().unwrap_or(0);
-    if restarts("controller") + restarts("analyzer") > 0 || j["faults"].as_array().is_some_and(|f| !f.is_empty()) {
+    if restarts("controller") + restarts("analyzer") > 0
+        || j["faults"].as_array().is_some_and(|f| !f.is_empty())
+    {
         s.push_str(&format!(
             "faults: {} (restarts: controller {}, analyzer {})\n",
-            j["faults"].as_array().map(|f| f.iter().map(|x| format!("{} at episode {} tick {}", x["event"].as_str().unwrap_or("?"), x["episode"], x["tick"])).collect::<Vec<_>>().join("; ")).unwrap_or_default(),
+            j["faults"]
+                .as_array()
+                .map(|f| f
+                    .iter()
+                    .map(|x| format!(
+                        "{} at episode {} tick {}",
+                        x["event"].as_str().unwrap_or("?"),
+                        x["episode"],
+                        x["tick"]
+                    ))
+                    .collect::<Vec<_>>()
+                    .join("; "))
+                .unwrap_or_default(),
             restarts("controller"),
             restarts("analyzer")
         ));

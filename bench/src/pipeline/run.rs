@@ -19,8 +19,7 @@
 
 use super::prepare::{ScenarioArgs, prepare_bundle};
 use super::report::{
-    add_reliability, compare_with_in_process, read_plant_trace, read_run_files, run_json,
-    run_text,
+    add_reliability, compare_with_in_process, read_plant_trace, read_run_files, run_json, run_text,
 };
 use super::spawn::{Children, Restart, Waited};
 use crate::error::CliError;
@@ -194,8 +193,15 @@ pub fn main(args: &RunArgs) -> Result<(), CliError> {
             n.name, n.pid
         )));
     }
+    let dead = run.cleanup_dead_nodes();
     drop(run);
-    remove_run_files(&run_id);
+    let removed = remove_run_files(&run_id);
+    if !dead.is_empty() || removed > 0 {
+        eprintln!(
+            "refspread run {run_id}: removed what an earlier run with this id left: stale iceoryx2 resources of {} dead node(s) and {removed} file(s)",
+            dead.len()
+        );
+    }
 
     let exe = std::env::current_exe()
         .map_err(|e| CliError::internal(format!("cannot find this executable: {e}")))?;

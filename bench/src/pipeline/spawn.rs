@@ -155,13 +155,22 @@ impl Children {
     /// The controller or the analyzer ended badly while the plant runs:
     /// restart it if allowed; true if the run goes on.
     fn survive(&mut self, e: Ended, policy: Restart) -> bool {
-        if e.role == Role::Plant || stop_requested() || !self.plant_running() {
+        // A death (a signal other than our SIGTERM, which exits 130, or a
+        // panic), not a deliberate failure such as a refused Bundle (2) or a
+        // handshake timeout (1).
+        let died = (e.code > 128 && e.code != 130) || e.code == 101;
+        if e.role == Role::Plant || !died || stop_requested() || !self.plant_running() {
             return false;
         }
         let id = self.run_id.clone();
         let done = self.restarts.iter().filter(|r| r.role == e.role).count() as u32;
         if policy.enabled && done < policy.max {
-            let Some(make) = self.commands.iter().find(|(r, _)| *r == e.role).map(|c| c.1()) else {
+            let Some(make) = self
+                .commands
+                .iter()
+                .find(|(r, _)| *r == e.role)
+                .map(|c| c.1())
+            else {
                 return false;
             };
             match self.spawn(e.role, make) {
@@ -252,12 +261,27 @@ impl Children {
     /// while the plant runs is survived (`policy`); any other failure, or
     /// a Ctrl-C, stops the others.
     pub fn wait(&mut self, policy: Restart) -> Waited {
+        let mut plant_done: Option<Instant> = None;
         while !self.running().is_empty() {
             match self.rx.recv_timeout(Duration::from_millis(100)) {
                 Ok(e) => {
                     self.ended.push(e);
+                    if e.role == Role::Plant && e.code == 0 {
+                        plant_done = Some(Instant::now());
+                    }
                     if e.code != 0 {
                         if self.survive(e, policy) {
+                            continue;
+                        }
+                        if plant_done.is_some() && self.restarts.iter().any(|r| r.pid == e.pid) {
+                            // A restart that came too late to join the run.
+                            eprintln!(
+                                "refspread run {}: the restarted {} (pid {}) ended with {} after the plant had finished; ignored",
+                                self.run_id,
+                                e.role,
+                                e.pid,
+                                describe(e.code)
+                            );
                             continue;
                         }
                         self.stop_all();
@@ -279,6 +303,20 @@ impl Children {
                     if stop_requested() {
                         self.stop_all();
                         return Waited::Interrupted(self.ended.clone());
+                    }
+                    if plant_done.is_some_and(|t| t.elapsed() > self.grace) {
+                        // A restarted process still waiting for a plant that is done.
+                        for (role, pid) in self.running() {
+                            if self.restarts.iter().any(|r| r.pid == pid) {
+                                // SAFETY: kill has no memory effects; the pid is our unreaped child.
+                                unsafe { libc::kill(pid, libc::SIGTERM) };
+                                eprintln!(
+                                    "refspread run {}: stopping the restarted {role} (pid {pid}): the plant has finished",
+                                    self.run_id
+                                );
+                            }
+                        }
+                        plant_done = None;
                     }
                 }
                 Err(mpsc::RecvTimeoutError::Disconnected) => break,

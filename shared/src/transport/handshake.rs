@@ -275,7 +275,8 @@ impl Handshake {
                 return Err(TransportError::Terminated);
             }
             for h in self.pump()? {
-                if h.role == role::PLANT {
+                // A dead plant's last Hello may linger in the history.
+                if h.role == role::PLANT && super::process_alive(h.pid) {
                     compare(&self.own, &self.own_bundle, &h).map_err(TransportError::Refused)?;
                     return Ok(h);
                 }

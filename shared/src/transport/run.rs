@@ -198,19 +198,7 @@ impl Run {
     /// Create this process's node, named after its role, after removing the
     /// stale resources of dead nodes of this run (logged on stderr).
     pub fn node(&self, role: Role) -> Result<Node<Ipc>> {
-        let cleaned = self.cleanup_dead_nodes();
-        if !cleaned.is_empty() {
-            eprintln!(
-                "{role}: run {}: removed the stale iceoryx2 resources of {} dead node(s): {}",
-                self.id,
-                cleaned.len(),
-                cleaned
-                    .iter()
-                    .map(|n| format!("{} (pid {})", n.name, n.pid))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
-        }
+        self.log_cleanup(role.name(), &self.cleanup_dead_nodes());
         let name = NodeName::new(role.name())
             .map_err(|e| TransportError::iceoryx(format!("node name {role}"), e))?;
         NodeBuilder::new()
@@ -269,6 +257,28 @@ impl Run {
         }
     }
 
+    /// [`Run::cleanup_dead_nodes`], logged on stderr as `who` when it removed anything.
+    pub fn cleanup_dead_nodes_logged(&self, who: &str) -> usize {
+        let cleaned = self.cleanup_dead_nodes();
+        self.log_cleanup(who, &cleaned);
+        cleaned.len()
+    }
+
+    fn log_cleanup(&self, who: &str, cleaned: &[NodeInfo]) {
+        if !cleaned.is_empty() {
+            eprintln!(
+                "{who}: run {}: removed the stale iceoryx2 resources of {} dead node(s): {}",
+                self.id,
+                cleaned.len(),
+                cleaned
+                    .iter()
+                    .map(|n| format!("{} (pid {})", n.name, n.pid))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+
     /// Remove the stale resources of this run's dead nodes; returns them.
     pub fn cleanup_dead_nodes(&self) -> Vec<NodeInfo> {
         let mut dead = vec![];
@@ -314,7 +324,8 @@ impl Run {
         if self.nodes().iter().any(|n| n.alive) {
             return false;
         }
-        self.cleanup_dead_nodes();
+        let who = format!("pid {} (last process of the run)", std::process::id());
+        self.log_cleanup(&who, &self.cleanup_dead_nodes());
         remove_run_files(&self.id);
         true
     }

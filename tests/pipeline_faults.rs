@@ -1,0 +1,421 @@
+//! Process faults (issue 7, part 1): real processes killed with SIGKILL
+//! mid-run. A dead controller is noticed within a few periods and the plant
+//! runs on the extended feedforward (flag FALLBACK) until a restarted
+//! controller resumes closed-loop control; a dead analyzer leaves the plant
+//! and the controller alone; a dead plant makes the controller and the
+//! analyzer flush their reports and exit; nothing needs cleaning by hand.
+//!
+//! Bounds on noticing times are generous (a loaded 2-vCPU VM); the measured
+//! times are in docs/reliability.md.
+
+use crate::pipeline_support::{
+    Guard, assert_run_gone, bundle_in, in_process_digests, processes_of_run,
+};
+use serde_json::Value;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// `CLOCK_MONOTONIC` now, as the processes stamp their messages.
+fn monotonic_ns() -> u64 {
+    refspread::wire::monotonic_ns()
+}
+
+/// The pid of run `id`'s `role` process started by the launcher under test
+/// (waiting until it exists and the plant has started ticking).
+fn role_pid(id: &str, role: &str, out: &Path) -> i32 {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        assert!(Instant::now() < deadline, "the run did not start");
+        let found = processes_of_run(id).into_iter().find(|p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .map(|c| {
+                    c.starts_with(crate::pipeline_support::EXE.as_bytes())
+                        && String::from_utf8_lossy(&c).contains(&format!("\0{role}\0"))
+                })
+                .unwrap_or(false)
+        });
+        if let (Some(p), true) = (found, out.join("plant-trace.csv").exists()) {
+            return p;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn kill9(pid: i32) -> u64 {
+    let at = monotonic_ns();
+    // SAFETY: kill has no memory effects.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    at
+}
+
+/// (episode, tick, flags, digest, sent_ns) of every plant-trace row.
+fn rows(out: &Path) -> Vec<(u32, u64, u32, u64, u64)> {
+    std::fs::read_to_string(out.join("plant-trace.csv"))
+        .expect("plant-trace.csv")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[3].parse().unwrap(),
+                u64::from_str_radix(f[9], 16).unwrap(),
+                f[10].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn fault<'a>(j: &'a Value, event: &str) -> &'a Value {
+    j["faults"]
+        .as_array()
+        .and_then(|f| f.iter().find(|x| x["event"] == event))
+        .unwrap_or_else(|| panic!("no {event} fault in {}", j["faults"]))
+}
+
+fn json_file(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("report file")).expect("JSON")
+}
+
+const FALLBACK: u32 = refspread::wire::flags::FALLBACK;
+
+#[test]
+fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforward_and_a_restarted_controller_resumes()
+ {
+    let mut g = Guard::new("fault-ctl-rt");
+    let id = g.run_id("fctl");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let i = g.start(
+        "launcher",
+        &[
+            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime", "--json",
+        ],
+    );
+    let controller = role_pid(&id, "controller", &out);
+    std::thread::sleep(Duration::from_millis(800));
+    let killed = kill9(controller);
+    let f = g.wait(i, Duration::from_secs(60)).ok();
+    let j = f.json();
+    assert!(f.stderr.contains("restarted it"), "{}", f.stderr);
+    assert_eq!(j["restarts"]["controller"], 1, "{j}");
+    assert_eq!(j["lost"], 0, "{j}");
+    assert_eq!(j["duplicate_ticks"], 0, "{j}");
+    assert_eq!(j["ticks"], 3001);
+    let died = fault(&j, "controller_died");
+    let resumed = fault(&j, "closed_loop_resumed");
+    let noticed_ms = (died["at_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
+    assert!(noticed_ms < 50.0, "noticed after {noticed_ms} ms: {j}");
+    let resume_ms = (resumed["at_ns"].as_u64().unwrap()
+        - resumed["command_sent_ns"].as_u64().unwrap()) as f64
+        / 1e6;
+    assert!(
+        resume_ms < 20.0,
+        "resumed {resume_ms} ms after the first command"
+    );
+    // The trace: feedforward exactly between the death and the first new command.
+    let (t0, t1) = (
+        died["tick"].as_u64().unwrap(),
+        resumed["tick"].as_u64().unwrap(),
+    );
+    assert!(t1 > t0, "{j}");
+    let r = rows(&out);
+    for &(_, tick, fl, _, _) in &r {
+        // Flags describe the tick that ended at this sample.
+        let ran_on_fallback = fl & FALLBACK != 0;
+        let between = tick > t0 && tick <= t1;
+        assert_eq!(
+            ran_on_fallback, between,
+            "tick {tick} flags {fl} (death {t0}, resume {t1})"
+        );
+    }
+    assert_eq!(j["fallback"].as_u64().unwrap(), t1 - t0);
+    // The rate is kept: the feedforward ticks are a period apart (VM stalls aside).
+    let gaps: Vec<f64> = r
+        .windows(2)
+        .filter(|w| w[1].1 > t0 && w[1].1 <= t1)
+        .map(|w| (w[1].4 - w[0].4) as f64 / 1e6)
+        .collect();
+    let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    assert!(
+        (mean - 1.0).abs() < 0.2,
+        "mean period {mean} ms over {} ticks",
+        gaps.len()
+    );
+    // The restarted controller rebuilt its (i, k) bookkeeping from the samples:
+    // the run still tracks.
+    assert!(j["e_R_final"].as_f64().unwrap() < 0.5, "{j}");
+    let c = json_file(&out.join("controller.json"));
+    assert_ne!(c["first_sample"], serde_json::json!([1, 0]), "{c}");
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouched_episodes_stay_bit_identical()
+ {
+    let mut g = Guard::new("fault-ctl-ls");
+    let id = g.run_id("fctlls");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let i = g.start(
+        "launcher",
+        &[
+            "run",
+            "--run-id",
+            &id,
+            "--out",
+            &out_s,
+            "--episodes",
+            "40",
+            "--json",
+        ],
+    );
+    let controller = role_pid(&id, "controller", &out);
+    std::thread::sleep(Duration::from_millis(300));
+    let killed = kill9(controller);
+    let j = g.wait(i, Duration::from_secs(60)).ok().json();
+    assert_eq!(j["lost"], 0, "{j}");
+    assert_eq!(j["episodes"], 40, "{j}");
+    assert_eq!(j["restarts"]["controller"], 1, "{j}");
+    let died = fault(&j, "controller_died");
+    let noticed_ms = (died["at_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
+    assert!(noticed_ms < 50.0, "noticed after {noticed_ms} ms");
+    fault(&j, "closed_loop_resumed");
+    // Every episode the fault did not touch is bit-identical to the in-process run.
+    let reference = in_process_digests(&bundle_in(&out));
+    let r = rows(&out);
+    let mut touched = 0;
+    for ep in 1..=40 {
+        let e: Vec<_> = r.iter().filter(|x| x.0 == ep).collect();
+        assert_eq!(e.len(), reference.len(), "episode {ep}");
+        if e.iter().any(|x| x.2 & FALLBACK != 0) {
+            touched += 1;
+            continue;
+        }
+        let digests: Vec<u64> = e.iter().map(|x| x.3).collect();
+        assert_eq!(digests, reference, "episode {ep} untouched by the fault");
+    }
+    assert!((1..=3).contains(&touched), "{touched} episodes touched");
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_killed_analyzer_leaves_the_plant_trace_bit_identical_and_its_restart_reinitialises_the_local_model()
+ {
+    let mut g = Guard::new("fault-ana");
+    let id = g.run_id("fana");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    // 40 lockstep episodes: longer than the analyzer's buffer, so the plant
+    // paces itself on the analyzer (flow control) and must notice its death.
+    let i = g.start(
+        "launcher",
+        &[
+            "run",
+            "--run-id",
+            &id,
+            "--out",
+            &out_s,
+            "--episodes",
+            "40",
+            "--json",
+        ],
+    );
+    let analyzer = role_pid(&id, "analyzer", &out);
+    std::thread::sleep(Duration::from_millis(300));
+    kill9(analyzer);
+    let f = g.wait(i, Duration::from_secs(60)).ok();
+    let j = f.json();
+    assert_eq!(j["restarts"]["analyzer"], 1, "{j}");
+    assert_eq!(j["lost"], 0);
+    assert_eq!(j["fallback"], 0, "the controller was not affected: {j}");
+    fault(&j, "analyzer_died");
+    // The plant and the controller did exactly what they do without a fault.
+    let reference = in_process_digests(&bundle_in(&out));
+    let r = rows(&out);
+    for ep in 1..=40u32 {
+        let d: Vec<u64> = r.iter().filter(|x| x.0 == ep).map(|x| x.3).collect();
+        assert_eq!(d, reference, "episode {ep}");
+    }
+    let a = json_file(&out.join("summary.json"));
+    assert_eq!(a["local_model_reinitialized"], true, "{a}");
+    assert!(
+        a["episodes"][0]["reinitialized"].as_u64().unwrap() >= 1,
+        "{a}"
+    );
+    assert!(
+        f.stderr.contains("re-initialised from the current e_R"),
+        "{}",
+        f.stderr
+    );
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_killed_plant_makes_the_others_flush_and_exit_and_the_next_start_cleans_up_by_itself() {
+    let mut g = Guard::new("fault-plant");
+    let id = g.run_id("fplant");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let prep = g
+        .run(
+            "prepare",
+            &["prepare", "--out", &out_s],
+            Duration::from_secs(120),
+        )
+        .ok();
+    drop(prep);
+    let bundle = bundle_in(&out).to_string_lossy().into_owned();
+    let common = [
+        "--run-id",
+        id.as_str(),
+        "--bundle",
+        bundle.as_str(),
+        "--out",
+        out_s.as_str(),
+    ];
+    let with = |role: &str, extra: &[&'static str]| -> Vec<String> {
+        let mut v = vec![role.to_owned()];
+        v.extend(common.iter().map(|s| s.to_string()));
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let start = |g: &mut Guard, name: &str, args: &[String]| {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        g.start(name, &a)
+    };
+    let a = start(&mut g, "analyzer", &with("analyzer", &["--no-plot"]));
+    // This controller stays for the next plant.
+    let c = start(&mut g, "controller", &with("controller", &["--wait"]));
+    let p = start(&mut g, "plant", &with("plant", &["--pacing", "realtime"]));
+    while !out.join("plant-trace.csv").exists() {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = kill9(g.pid(p));
+    let fa = g.wait(a, Duration::from_secs(10));
+    assert_eq!(fa.code, 1, "{}", fa.stderr);
+    // One line says what happened.
+    let line = fa
+        .stderr
+        .lines()
+        .find(|l| l.contains("is gone"))
+        .unwrap_or("");
+    assert!(
+        line.starts_with("error: analyzer: run") && line.contains("the plant (pid"),
+        "{}",
+        fa.stderr
+    );
+    let summary = json_file(&out.join("summary.json"));
+    assert!(
+        summary["error"].as_str().unwrap().contains("is gone"),
+        "{summary}"
+    );
+    let ms = (summary["ended_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
+    assert!(ms < 500.0, "the analyzer noticed after {ms} ms");
+    let ctl = json_file(&out.join("controller.json"));
+    assert!(ctl["error"].as_str().unwrap().contains("is gone"), "{ctl}");
+    let ms = (ctl["ended_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
+    assert!(ms < 500.0, "the controller noticed after {ms} ms");
+    let _ = g.wait(p, Duration::from_secs(5));
+    // The next start of the same run: no manual cleanup, and it says what it removed.
+    let a2 = start(&mut g, "analyzer2", &with("analyzer", &["--no-plot"]));
+    let p2 = start(&mut g, "plant2", &with("plant", &[]));
+    let fp = g.wait(p2, Duration::from_secs(60)).ok();
+    let fa2 = g.wait(a2, Duration::from_secs(30)).ok();
+    let fc = g.wait(c, Duration::from_secs(30)).ok();
+    let all = format!("{}{}{}{}", fa.stderr, fp.stderr, fa2.stderr, fc.stderr);
+    assert!(
+        all.contains("removed the stale iceoryx2 resources"),
+        "{all}"
+    );
+    assert!(
+        fc.stderr.contains("waiting for a new plant (--wait)"),
+        "{}",
+        fc.stderr
+    );
+    crate::pipeline_support::assert_bit_identical(&out, 1);
+    assert_run_gone(&id);
+}
+
+#[test]
+fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end() {
+    let mut g = Guard::new("fault-norestart");
+    let id = g.run_id("fnr");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let i = g.start(
+        "launcher",
+        &[
+            "run",
+            "--run-id",
+            &id,
+            "--out",
+            &out_s,
+            "--pacing",
+            "realtime",
+            "--no-restart",
+            "--json",
+            // Feedforward alone (open loop) from mid-run stays in the validity
+            // domain only without a perturbation.
+            "--eps",
+            "0",
+        ],
+    );
+    let controller = role_pid(&id, "controller", &out);
+    std::thread::sleep(Duration::from_millis(500));
+    kill9(controller);
+    let f = g.wait(i, Duration::from_secs(60)).ok();
+    assert!(
+        f.stderr.contains("not restarted (--no-restart)"),
+        "{}",
+        f.stderr
+    );
+    let j = f.json();
+    assert_eq!(j["restarts"]["controller"], 0);
+    assert_eq!(j["lost"], 0);
+    let t0 = fault(&j, "controller_died")["tick"].as_u64().unwrap();
+    assert_eq!(j["fallback"].as_u64().unwrap(), 3000 - t0, "{j}");
+    assert_run_gone(&id);
+}
+
+#[test]
+fn sigterm_flushes_every_process_trace_and_report() {
+    let mut g = Guard::new("fault-sigterm");
+    let id = g.run_id("fterm");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let i = g.start(
+        "launcher",
+        &[
+            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime",
+        ],
+    );
+    role_pid(&id, "controller", &out);
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: kill has no memory effects.
+    unsafe { libc::kill(g.pid(i), libc::SIGTERM) };
+    let f = g.wait(i, Duration::from_secs(30));
+    assert_eq!(f.code, 130, "{}", f.stderr);
+    let plant = json_file(&out.join("plant.json"));
+    let samples = plant["samples"].as_u64().unwrap();
+    assert!(samples > 100, "{plant}");
+    // Every published sample is in the trace, once.
+    let r = rows(&out);
+    assert_eq!(r.len() as u64, samples);
+    assert!(r.iter().enumerate().all(|(k, x)| x.1 == k as u64));
+    for file in ["controller.json", "summary.json"] {
+        let v = json_file(&out.join(file));
+        assert!(
+            v["error"].as_str().unwrap_or("").contains("SIGINT/SIGTERM"),
+            "{file}: {v}"
+        );
+    }
+    let analyzed = std::fs::read_to_string(out.join("trace.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert!(analyzed > 50, "the analyzer's trace has {analyzed} lines");
+    assert_run_gone(&id);
+}
