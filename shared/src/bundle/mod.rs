@@ -19,7 +19,7 @@ mod view;
 
 pub use build::{BuildOptions, build};
 pub use error::BundleError;
-pub use file::{bundle_file_name, content_hash};
+pub use file::{TRAILER_LEN, TRAILER_MAGIC, bundle_file_name, content_hash};
 pub use view::{LoadedBundle, LocalTick};
 
 use rkyv::{Archive, Deserialize, Serialize};

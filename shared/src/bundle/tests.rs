@@ -162,6 +162,19 @@ fn truncated_or_corrupted_bytes_are_refused() {
         *b ^= 0x5a;
     }
     assert!(LoadedBundle::<8, 3>::from_bytes(&bad, "flipped").is_err());
+    // One bit of one number in the middle: rkyv's validation alone would
+    // accept it; the checksum trailer does not.
+    let mut one = bytes.to_vec();
+    one[n / 2] ^= 0x01;
+    let e = LoadedBundle::<8, 3>::from_bytes(&one, "bit")
+        .err()
+        .expect("refused");
+    assert!(e.to_string().contains("checksum mismatch"), "{e}");
+    // The archive without its trailer (an older build's file).
+    let e = LoadedBundle::<8, 3>::from_bytes(&bytes[..n - 16], "old")
+        .err()
+        .expect("refused");
+    assert!(e.to_string().contains("no checksum trailer"), "{e}");
     assert!(matches!(
         LoadedBundle::<6, 3>::from_bytes(&bytes, "dims"),
         Err(BundleError::Dimensions { .. })
@@ -183,6 +196,13 @@ mod robustness {
                 .to_bytes()
                 .to_vec()
         })
+    }
+
+    fn with_trailer(mut bytes: Vec<u8>) -> Vec<u8> {
+        let h = crate::bundle::content_hash(&bytes);
+        bytes.extend_from_slice(&crate::bundle::TRAILER_MAGIC);
+        bytes.extend_from_slice(&h.to_le_bytes());
+        bytes
     }
 
     fn exercise(b: &LoadedBundle<8, 3>) {
@@ -209,6 +229,26 @@ mod robustness {
         #[test]
         fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..4096)) {
             let _ = LoadedBundle::<8, 3>::from_bytes(&bytes, "random");
+        }
+
+        #[test]
+        fn arbitrary_archives_with_a_valid_trailer_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..4096)) {
+            let _ = LoadedBundle::<8, 3>::from_bytes(&with_trailer(bytes), "random");
+        }
+
+        #[test]
+        fn corrupted_archives_with_a_recomputed_trailer_are_refused_or_usable(flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8)) {
+            // What rkyv's and the semantic validation must catch on their own
+            // (a file corrupted before its checksum was written).
+            let mut bytes = small().clone();
+            bytes.truncate(bytes.len() - crate::bundle::TRAILER_LEN);
+            for (i, v) in &flips {
+                let i = i.index(bytes.len());
+                bytes[i] ^= v | 1;
+            }
+            if let Ok(b) = LoadedBundle::<8, 3>::from_bytes(&with_trailer(bytes), "flipped") {
+                exercise(&b);
+            }
         }
 
         #[test]

@@ -3,7 +3,7 @@
 //! accessors.
 
 use super::build::tick_count;
-use super::{ArchivedBundle, BUNDLE_SCHEMA, Bundle, BundleError, content_hash};
+use super::{ArchivedBundle, BUNDLE_SCHEMA, Bundle, BundleError};
 use crate::homogenization::{EventGains, IndividualGain, SequenceGain, TickTransition};
 use crate::hybrid::{Mode, ModeSequence};
 use crate::reference::{NominalEvent, SegmentKey};
@@ -89,7 +89,11 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     }
 
     fn validate(backing: Backing, path: String) -> Result<Self, BundleError> {
-        let bytes = backing.bytes();
+        let (bytes, hash) =
+            super::file::check_trailer(backing.bytes()).map_err(|reason| BundleError::Corrupt {
+                path: path.clone(),
+                reason,
+            })?;
         let b = rkyv::access::<ArchivedBundle, rkyv::rancor::Error>(bytes).map_err(|e| {
             BundleError::Corrupt {
                 path: path.clone(),
@@ -265,7 +269,6 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             }
             jumps.push(gains);
         }
-        let hash = content_hash(bytes);
         Ok(Self {
             backing,
             path,
@@ -282,9 +285,12 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     }
 
     fn archived(&self) -> &ArchivedBundle {
+        let bytes = self.backing.bytes();
+        // The archive without its checksum trailer (checked in `validate`).
+        let archive = &bytes[..bytes.len() - super::file::TRAILER_LEN];
         // SAFETY: the same bytes passed rkyv's validation in `validate`, and
         // the backing is immutable for the lifetime of `self`.
-        unsafe { rkyv::access_unchecked::<ArchivedBundle>(self.backing.bytes()) }
+        unsafe { rkyv::access_unchecked::<ArchivedBundle>(archive) }
     }
 
     /// Refuse a Bundle built for another scenario.
