@@ -96,10 +96,16 @@ impl Guard {
 
     /// Start `refspread args...` as `name` (stdout/stderr into files).
     pub fn start(&mut self, name: &str, args: &[&str]) -> usize {
+        self.start_env(name, args, &[])
+    }
+
+    /// [`Guard::start`] with extra environment variables (the test-only hooks).
+    pub fn start_env(&mut self, name: &str, args: &[&str], env: &[(&str, &str)]) -> usize {
         let stdout = self.dir.join(format!("{name}.stdout"));
         let stderr = self.dir.join(format!("{name}.stderr"));
         let child = Command::new(EXE)
             .args(args)
+            .envs(env.iter().copied())
             .stdin(Stdio::null())
             .stdout(std::fs::File::create(&stdout).expect("stdout file"))
             .stderr(std::fs::File::create(&stderr).expect("stderr file"))

@@ -20,6 +20,8 @@
 //! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
 //! * [`pipeline_isolation`] — two runs at once; Ctrl-C and a killed controller leave nothing behind
 //! * [`pipeline_faults`]    — SIGKILL of the controller, analyzer or plant mid-run: noticed, survived, restarted, flushed
+//! * [`pipeline_bad_input`] — injected NaN / duplicate / out-of-order / foreign-schema messages refused and
+//!   counted, another version refused, truncated / corrupted / foreign Bundles refused in one line
 //! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a stalled
 //!   analyzer makes a long lockstep run wait, not lose samples; a mismatching
 //!   Bundle is refused naming both hashes
@@ -32,6 +34,7 @@ mod cli_reproduce;
 mod cli_simulate;
 mod cli_sweep;
 mod cli_timestep;
+mod pipeline_bad_input;
 mod pipeline_by_hand;
 mod pipeline_faults;
 mod pipeline_isolation;

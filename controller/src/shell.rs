@@ -154,7 +154,10 @@ fn serve(
         let mut newest: Option<(StateSample<8, 3>, u64)> = None;
         while let Some(s) = ports.receive_state()? {
             let newest_key = newest.as_ref().map(|(n, _)| key(n)).or(last);
+            // The plant's domain-exit marker repeats the last sample's tick.
+            let exit = s.flags & flags::DOMAIN_EXIT != 0;
             let verdict = s.check().and_then(|()| match newest_key {
+                _ if exit => Ok(()),
                 Some(l) if key(&s) == l => Err(WireError::Duplicate(s.tick)),
                 Some(l) if key(&s) < l => Err(WireError::OutOfOrder {
                     got: s.tick,

@@ -184,6 +184,10 @@ pub fn main(args: &RunArgs) -> Result<(), CliError> {
         }
     };
     let (bundle, scenario) = open_bundle::<8, 3>(&bundle_path)?;
+    // A perturbation that starts outside the validity domain: one line, before any process.
+    let setup = refspread::study::PlankBlockSetup::new(&scenario)
+        .map_err(|e| CliError::bad(e.to_string()))?;
+    crate::common::initial_state(&setup, scenario.perturbation.eps)?;
 
     // A previous run with this id: refuse if alive, else clean up after it.
     let run = Run::new(&run_id)?;

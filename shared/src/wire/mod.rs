@@ -221,9 +221,15 @@ pub struct Hello {
 
 impl Hello {
     /// This build's version string as a fixed-size field.
+    ///
+    /// **Test-only hook:** `REFSPREAD_TEST_VERSION` replaces the version, so
+    /// that an end-to-end test can stand in for a binary of another release
+    /// (`tests/pipeline_bad_input.rs`); nothing else reads it.
     pub fn version_field() -> [u8; 32] {
         let mut v = [0u8; 32];
-        let s = env!("CARGO_PKG_VERSION").as_bytes();
+        let own = std::env::var("REFSPREAD_TEST_VERSION")
+            .unwrap_or_else(|_| env!("CARGO_PKG_VERSION").to_owned());
+        let s = own.as_bytes();
         v[..s.len().min(32)].copy_from_slice(&s[..s.len().min(32)]);
         v
     }
