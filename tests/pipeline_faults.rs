@@ -131,16 +131,18 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
         );
     }
     assert_eq!(j["fallback"].as_u64().unwrap(), t1 - t0);
-    // The rate is kept: the feedforward ticks are a period apart (VM stalls aside).
-    let gaps: Vec<f64> = r
+    // The rate is kept: the feedforward ticks are a period apart (the median:
+    // a VM stall delays a few ticks, which the schedule then re-anchors).
+    let mut gaps: Vec<f64> = r
         .windows(2)
         .filter(|w| w[1].1 > t0 && w[1].1 <= t1)
         .map(|w| (w[1].4 - w[0].4) as f64 / 1e6)
         .collect();
-    let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
     assert!(
-        (mean - 1.0).abs() < 0.2,
-        "mean period {mean} ms over {} ticks",
+        (median - 1.0).abs() < 0.1,
+        "median period {median} ms over {} feedforward ticks",
         gaps.len()
     );
     // The restarted controller rebuilt its (i, k) bookkeeping from the samples:

@@ -110,7 +110,8 @@ fn limits_hold_half_a_second_of_ticks_in_realtime_and_the_whole_lockstep_run() {
     assert_eq!((l.analyzer_buffer, l.wake_every), (301, 1));
     assert!(!l.flow_control);
     let l = Limits::new(Pacing::Lockstep, 1000.0, 3000, 1);
-    assert_eq!((l.analyzer_buffer, l.wake_every), (3001, 64));
+    // The whole run plus slack for refused extra messages.
+    assert_eq!((l.analyzer_buffer, l.wake_every), (3001 + 64, 64));
     assert!(!l.flow_control, "the whole run fits");
     let l = Limits::new(Pacing::Lockstep, 1000.0, 3000, 12);
     assert_eq!(l.analyzer_buffer, 8192);
@@ -120,7 +121,7 @@ fn limits_hold_half_a_second_of_ticks_in_realtime_and_the_whole_lockstep_run() {
         (64, 8192 - 128)
     );
     let l = Limits::new(Pacing::Lockstep, 1000.0, 5, 1);
-    assert_eq!((l.analyzer_buffer, l.flow_check_every()), (16, 4));
+    assert_eq!((l.analyzer_buffer, l.flow_check_every()), (6 + 64, 17));
     assert_eq!("realtime".parse::<Pacing>(), Ok(Pacing::Realtime));
     assert!("fast".parse::<Pacing>().unwrap_err().contains("lockstep"));
 }
