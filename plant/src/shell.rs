@@ -27,9 +27,9 @@ use hdrhistogram::Histogram;
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
 use refspread::transport::{
-    Handshake, Identity, Limits, Pacing, PeerState, PlantPorts, Result, Role, Run, TransportError,
-    Wake, default_out_dir, open_bundle, pin_to_cpu, process_alive, process_usage,
-    set_timer_slack_ns, stop_requested, wait_until_ns,
+    Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run, TransportError, Wake,
+    default_out_dir, open_bundle, pin_to_cpu, process_alive, process_usage, set_timer_slack_ns,
+    stop_requested, wait_until_ns,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -318,12 +318,10 @@ impl Loop<'_> {
         Ok(None)
     }
 
-    /// Is the controller (pid) gone? Cheap (`kill(pid, 0)` + /proc).
+    /// Is the controller (pid) gone? Cheap (`kill(pid, 0)` + /proc, a few
+    /// microseconds; no node-registry walk on the tick path).
     fn controller_dead(&self, pid: u32) -> bool {
-        !matches!(
-            self.run.peer_by_pid(Role::Controller, pid),
-            PeerState::Alive(_)
-        )
+        !process_alive(pid)
     }
 
     /// Wait for command `k`: lockstep as long as the controller lives
@@ -355,7 +353,10 @@ impl Loop<'_> {
                 }
                 None => poll,
             };
-            if self.ports.wait_command(timeout)? == Wake::Quiet && bound_ns.is_none() {
+            // A precise timeout: the socket's own is rounded up to jiffies
+            // (4 ms), which would delay noticing a dead controller.
+            let w = self.ports.wait_command_precise(timeout)?;
+            if w == Wake::Quiet && bound_ns.is_none() {
                 if self.controller_dead(pid) {
                     return Ok(Got::ControllerDead);
                 }
