@@ -29,7 +29,7 @@ use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `refspread analyzer`: the analyzer process of a run.
 #[derive(Debug, Clone, clap::Args)]
@@ -64,7 +64,7 @@ pub struct AnalyzerArgs {
 
 /// How soon the analyzer notices that the plant died (it checks the plant's
 /// pid whenever no batch came for this long).
-const PLANT_CHECK: Duration = Duration::from_millis(40);
+const PLANT_CHECK: Duration = Duration::from_millis(30);
 
 /// What the analyzer found (`summary.json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -314,7 +314,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         taken: 0,
         joined_at: None,
     };
-    let mut last_data = Instant::now();
+    let mut noticed = None;
     let outcome: Result<()> = loop {
         if stop_requested() {
             break Err(TransportError::Terminated);
@@ -325,7 +325,6 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         };
         if n > 0 {
             let _ = ports.notify_report();
-            last_data = Instant::now();
         }
         if done {
             break Ok(());
@@ -334,9 +333,9 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             match ports.wait_batch(PLANT_CHECK) {
                 Ok(Wake::Notified) => {}
                 Ok(Wake::Quiet) => {
-                    if last_data.elapsed() >= PLANT_CHECK
-                        && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
-                    {
+                    // Every quiet wake checks the plant (kill(pid, 0): microseconds).
+                    if !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_)) {
+                        noticed = Some(monotonic_ns());
                         // Remove what the dead plant left, so the next start finds a clean run.
                         run.cleanup_dead_nodes_logged("analyzer");
                         break Err(TransportError::PeerGone(format!(
@@ -352,7 +351,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             }
         }
     };
-    let ended_ns = monotonic_ns();
+    let ended_ns = noticed.unwrap_or_else(monotonic_ns);
     let completed = eps.finished.len() as u32;
     if !eps.an.trace().is_empty() {
         // A partial episode (the run stopped early): report it too.

@@ -27,7 +27,7 @@ use refspread::wire::{
     monotonic_ns, phase,
 };
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `refspread controller`: the controller process of a run.
 #[derive(Debug, Clone, clap::Args)]
@@ -105,7 +105,7 @@ fn refusal(tick: u64, received: u64) -> Command<8, 3> {
 
 /// How soon a controller notices that the plant died (it checks the
 /// plant's pid whenever no sample came for this long).
-const PLANT_CHECK: Duration = Duration::from_millis(40);
+const PLANT_CHECK: Duration = Duration::from_millis(30);
 
 /// The sample's place in the run: (episode, tick).
 fn key(s: &StateSample<8, 3>) -> (u32, u64) {
@@ -145,7 +145,6 @@ fn serve(
 ) -> Result<()> {
     let mut controller = PlankBlockController::new(bundle, strategy);
     let mut warned = false;
-    let mut quiet_since = Instant::now();
     let mut last: Option<(u32, u64)> = None;
     let mut previous: Option<Command<8, 3>> = None;
     loop {
@@ -188,11 +187,11 @@ fn serve(
             }
         }
         let Some((s, received)) = newest else {
-            if ports.wait_state(PLANT_CHECK)? == Wake::Notified {
-                quiet_since = Instant::now();
-            } else if quiet_since.elapsed() >= PLANT_CHECK
+            // Every quiet wake checks the plant (kill(pid, 0): microseconds).
+            if ports.wait_state(PLANT_CHECK)? == Wake::Quiet
                 && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
             {
+                report.ended_ns = monotonic_ns();
                 // Remove what the dead plant left, so the next start finds a clean run.
                 run.cleanup_dead_nodes_logged("controller");
                 let at = last.map_or("before its first sample".to_owned(), |(e, t)| {
@@ -206,7 +205,6 @@ fn serve(
             }
             continue;
         };
-        quiet_since = Instant::now();
         last = Some(key(&s));
         if report.first_sample.is_none() {
             report.first_sample = Some([s.episode as u64, s.tick]);
@@ -314,7 +312,9 @@ fn session(
         plan,
         &mut report,
     );
-    report.ended_ns = monotonic_ns();
+    if report.ended_ns == 0 {
+        report.ended_ns = monotonic_ns();
+    }
     (report.cpu_s, report.max_rss_kib) = process_usage();
     report.error = outcome.as_ref().err().map(|e| e.to_string());
     if let Some(out) = &args.out {
