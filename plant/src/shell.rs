@@ -271,8 +271,8 @@ struct Loop<'a> {
     last_applied: Option<u64>,
     episode: u32,
     inject: InjectPlan,
-    /// Lockstep without a controller: ticks are paced at the control period from here.
-    alone_base: Option<(u64, u64)>,
+    /// Look for restarted peers every this many ticks while one is missing.
+    pump_every: u64,
 }
 
 impl Loop<'_> {
@@ -372,6 +372,21 @@ impl Loop<'_> {
         }
     }
 
+    /// No controller known: a command for tick `k` until `bound_ns`, if one comes.
+    fn wait_any_command(&mut self, k: u64, bound_ns: u64) -> Result<Option<(Command<8, 3>, u64)>> {
+        loop {
+            if let Some(c) = self.take_command(k)? {
+                return Ok(Some((c, monotonic_ns())));
+            }
+            let now = monotonic_ns();
+            if now >= bound_ns {
+                return Ok(None);
+            }
+            self.ports
+                .wait_command_precise(Duration::from_nanos(bound_ns - now))?;
+        }
+    }
+
     /// While a peer is missing: take the Hellos of restarted peers.
     fn watch_for_peers(&mut self, k: u64) -> Result<()> {
         if self.controller.is_some() && self.analyzer.is_some() {
@@ -384,7 +399,6 @@ impl Loop<'_> {
             if h.role == role::CONTROLLER && self.controller.is_none() {
                 self.controller = Some(h.pid);
                 self.resume_pending = true;
-                self.alone_base = None;
                 self.fault("controller_rejoined", h.pid, k);
                 eprintln!(
                     "plant: run {}: a controller (pid {}) joined at episode {} tick {k}; closed-loop control resumes with its first command",
@@ -536,7 +550,11 @@ impl Loop<'_> {
             if stop_requested() {
                 return Err(TransportError::Terminated);
             }
-            self.watch_for_peers(k)?;
+            // A missing peer's restart is looked for every ~10 ms (reading the
+            // Hellos costs 0.3-0.7 ms here), and at once when a command comes.
+            if (*k_global).is_multiple_of(self.pump_every) {
+                self.watch_for_peers(k)?;
+            }
             if realtime {
                 let deadline = base + k * self.period_ns;
                 let now = monotonic_ns();
@@ -551,13 +569,6 @@ impl Loop<'_> {
                         .record(woke.saturating_sub(deadline).max(1))
                         .ok();
                 }
-            } else if self.controller.is_none() {
-                // Lockstep without a controller keeps the control rate, so
-                // that a restarted controller can catch up with the run.
-                let (b, k0) = *self
-                    .alone_base
-                    .get_or_insert((monotonic_ns() + self.period_ns, k));
-                wait_until_ns(b + (k - k0) * self.period_ns, 0, stop_requested);
             }
             let last = plant.finished();
             self.publish(&mut sample, *k_global, last)?;
@@ -567,7 +578,16 @@ impl Loop<'_> {
             }
             let mut extra = 0;
             let got = match self.controller {
-                None => Got::ControllerDead,
+                // No controller: wait one period for a restarted one's answer
+                // (also what keeps a lockstep plant at the control rate, so
+                // that a restart can catch up with the run), else feedforward.
+                None => match self.wait_any_command(k, sample.sent_ns + self.period_ns)? {
+                    Some((c, received)) => {
+                        self.watch_for_peers(k)?;
+                        Got::Command(c, received)
+                    }
+                    None => Got::ControllerDead,
+                },
                 Some(pid) => {
                     let bound = realtime.then_some(sample.sent_ns + self.period_ns);
                     let g = self.wait_command(k, pid, bound)?;
@@ -737,7 +757,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         last_applied: None,
         episode: 0,
         inject,
-        alone_base: None,
+        pump_every: ((id.rate_hz / 100.0).round() as u64).max(1),
     };
 
     let trace_path = out.join("plant-trace.csv");
