@@ -76,6 +76,8 @@ pub struct ControllerReport {
     pub first_sample: Option<[u64; 2]>,
     /// Samples skipped because a newer one was queued.
     pub skipped: u64,
+    /// Samples that never arrived (sequence gaps within an episode).
+    pub sample_gaps: u64,
     /// Episodes seen to their end.
     pub episodes: u32,
     /// CPU time of the process (user + system) [s].
@@ -151,6 +153,7 @@ fn serve(
         // The newest valid queued sample, stopping at an episode's last one;
         // malformed, duplicate and out-of-order samples are refused and counted.
         let mut newest: Option<(StateSample<8, 3>, u64)> = None;
+        let mut skipped_now = 0u64;
         while let Some(s) = ports.receive_state()? {
             let newest_key = newest.as_ref().map(|(n, _)| key(n)).or(last);
             // The plant's domain-exit marker repeats the last sample's tick.
@@ -179,6 +182,7 @@ fn serve(
             }
             if newest.is_some() {
                 report.skipped += 1;
+                skipped_now += 1;
             }
             let end = s.flags & flags::FINAL != 0;
             newest = Some((s, monotonic_ns()));
@@ -205,6 +209,13 @@ fn serve(
             }
             continue;
         };
+        // Samples of this episode that never arrived (a full buffer): a sequence gap.
+        if let Some((e, t)) = last
+            && e == s.episode
+            && s.flags & flags::DOMAIN_EXIT == 0
+        {
+            report.sample_gaps += s.tick.saturating_sub(t + 1).saturating_sub(skipped_now);
+        }
         last = Some(key(&s));
         if report.first_sample.is_none() {
             report.first_sample = Some([s.episode as u64, s.tick]);

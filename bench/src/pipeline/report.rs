@@ -118,6 +118,10 @@ pub fn add_reliability(
             "analyzer": files.analyzer["counters"]["rejected"],
         }),
     );
+    o.insert(
+        "controller_sample_gaps".into(),
+        files.controller["sample_gaps"].clone(),
+    );
     o.insert("faults".into(), p["faults"].clone());
     o.insert(
         "restarts".into(),
