@@ -421,3 +421,48 @@ fn sigterm_flushes_every_process_trace_and_report() {
     assert!(analyzed > 50, "the analyzer's trace has {analyzed} lines");
     assert_run_gone(&id);
 }
+
+#[test]
+fn a_run_whose_every_process_was_killed_leaves_nothing_the_next_run_with_its_id_cannot_clean() {
+    let mut g = Guard::new("fault-all");
+    let id = g.run_id("fall");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let i = g.start(
+        "launcher",
+        &[
+            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime",
+        ],
+    );
+    role_pid(&id, "controller", &out);
+    std::thread::sleep(Duration::from_millis(300));
+    // Everything at once, the launcher first (no restarts, no clean-up by anyone).
+    kill9(g.pid(i));
+    for p in processes_of_run(&id) {
+        kill9(p);
+    }
+    let _ = g.wait(i, Duration::from_secs(10));
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !processes_of_run(&id).is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        !refspread::transport::run_files(&id).is_empty(),
+        "the killed run left no stale files: nothing to test"
+    );
+    let f = g
+        .run(
+            "again",
+            &["run", "--run-id", &id, "--out", &out_s, "--json"],
+            Duration::from_secs(60),
+        )
+        .ok();
+    assert!(
+        f.stderr
+            .contains("removed what an earlier run with this id left"),
+        "{}",
+        f.stderr
+    );
+    assert_eq!(f.json()["bit_identical_to_in_process"], true);
+    assert_run_gone(&id);
+}
