@@ -316,6 +316,15 @@ fn a_killed_plant_makes_the_others_flush_and_exit_and_the_next_start_cleans_up_b
     );
     let ms = (summary["ended_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
     assert!(ms < 500.0, "the analyzer noticed after {ms} ms");
+    // The --wait controller says so once its report is written.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !std::fs::read_to_string(g.dir.join("controller.stderr"))
+        .unwrap_or_default()
+        .contains("waiting for a new plant")
+    {
+        assert!(Instant::now() < deadline, "the controller did not notice");
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let ctl = json_file(&out.join("controller.json"));
     assert!(ctl["error"].as_str().unwrap().contains("is gone"), "{ctl}");
     let ms = (ctl["ended_ns"].as_u64().unwrap() - killed) as f64 / 1e6;

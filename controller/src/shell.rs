@@ -331,8 +331,11 @@ fn session(
     if let Some(out) = &args.out {
         let path = out.join("controller.json");
         let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
+        // Written whole, then renamed: a reader never sees half a report.
+        let tmp = out.join(format!(".controller.json.{}", std::process::id()));
         std::fs::create_dir_all(out)
-            .and_then(|_| std::fs::write(&path, json + "\n"))
+            .and_then(|_| std::fs::write(&tmp, json + "\n"))
+            .and_then(|_| std::fs::rename(&tmp, &path))
             .map_err(|e| {
                 TransportError::Other(format!("controller: cannot write {}: {e}", path.display()))
             })?;
