@@ -347,7 +347,11 @@ impl Loop<'_> {
                     });
                 }
                 Some(b) => Duration::from_nanos(b - now),
-                // A stalled but live controller: after 100 ms check every 10 ms.
+                // A stalled but live controller (e.g. SIGSTOP): check every
+                // 10 ms after 100 ms, every 50 ms after 1 s (~0.2 % CPU).
+                None if started.elapsed() > Duration::from_secs(1) => {
+                    poll.max(Duration::from_millis(50))
+                }
                 None if started.elapsed() > Duration::from_millis(100) => {
                     poll.max(Duration::from_millis(10))
                 }
