@@ -6,10 +6,14 @@
 //! 2. Open the data ports with the limits the plant's Hello implies and
 //!    announce READY.
 //! 3. Block on the plant's `state` event; on each wake take the newest
-//!    queued sample (older ones are skipped: their ticks are over), answer it
-//!    with a command written in place into shared memory, wake the plant.
-//!    A refused sample is answered with a [`phase::REFUSED`] command, so the
-//!    plant runs that tick on feedforward without waiting.
+//!    valid queued sample (older ones are skipped: their ticks are over),
+//!    answer it with a command written in place into shared memory, wake the
+//!    plant. Malformed, duplicate and out-of-order samples are refused,
+//!    counted and not answered. A controller started mid-run (a restart)
+//!    simply answers the next sample: its (i, k) bookkeeping comes from the
+//!    sample's mode and macro counter, the run's position from its episode.
+//!    Every quiet 30 ms it checks the plant's pid: a dead plant is reported
+//!    in one line (exit 1), or waited for with `--wait`.
 //! 4. At the last sample of an episode publish a [`phase::EPISODE_END`]
 //!    marker (the analyzer's episode boundary) and start a fresh controller;
 //!    stop after the plant's number of episodes, or when the plant is gone.

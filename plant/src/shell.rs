@@ -18,6 +18,16 @@
 //!      ([`PlankBlockPlant::step_holding`]). A plant more than one period
 //!      behind (a VM stall) re-anchors its schedule and counts an overrun:
 //!      ticks are never skipped, the plant's trace has every tick once.
+//!    - A dead controller (its pid gone when a wait times out, or the
+//!      `state` event reaching no listener) is noticed within about a
+//!      period: the plant runs on the extended feedforward (flag
+//!      `FALLBACK`, event `controller_died` in `faults`), waiting one period
+//!      per tick for a restarted controller, whose first command resumes
+//!      closed-loop control (`controller_rejoined`, `closed_loop_resumed`).
+//!      A dead analyzer is left behind (`analyzer_died`); a restarted one is
+//!      taken back. Commands are validated on receipt: malformed, duplicate
+//!      and out-of-order ones are refused and counted (`rejected_by_reason`).
+//!      See docs/reliability.md.
 //! 4. Write `plant-trace.csv` (every sample: the record of truth, with its
 //!    science digest) and `plant.json` into `--out`, also after a failure or
 //!    SIGINT/SIGTERM.
