@@ -29,7 +29,7 @@ use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `refspread analyzer`: the analyzer process of a run.
 #[derive(Debug, Clone, clap::Args)]
@@ -50,6 +50,10 @@ pub struct AnalyzerArgs {
     /// Do not draw latency.png.
     #[arg(long)]
     pub no_plot: bool,
+    /// When the plant dies, wait for a new plant of the run instead of exiting
+    /// (with a one-line message and exit code 1; the files are written either way).
+    #[arg(long)]
+    pub wait: bool,
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
@@ -57,6 +61,10 @@ pub struct AnalyzerArgs {
     #[arg(long)]
     pub quiet: bool,
 }
+
+/// How soon the analyzer notices that the plant died (it checks the plant's
+/// pid whenever no batch came for this long).
+const PLANT_CHECK: Duration = Duration::from_millis(30);
 
 /// What the analyzer found (`summary.json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -87,6 +95,15 @@ pub struct AnalyzerReport {
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
+    /// (episode, tick) of the first sample taken: not (1, 0) when this
+    /// analyzer joined a running run (a restart).
+    pub joined_at: Option<[u64; 2]>,
+    /// The local model was re-initialised from the plant's current e_R
+    /// because this analyzer joined a running run.
+    pub local_model_reinitialized: bool,
+    /// When it stopped taking samples (`CLOCK_MONOTONIC` ns): after the plant's
+    /// death, the moment it noticed.
+    pub ended_ns: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -108,6 +125,7 @@ struct Episodes<'b> {
     stray: u64,
     samples: u64,
     taken: u64,
+    joined_at: Option<[u64; 2]>,
 }
 
 impl<'b> Episodes<'b> {
@@ -141,11 +159,11 @@ impl<'b> Episodes<'b> {
     /// `trace-epN.csv`) and dropped, so memory does not grow with the episodes.
     fn finish_episode(&mut self) -> Result<()> {
         let summary = self.an.summary();
-        let i = self.finished.len();
-        let name = if i == 0 {
-            "trace.csv".to_owned()
-        } else {
-            format!("trace-ep{}.csv", i + 1)
+        // Named by the plant's episode number, so a restarted analyzer that
+        // joined mid-run does not overwrite the traces of earlier episodes.
+        let name = match self.sample_episode {
+            0 | 1 => "trace.csv".to_owned(),
+            e => format!("trace-ep{e}.csv"),
         };
         let path = self.out.join(name);
         write_trace(&path, self.an.trace())?;
@@ -161,23 +179,55 @@ impl<'b> Episodes<'b> {
     }
 
     /// Drain both streams; returns (samples processed, run over).
-    fn pump(&mut self, ports: &AnalyzerPorts<8, 3>, episodes: u32) -> Result<(usize, bool)> {
+    fn pump(
+        &mut self,
+        ports: &AnalyzerPorts<8, 3>,
+        episodes: u32,
+        run: &str,
+    ) -> Result<(usize, bool)> {
         let mut n = 0;
         while let Some(s) = ports.receive_state()? {
             let received = monotonic_ns();
             n += 1;
             self.taken += 1;
+            if self.joined_at.is_none() && s.check().is_ok() {
+                self.joined_at = Some([s.episode as u64, s.tick]);
+                if s.episode > 1 || s.tick > 0 {
+                    // Restarted mid-run: start where the plant is.
+                    self.sample_episode = s.episode.max(1);
+                    self.cmd_episode = self.sample_episode;
+                    self.an.reinitialize();
+                    eprintln!(
+                        "analyzer: run {run}: joined the running run at episode {} tick {}; the local model is re-initialised from the current e_R",
+                        s.episode, s.tick
+                    );
+                }
+            }
             self.feed_commands(ports, Some(s.tick))?;
-            if s.flags & flags::DOMAIN_EXIT == 0 {
+            let exit = s.flags & flags::DOMAIN_EXIT != 0;
+            if !exit {
                 self.samples += 1;
-                if let Some(mut r) = self.an.on_sample(&s, received) {
-                    r.analyzed = self.taken;
-                    ports.publish_report(&r)?;
+                match self.an.on_sample(&s, received) {
+                    Some(mut r) => {
+                        r.analyzed = self.taken;
+                        ports.publish_report(&r)?;
+                    }
+                    // Refused (malformed, duplicate, out of order): counted, and
+                    // its flags mean nothing.
+                    None => {
+                        self.samples -= 1;
+                        continue;
+                    }
                 }
             }
             if s.flags & flags::FINAL != 0 {
+                let episode = if s.episode > 0 {
+                    s.episode
+                } else {
+                    self.sample_episode
+                };
                 self.finish_episode()?;
-                if s.flags & flags::DOMAIN_EXIT != 0 || self.finished.len() as u32 >= episodes {
+                if exit || episode >= episodes {
                     return Ok((n, true));
                 }
             }
@@ -220,8 +270,21 @@ fn fmt_map(m: &BTreeMap<String, f64>) -> String {
 }
 
 /// Run the analyzer process; the report is also written to `summary.json`.
+/// With `--wait`, a plant's death is followed by waiting for a new plant.
 pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     refspread::transport::init();
+    loop {
+        match session(args) {
+            Err(TransportError::PeerGone(msg)) if args.wait => {
+                eprintln!("{msg}; waiting for a new plant (--wait)");
+            }
+            r => return r,
+        }
+    }
+}
+
+/// One connection to a plant, from the handshake to the files.
+fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     if let Some(cpu) = args.cpu
         && let Err(e) = pin_to_cpu(cpu)
     {
@@ -265,35 +328,38 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         stray: 0,
         samples: 0,
         taken: 0,
+        joined_at: None,
     };
-    let mut last_data = Instant::now();
+    let mut noticed = None;
     let outcome: Result<()> = loop {
         if stop_requested() {
             break Err(TransportError::Terminated);
         }
-        let (n, done) = match eps.pump(&ports, plant.episodes) {
+        let (n, done) = match eps.pump(&ports, plant.episodes, run.id()) {
             Ok(v) => v,
             Err(e) => break Err(e),
         };
         if n > 0 {
             let _ = ports.notify_report();
-            last_data = Instant::now();
         }
         if done {
             break Ok(());
         }
         if n == 0 {
-            match ports.wait_batch(Duration::from_secs(1)) {
+            match ports.wait_batch(PLANT_CHECK) {
                 Ok(Wake::Notified) => {}
                 Ok(Wake::Quiet) => {
-                    if last_data.elapsed() >= Duration::from_secs(1)
-                        && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
-                    {
+                    // Every quiet wake checks the plant (kill(pid, 0): microseconds).
+                    if !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_)) {
+                        noticed = Some(monotonic_ns());
+                        // Remove what the dead plant left, so the next start finds a clean run.
+                        run.cleanup_dead_nodes_logged("analyzer");
                         break Err(TransportError::PeerGone(format!(
-                            "analyzer: run {}: the plant (pid {}) is gone after {} episode(s); reports flushed",
+                            "analyzer: run {}: the plant (pid {}) is gone after episode {} tick {}; reports flushed",
                             run.id(),
                             plant.pid,
-                            eps.finished.len()
+                            eps.sample_episode,
+                            eps.an.trace().last().map_or(0, |r| r.tick)
                         )));
                     }
                 }
@@ -301,6 +367,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             }
         }
     };
+    let ended_ns = noticed.unwrap_or_else(monotonic_ns);
     let completed = eps.finished.len() as u32;
     if !eps.an.trace().is_empty() {
         // A partial episode (the run stopped early): report it too.
@@ -348,6 +415,9 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         episodes: eps.finished.iter().map(|(s, _)| s.clone()).collect(),
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
+        joined_at: eps.joined_at,
+        local_model_reinitialized: eps.joined_at.is_some_and(|j| j != [1, 0]),
+        ended_ns,
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files,
     };

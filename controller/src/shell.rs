@@ -6,10 +6,14 @@
 //! 2. Open the data ports with the limits the plant's Hello implies and
 //!    announce READY.
 //! 3. Block on the plant's `state` event; on each wake take the newest
-//!    queued sample (older ones are skipped: their ticks are over), answer it
-//!    with a command written in place into shared memory, wake the plant.
-//!    A refused sample is answered with a [`phase::REFUSED`] command, so the
-//!    plant runs that tick on feedforward without waiting.
+//!    valid queued sample (older ones are skipped: their ticks are over),
+//!    answer it with a command written in place into shared memory, wake the
+//!    plant. Malformed, duplicate and out-of-order samples are refused,
+//!    counted and not answered. A controller started mid-run (a restart)
+//!    simply answers the next sample: its (i, k) bookkeeping comes from the
+//!    sample's mode and macro counter, the run's position from its episode.
+//!    Every quiet 30 ms it checks the plant's pid: a dead plant is reported
+//!    in one line (exit 1), or waited for with `--wait`.
 //! 4. At the last sample of an episode publish a [`phase::EPISODE_END`]
 //!    marker (the analyzer's episode boundary) and start a fresh controller;
 //!    stop after the plant's number of episodes, or when the plant is gone.
@@ -21,9 +25,13 @@ use refspread::transport::{
     ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
     TransportError, Wake, open_bundle, pin_to_cpu, process_usage,
 };
-use refspread::wire::{Command, Hello, SCHEMA_VERSION, flags, hello_state, monotonic_ns, phase};
+use refspread::wire::inject::{Inject, InjectPlan};
+use refspread::wire::{
+    Command, Hello, Rejects, SCHEMA_VERSION, StateSample, WireError, flags, hello_state,
+    monotonic_ns, phase,
+};
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `refspread controller`: the controller process of a run.
 #[derive(Debug, Clone, clap::Args)]
@@ -40,6 +48,10 @@ pub struct ControllerArgs {
     /// Seconds to wait for the plant to join.
     #[arg(long, default_value_t = 60.0)]
     pub connect_timeout: f64,
+    /// When the plant dies, wait for a new plant of the run instead of exiting
+    /// (with a one-line message and exit code 1).
+    #[arg(long)]
+    pub wait: bool,
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
@@ -59,16 +71,30 @@ pub struct ControllerReport {
     pub run_id: String,
     /// Commands published.
     pub commands: u64,
-    /// Samples refused (answered with [`phase::REFUSED`]).
+    /// Samples refused and not answered: malformed (schema, non-finite), duplicate or
+    /// out-of-order ticks.
+    pub rejected: u64,
+    /// `rejected` by reason.
+    pub rejected_by_reason: Rejects,
+    /// Valid samples the controller component could not answer (answered with
+    /// [`phase::REFUSED`]: feedforward only).
     pub refused: u64,
+    /// (episode, tick) of the first sample answered: not (1, 0) when this
+    /// controller joined a running run (a restart).
+    pub first_sample: Option<[u64; 2]>,
     /// Samples skipped because a newer one was queued.
     pub skipped: u64,
+    /// Samples that never arrived (sequence gaps within an episode).
+    pub sample_gaps: u64,
     /// Episodes seen to their end.
     pub episodes: u32,
     /// CPU time of the process (user + system) [s].
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
+    /// When it stopped serving (`CLOCK_MONOTONIC` ns): after the plant's death, the
+    /// moment it noticed.
+    pub ended_ns: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
 }
@@ -87,6 +113,36 @@ fn refusal(tick: u64, received: u64) -> Command<8, 3> {
     }
 }
 
+/// How soon a controller notices that the plant died (it checks the
+/// plant's pid whenever no sample came for this long).
+const PLANT_CHECK: Duration = Duration::from_millis(30);
+
+/// The sample's place in the run: (episode, tick).
+fn key(s: &StateSample<8, 3>) -> (u32, u64) {
+    (s.episode, s.tick)
+}
+
+fn inject(
+    ports: &ControllerPorts<8, 3>,
+    plan: &InjectPlan,
+    episode: u32,
+    cmd: &Command<8, 3>,
+    previous: &Option<Command<8, 3>>,
+) -> Result<()> {
+    for kind in plan.at(episode, cmd.tick) {
+        let mut bad = *cmd;
+        match kind {
+            Inject::NonFinite => bad.feedback[0] = f64::NAN,
+            Inject::Schema => bad.schema = SCHEMA_VERSION + 1,
+            Inject::Duplicate => bad = previous.unwrap_or(*cmd),
+            Inject::OutOfOrder => bad.tick -= 3,
+        }
+        bad.sent_ns = monotonic_ns();
+        ports.publish(&bad)?;
+    }
+    Ok(())
+}
+
 /// Answer samples until the plant's episodes are over (or it is gone).
 fn serve(
     run: &Run,
@@ -94,17 +150,47 @@ fn serve(
     bundle: &LoadedBundle<8, 3>,
     strategy: UnspecifiedStrategy,
     plant: &Hello,
+    plan: &InjectPlan,
     report: &mut ControllerReport,
 ) -> Result<()> {
     let mut controller = PlankBlockController::new(bundle, strategy);
     let mut warned = false;
-    let mut quiet_since = Instant::now();
+    let mut last: Option<(u32, u64)> = None;
+    let mut previous: Option<Command<8, 3>> = None;
     loop {
-        // The newest queued sample, stopping at an episode's last one.
-        let mut newest = None;
+        // The newest valid queued sample, stopping at an episode's last one;
+        // malformed, duplicate and out-of-order samples are refused and counted.
+        let mut newest: Option<(StateSample<8, 3>, u64)> = None;
+        let mut skipped_now = 0u64;
         while let Some(s) = ports.receive_state()? {
+            let newest_key = newest.as_ref().map(|(n, _)| key(n)).or(last);
+            // The plant's domain-exit marker repeats the last sample's tick.
+            let exit = s.flags & flags::DOMAIN_EXIT != 0;
+            let verdict = s.check().and_then(|()| match newest_key {
+                _ if exit => Ok(()),
+                Some(l) if key(&s) == l => Err(WireError::Duplicate(s.tick)),
+                Some(l) if key(&s) < l => Err(WireError::OutOfOrder {
+                    got: s.tick,
+                    expected: l.1 + 1,
+                }),
+                _ => Ok(()),
+            });
+            if let Err(e) = verdict {
+                report.rejected_by_reason.count(&e);
+                report.rejected += 1;
+                if !warned {
+                    warned = true;
+                    eprintln!(
+                        "controller: run {}: refused a sample (tick {}): {e}; not answered",
+                        run.id(),
+                        s.tick
+                    );
+                }
+                continue;
+            }
             if newest.is_some() {
                 report.skipped += 1;
+                skipped_now += 1;
             }
             let end = s.flags & flags::FINAL != 0;
             newest = Some((s, monotonic_ns()));
@@ -113,28 +199,49 @@ fn serve(
             }
         }
         let Some((s, received)) = newest else {
-            if ports.wait_state(Duration::from_secs(1))? == Wake::Notified {
-                quiet_since = Instant::now();
-            } else if quiet_since.elapsed() >= Duration::from_secs(1)
+            // Every quiet wake checks the plant (kill(pid, 0): microseconds).
+            if ports.wait_state(PLANT_CHECK)? == Wake::Quiet
                 && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
             {
+                report.ended_ns = monotonic_ns();
+                // Remove what the dead plant left, so the next start finds a clean run.
+                run.cleanup_dead_nodes_logged("controller");
+                let at = last.map_or("before its first sample".to_owned(), |(e, t)| {
+                    format!("after episode {e} tick {t}")
+                });
                 return Err(TransportError::PeerGone(format!(
-                    "controller: run {}: the plant (pid {}) is gone after {} episode(s); stopping",
+                    "controller: run {}: the plant (pid {}) is gone {at}; report flushed",
                     run.id(),
                     plant.pid,
-                    report.episodes
                 )));
             }
             continue;
         };
-        quiet_since = Instant::now();
+        // Samples of this episode that never arrived (a full buffer): a sequence gap.
+        if let Some((e, t)) = last
+            && e == s.episode
+            && s.flags & flags::DOMAIN_EXIT == 0
+        {
+            report.sample_gaps += s.tick.saturating_sub(t + 1).saturating_sub(skipped_now);
+        }
+        last = Some(key(&s));
+        if report.first_sample.is_none() {
+            report.first_sample = Some([s.episode as u64, s.tick]);
+        }
         if s.flags & flags::FINAL != 0 {
             report.episodes += 1;
             let mut marker = refusal(s.tick, received);
             marker.phase = phase::EPISODE_END;
             marker.sent_ns = monotonic_ns();
             ports.publish(&marker)?;
-            if report.episodes >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
+            // The sample says which episode it ends (a restarted controller
+            // has not seen them all); 0 (unknown) falls back to counting.
+            let episode = if s.episode > 0 {
+                s.episode
+            } else {
+                report.episodes
+            };
+            if episode >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
                 return Ok(());
             }
             controller = PlankBlockController::new(bundle, strategy);
@@ -144,20 +251,21 @@ fn serve(
             Ok(c) => c,
             Err(e) => {
                 report.refused += 1;
-                if !warned {
-                    warned = true;
-                    eprintln!(
-                        "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
-                        run.id(),
-                        s.tick
-                    );
-                }
+                eprintln!(
+                    "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
+                    run.id(),
+                    s.tick
+                );
                 refusal(s.tick, received)
             }
         };
         cmd.sent_ns = monotonic_ns();
+        if !plan.is_empty() {
+            inject(ports, plan, s.episode, &cmd, &previous)?;
+        }
         ports.publish(&cmd)?;
         ports.notify_plant()?;
+        previous = Some(cmd);
         report.commands += 1;
     }
 }
@@ -174,18 +282,41 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     let run = Run::new(&args.run_id)?;
     let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
     let id = Identity::of(&bundle);
+    let plan = InjectPlan::from_env("REFSPREAD_TEST_INJECT_COMMANDS")
+        .map_err(|e| TransportError::Refused(format!("controller: {e}")))?;
+    loop {
+        let (report, outcome) = session(args, &run, &bundle, &scenario, &id, &plan)?;
+        match outcome {
+            Err(TransportError::PeerGone(msg)) if args.wait => {
+                eprintln!("{msg}; waiting for a new plant (--wait)");
+            }
+            Err(e) => return Err(e),
+            Ok(()) => return Ok(finish(args, &run, report)),
+        }
+    }
+}
+
+/// One connection to a plant: handshake, serve, write `controller.json`.
+fn session(
+    args: &ControllerArgs,
+    run: &Run,
+    bundle: &LoadedBundle<8, 3>,
+    scenario: &refspread::scenario::Scenario,
+    id: &Identity,
+    plan: &InjectPlan,
+) -> Result<(ControllerReport, Result<()>)> {
     let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Controller)?;
     let mut hs = Handshake::open(
         &node,
-        &run,
+        run,
         id.hello(Role::Controller, Pacing::Lockstep, 0),
         &id.bundle_path,
     )?;
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
-    let ports = ControllerPorts::<8, 3>::open(&node, &run, &limits)?;
+    let ports = ControllerPorts::<8, 3>::open(&node, run, &limits)?;
     hs.announce(hello_state::READY)?;
 
     let mut report = ControllerReport {
@@ -193,34 +324,45 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
         ..ControllerReport::default()
     };
     let outcome = serve(
-        &run,
+        run,
         &ports,
-        &bundle,
+        bundle,
         scenario.control.unspecified,
         &plant,
+        plan,
         &mut report,
     );
+    if report.ended_ns == 0 {
+        report.ended_ns = monotonic_ns();
+    }
     (report.cpu_s, report.max_rss_kib) = process_usage();
     report.error = outcome.as_ref().err().map(|e| e.to_string());
     if let Some(out) = &args.out {
         let path = out.join("controller.json");
         let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
+        // Written whole, then renamed: a reader never sees half a report.
+        let tmp = out.join(format!(".controller.json.{}", std::process::id()));
         std::fs::create_dir_all(out)
-            .and_then(|_| std::fs::write(&path, json + "\n"))
+            .and_then(|_| std::fs::write(&tmp, json + "\n"))
+            .and_then(|_| std::fs::rename(&tmp, &path))
             .map_err(|e| {
                 TransportError::Other(format!("controller: cannot write {}: {e}", path.display()))
             })?;
     }
-    outcome?;
+    Ok((report, outcome))
+}
+
+fn finish(args: &ControllerArgs, run: &Run, report: ControllerReport) -> ControllerReport {
     if !args.quiet {
         println!(
-            "controller: run {}: {} commands over {} episode(s); refused {}, skipped {}",
+            "controller: run {}: {} commands over {} episode(s); rejected {}, refused {}, skipped {}",
             run.id(),
             report.commands,
             report.episodes,
+            report.rejected,
             report.refused,
             report.skipped
         );
     }
-    Ok(report)
+    report
 }

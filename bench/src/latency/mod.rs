@@ -25,7 +25,7 @@ use crate::error::CliError;
 use crate::inprocess::InProcess;
 use crate::pipeline::prepare::{ScenarioArgs, prepare_bundle};
 use crate::pipeline::run::{RunArgs, default_run_id, execute, placement};
-use crate::pipeline::spawn::{Children, Waited};
+use crate::pipeline::spawn::{Children, Restart, Waited};
 use dist::hist;
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
@@ -225,7 +225,7 @@ fn raw_ring(
             .spawn(role, c)
             .map_err(|e| CliError::internal(format!("cannot start the ring's {role}: {e}")))?;
     }
-    let waited = children.wait();
+    let waited = children.wait(Restart::NEVER);
     drop(children); // reaps everything and removes the ring's iceoryx2 files
     match waited {
         Waited::AllOk => {}
@@ -468,6 +468,8 @@ fn pipeline(
         spin_us: args.spin_us,
         wait_spin_us: args.wait_spin_us,
         rt_priority: None, // already set on this process, inherited
+        no_restart: true,
+        max_restarts: 0,
         connect_timeout: 30.0,
         json: true,
     };

@@ -116,6 +116,8 @@ fn empty_sample() -> StateSample<8, 3> {
         schema: SCHEMA_VERSION,
         flags: 0,
         tick: 0,
+        episode: 1,
+        reserved: 0,
         t: 0.0,
         x: [0.0; 8],
         mode: 0,

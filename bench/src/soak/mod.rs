@@ -26,7 +26,7 @@ mod tail;
 use crate::error::CliError;
 use crate::pipeline::prepare::{ScenarioArgs, prepare_bundle};
 use crate::pipeline::run::{RunArgs, default_run_id, placement, role_command};
-use crate::pipeline::spawn::{Children, Waited};
+use crate::pipeline::spawn::{Children, Restart, Waited};
 use refspread::transport::{
     Pacing, Role, Run, TimerFloor, allowed_cpus, default_out_dir, install_signal_handlers,
     open_bundle, pin_to_cpu, remove_run_files, stop_requested, timer_floor, validate_run_id,
@@ -399,6 +399,8 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         spin_us: args.spin_us,
         wait_spin_us: crate::latency::DEFAULT_WAIT_SPIN_US,
         rt_priority: None,
+        no_restart: true,
+        max_restarts: 0,
         connect_timeout: args.connect_timeout,
         json: false,
     };
@@ -435,7 +437,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
     // Children::wait reaps, stops the others on a failure or Ctrl-C, and
     // removes the run's iceoryx2 files when dropped: all on its own thread.
     let waiter = std::thread::spawn(move || {
-        let w = children.wait();
+        let w = children.wait(Restart::NEVER);
         drop(children);
         w
     });

@@ -275,7 +275,8 @@ impl Handshake {
                 return Err(TransportError::Terminated);
             }
             for h in self.pump()? {
-                if h.role == role::PLANT {
+                // A dead plant's last Hello may linger in the history.
+                if h.role == role::PLANT && super::process_alive(h.pid) {
                     compare(&self.own, &self.own_bundle, &h).map_err(TransportError::Refused)?;
                     return Ok(h);
                 }
@@ -291,6 +292,28 @@ impl Handshake {
             }
             self.wait(deadline)?;
         }
+    }
+
+    /// During a run: matching Hellos that arrived since the last call (a
+    /// controller or analyzer restarted mid-run announces itself here; the
+    /// newcomer is also sent our Hello again). A mismatching sender is
+    /// reported once on stderr and left out. Cheap (a few receives): the
+    /// plant calls it once per tick while a peer is missing.
+    pub fn newcomers(&mut self) -> Result<Vec<Hello>> {
+        let me = role::name(self.own.role);
+        let mut out = vec![];
+        for h in self.pump()? {
+            match compare(&self.own, &self.own_bundle, &h) {
+                Ok(()) => out.push(h),
+                Err(msg) => {
+                    if !self.warned.contains(&h.pid) {
+                        self.warned.push(h.pid);
+                        eprintln!("{me}: run {}: ignoring: {msg}", self.run_id);
+                    }
+                }
+            }
+        }
+        Ok(out)
     }
 
     /// Plant: wait until the controller and the analyzer are READY with
