@@ -9,7 +9,7 @@
 //! times are in docs/reliability.md.
 
 use crate::pipeline_support::{
-    Guard, assert_run_gone, bundle_in, in_process_digests, processes_of_run,
+    Guard, Launched, assert_run_gone, bundle_in, in_process_digests, processes_of_run,
 };
 use serde_json::Value;
 use std::path::Path;
@@ -84,15 +84,7 @@ const FALLBACK: u32 = refspread::wire::flags::FALLBACK;
 fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforward_and_a_restarted_controller_resumes()
  {
     let mut g = Guard::new("fault-ctl-rt");
-    let id = g.run_id("fctl");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "launcher",
-        &[
-            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime", "--json",
-        ],
-    );
+    let Launched { id, out, index: i } = g.start_run("fctl", &["--pacing", "realtime", "--json"]);
     let controller = role_pid(&id, "controller", &out);
     std::thread::sleep(Duration::from_millis(800));
     let killed = kill9(controller);
@@ -142,8 +134,12 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
     let median = gaps[gaps.len() / 2];
     assert!(
         (median - 1.0).abs() < 0.1,
-        "median period {median} ms over {} feedforward ticks",
-        gaps.len()
+        "median period {median} ms over {} feedforward ticks (quartiles {} / {} ms, min {} max {} ms)",
+        gaps.len(),
+        gaps[gaps.len() / 4],
+        gaps[3 * gaps.len() / 4],
+        gaps[0],
+        gaps[gaps.len() - 1]
     );
     // The restarted controller rebuilt its (i, k) bookkeeping from the samples:
     // the run still tracks.
@@ -157,22 +153,7 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
 fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouched_episodes_stay_bit_identical()
  {
     let mut g = Guard::new("fault-ctl-ls");
-    let id = g.run_id("fctlls");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "launcher",
-        &[
-            "run",
-            "--run-id",
-            &id,
-            "--out",
-            &out_s,
-            "--episodes",
-            "40",
-            "--json",
-        ],
-    );
+    let Launched { id, out, index: i } = g.start_run("fctlls", &["--episodes", "40", "--json"]);
     let controller = role_pid(&id, "controller", &out);
     std::thread::sleep(Duration::from_millis(300));
     let killed = kill9(controller);
@@ -206,24 +187,9 @@ fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouc
 fn a_killed_analyzer_leaves_the_plant_trace_bit_identical_and_its_restart_reinitialises_the_local_model()
  {
     let mut g = Guard::new("fault-ana");
-    let id = g.run_id("fana");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
     // 40 lockstep episodes: longer than the analyzer's buffer, so the plant
     // paces itself on the analyzer (flow control) and must notice its death.
-    let i = g.start(
-        "launcher",
-        &[
-            "run",
-            "--run-id",
-            &id,
-            "--out",
-            &out_s,
-            "--episodes",
-            "40",
-            "--json",
-        ],
-    );
+    let Launched { id, out, index: i } = g.start_run("fana", &["--episodes", "40", "--json"]);
     let analyzer = role_pid(&id, "analyzer", &out);
     std::thread::sleep(Duration::from_millis(300));
     kill9(analyzer);
@@ -353,23 +319,15 @@ fn a_killed_plant_makes_the_others_flush_and_exit_and_the_next_start_cleans_up_b
 #[test]
 fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end() {
     let mut g = Guard::new("fault-norestart");
-    let id = g.run_id("fnr");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "launcher",
+    // Feedforward alone (open loop) from mid-run stays in the validity
+    // domain only without a perturbation: --eps 0.
+    let Launched { id, out, index: i } = g.start_run(
+        "fnr",
         &[
-            "run",
-            "--run-id",
-            &id,
-            "--out",
-            &out_s,
             "--pacing",
             "realtime",
             "--no-restart",
             "--json",
-            // Feedforward alone (open loop) from mid-run stays in the validity
-            // domain only without a perturbation.
             "--eps",
             "0",
         ],
@@ -394,15 +352,7 @@ fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end
 #[test]
 fn sigterm_flushes_every_process_trace_and_report() {
     let mut g = Guard::new("fault-sigterm");
-    let id = g.run_id("fterm");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "launcher",
-        &[
-            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime",
-        ],
-    );
+    let Launched { id, out, index: i } = g.start_run("fterm", &["--pacing", "realtime"]);
     role_pid(&id, "controller", &out);
     std::thread::sleep(Duration::from_millis(700));
     // SAFETY: kill has no memory effects.
@@ -434,15 +384,7 @@ fn sigterm_flushes_every_process_trace_and_report() {
 #[test]
 fn a_run_whose_every_process_was_killed_leaves_nothing_the_next_run_with_its_id_cannot_clean() {
     let mut g = Guard::new("fault-all");
-    let id = g.run_id("fall");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "launcher",
-        &[
-            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime",
-        ],
-    );
+    let Launched { id, out, index: i } = g.start_run("fall", &["--pacing", "realtime"]);
     role_pid(&id, "controller", &out);
     std::thread::sleep(Duration::from_millis(300));
     // Everything at once, the launcher first (no restarts, no clean-up by anyone).
@@ -462,7 +404,14 @@ fn a_run_whose_every_process_was_killed_leaves_nothing_the_next_run_with_its_id_
     let f = g
         .run(
             "again",
-            &["run", "--run-id", &id, "--out", &out_s, "--json"],
+            &[
+                "run",
+                "--run-id",
+                &id,
+                "--out",
+                &out.to_string_lossy(),
+                "--json",
+            ],
             Duration::from_secs(60),
         )
         .ok();

@@ -2,7 +2,8 @@
 //! processes or shared memory behind, whatever happens.
 
 use crate::pipeline_support::{
-    Guard, assert_bit_identical, assert_run_gone, processes_of_run, scenario_with_contact_gains,
+    Guard, Launched, assert_bit_identical, assert_run_gone, processes_of_run,
+    scenario_with_contact_gains,
 };
 use std::time::{Duration, Instant};
 
@@ -68,15 +69,7 @@ fn two_runs_at_the_same_time_with_different_run_ids_do_not_interfere() {
 #[test]
 fn ctrl_c_stops_a_run_reaps_every_process_and_removes_its_files() {
     let mut g = Guard::new("sigint");
-    let id = g.run_id("sigint");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "launcher",
-        &[
-            "run", "--run-id", &id, "--out", &out_s, "--pacing", "realtime",
-        ],
-    );
+    let Launched { id, out, index: i } = g.start_run("sigint", &["--pacing", "realtime"]);
     // Wait until the plant has started ticking (its trace file exists).
     let deadline = Instant::now() + Duration::from_secs(60);
     while !(out.join("plant-trace.csv").exists() && processes_of_run(&id).len() == 4) {
@@ -104,25 +97,11 @@ fn ctrl_c_stops_a_run_reaps_every_process_and_removes_its_files() {
 #[test]
 fn a_controller_killed_mid_run_leaves_nothing_behind() {
     let mut g = Guard::new("kill");
-    let id = g.run_id("kill");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "launcher",
-        &[
-            "run",
-            "--run-id",
-            &id,
-            "--out",
-            &out_s,
-            "--pacing",
-            "realtime",
-            "--no-restart",
-            // Feedforward alone (open loop) from mid-run stays in the
-            // validity domain only without a perturbation.
-            "--eps",
-            "0",
-        ],
+    // Feedforward alone (open loop) from mid-run stays in the validity
+    // domain only without a perturbation: --eps 0.
+    let Launched { id, out, index: i } = g.start_run(
+        "kill",
+        &["--pacing", "realtime", "--no-restart", "--eps", "0"],
     );
     let deadline = Instant::now() + Duration::from_secs(60);
     let controller = loop {

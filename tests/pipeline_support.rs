@@ -60,6 +60,16 @@ struct Proc {
     stderr: PathBuf,
 }
 
+/// A `refspread run` started by [`Guard::start_run`].
+pub struct Launched {
+    /// Its run id.
+    pub id: String,
+    /// Its `--out` directory.
+    pub out: PathBuf,
+    /// Its index for [`Guard::wait`] and [`Guard::pid`].
+    pub index: usize,
+}
+
 /// One test's processes, run ids and scratch directory, cleaned up on drop.
 pub struct Guard {
     /// Scratch directory (removed on drop).
@@ -92,6 +102,18 @@ impl Guard {
         remove_run_files(&id);
         self.run_ids.push(id.clone());
         id
+    }
+
+    /// Start `refspread run --run-id <fresh id for tag> --out <dir>/out <extra...>`
+    /// as `launcher`.
+    pub fn start_run(&mut self, tag: &str, extra: &[&str]) -> Launched {
+        let id = self.run_id(tag);
+        let out = self.dir.join("out");
+        let out_s = out.to_string_lossy().into_owned();
+        let mut args = vec!["run", "--run-id", &id, "--out", &out_s];
+        args.extend_from_slice(extra);
+        let index = self.start("launcher", &args);
+        Launched { id, out, index }
     }
 
     /// Start `refspread args...` as `name` (stdout/stderr into files).
