@@ -63,23 +63,30 @@ where
         let t = a + j as f64 * h;
         let mid = lin(t + 0.5 * h);
         let right = lin(if j + 1 == m { b } else { t + h });
-        // RK4 for X' = A X (Phi) and G' = A G + B (Gamma).
-        let (a0, b0) = left;
-        let (a1, b1) = mid;
-        let (a2, b2) = right;
-        let k1p = a0 * phi;
-        let k1g = a0 * gamma + b0;
-        let k2p = a1 * (phi + k1p * (0.5 * h));
-        let k2g = a1 * (gamma + k1g * (0.5 * h)) + b1;
-        let k3p = a1 * (phi + k2p * (0.5 * h));
-        let k3g = a1 * (gamma + k2g * (0.5 * h)) + b1;
-        let k4p = a2 * (phi + k3p * h);
-        let k4g = a2 * (gamma + k3g * h) + b2;
-        phi += (k1p + (k2p + k3p) * 2.0 + k4p) * (h / 6.0);
-        gamma += (k1g + (k2g + k3g) * 2.0 + k4g) * (h / 6.0);
+        rk4_substep(&mut phi, &mut gamma, [&left, &mid, &right], h);
         left = right;
     }
     TickTransition { phi, gamma }
+}
+
+/// One classical RK4 substep of length `h` for `Phi' = A Phi` and
+/// `Gamma' = A Gamma + B`, with `(A, B)` at the substep's start, middle and end.
+fn rk4_substep<const NX: usize, const NU: usize>(
+    phi: &mut SMatrix<f64, NX, NX>,
+    gamma: &mut SMatrix<f64, NX, NU>,
+    [(a0, b0), (a1, b1), (a2, b2)]: [&(SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>); 3],
+    h: f64,
+) {
+    let k1p = a0 * *phi;
+    let k1g = a0 * *gamma + b0;
+    let k2p = a1 * (*phi + k1p * (0.5 * h));
+    let k2g = a1 * (*gamma + k1g * (0.5 * h)) + b1;
+    let k3p = a1 * (*phi + k2p * (0.5 * h));
+    let k3g = a1 * (*gamma + k2g * (0.5 * h)) + b1;
+    let k4p = a2 * (*phi + k3p * h);
+    let k4g = a2 * (*gamma + k3g * h) + b2;
+    *phi += (k1p + (k2p + k3p) * 2.0 + k4p) * (h / 6.0);
+    *gamma += (k1g + (k2g + k3g) * 2.0 + k4g) * (h / 6.0);
 }
 
 /// Transitions of segment `key` over consecutive intervals `[t_j, t_{j+1}]` of `grid`.
@@ -137,19 +144,8 @@ where
             let mut gamma = SMatrix::<f64, NX, NU>::zeros();
             for j in 0..m {
                 let base = 2 * m * k + 2 * j;
-                let (a0, b0) = &left[base];
-                let (a1, b1) = &left[base + 1];
-                let (a2, b2) = &left[base + 2];
-                let k1p = a0 * phi;
-                let k1g = a0 * gamma + b0;
-                let k2p = a1 * (phi + k1p * (0.5 * hs));
-                let k2g = a1 * (gamma + k1g * (0.5 * hs)) + b1;
-                let k3p = a1 * (phi + k2p * (0.5 * hs));
-                let k3g = a1 * (gamma + k2g * (0.5 * hs)) + b1;
-                let k4p = a2 * (phi + k3p * hs);
-                let k4g = a2 * (gamma + k3g * hs) + b2;
-                phi += (k1p + (k2p + k3p) * 2.0 + k4p) * (hs / 6.0);
-                gamma += (k1g + (k2g + k3g) * 2.0 + k4g) * (hs / 6.0);
+                let nodes = [&left[base], &left[base + 1], &left[base + 2]];
+                rk4_substep(&mut phi, &mut gamma, nodes, hs);
             }
             TickTransition { phi, gamma }
         })
