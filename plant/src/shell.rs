@@ -645,10 +645,22 @@ impl Loop<'_> {
             }
             let mut extra = 0;
             let got = match self.controller {
-                // No controller: wait one period for a restarted one's answer
-                // (also what keeps a lockstep plant at the control rate, so
-                // that a restart can catch up with the run), else feedforward.
-                None => match self.wait_any_command(k, sample.sent_ns + self.period_ns)? {
+                // No controller: wait for a restarted one's answer, else
+                // feedforward. Lockstep: one period (what keeps the plant at the
+                // control rate, so that a restart can catch up with the run).
+                // Realtime: half a period (a restarted controller answers in
+                // ~0.2 ms), so the tick is integrated before the next deadline;
+                // a full period would publish every tick late by the
+                // integration time and the plant would fall behind its rate.
+                None => match self.wait_any_command(
+                    k,
+                    sample.sent_ns
+                        + if realtime {
+                            self.period_ns / 2
+                        } else {
+                            self.period_ns
+                        },
+                )? {
                     Some((c, received)) => {
                         self.watch_for_peers(k)?;
                         Got::Command(c, received)
