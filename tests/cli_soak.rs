@@ -3,7 +3,7 @@
 //! analyzer and the report, and leave nothing behind (also with `--stress`
 //! and after Ctrl-C).
 
-use crate::pipeline_support::{Guard, assert_run_gone, plant_trace};
+use crate::pipeline_support::{Guard, Launched, assert_run_gone, plant_trace};
 use serde_json::Value;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -118,29 +118,13 @@ fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
 #[test]
 fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
     let mut g = Guard::new("soak");
-    let id = g.run_id("soak");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
     // 5 s: two episodes of 3.001 s, after a 5 s timer-only baseline.
-    let r = g
-        .run(
-            "soak",
-            &[
-                "soak",
-                "--duration",
-                "5s",
-                "--rate",
-                "1000",
-                "--seed",
-                "7",
-                "--run-id",
-                &id,
-                "--out",
-                &out_s,
-            ],
-            Duration::from_secs(120),
-        )
-        .ok();
+    let Launched { id, out, index } = g.start_launcher(
+        "soak",
+        "soak",
+        &["--duration", "5s", "--rate", "1000", "--seed", "7"],
+    );
+    let r = g.wait(index, Duration::from_secs(120)).ok();
     assert!(
         r.stdout.contains("2 episode(s) completed of 2 planned"),
         "{}",
@@ -182,22 +166,8 @@ fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
 #[test]
 fn a_soak_under_stress_still_reports_and_stops_its_cpu_hog() {
     let mut g = Guard::new("soak-stress");
-    let id = g.run_id("soak-stress");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
-        "soak",
-        &[
-            "soak",
-            "--duration",
-            "3s",
-            "--stress",
-            "--run-id",
-            &id,
-            "--out",
-            &out_s,
-        ],
-    );
+    let Launched { id, out, index: i } =
+        g.start_launcher("soak", "soak-stress", &["--duration", "3s", "--stress"]);
     let pid = g.pid(i);
     let r = g.wait(i, Duration::from_secs(120)).ok();
     assert!(
@@ -229,21 +199,10 @@ fn a_soak_under_stress_still_reports_and_stops_its_cpu_hog() {
 #[test]
 fn ctrl_c_stops_a_soak_cleanly_and_still_writes_the_report() {
     let mut g = Guard::new("soak-int");
-    let id = g.run_id("soak-int");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let i = g.start(
+    let Launched { id, out, index: i } = g.start_launcher(
         "soak",
-        &[
-            "soak",
-            "--duration",
-            "1h",
-            "--no-timer-baseline",
-            "--run-id",
-            &id,
-            "--out",
-            &out_s,
-        ],
+        "soak-int",
+        &["--duration", "1h", "--no-timer-baseline"],
     );
     // Wait for the first episode's rows (written at its end, ~4 s in).
     let deadline = Instant::now() + Duration::from_secs(60);

@@ -107,12 +107,23 @@ impl Guard {
     /// Start `refspread run --run-id <fresh id for tag> --out <dir>/out <extra...>`
     /// as `launcher`.
     pub fn start_run(&mut self, tag: &str, extra: &[&str]) -> Launched {
+        self.start_launcher("run", tag, extra)
+    }
+
+    /// Start `refspread <command> --run-id <fresh id for tag> --out <dir>/out
+    /// <extra...>` (a launcher command: `run`, `soak`) as `command`.
+    pub fn start_launcher(&mut self, command: &str, tag: &str, extra: &[&str]) -> Launched {
         let id = self.run_id(tag);
         let out = self.dir.join("out");
         let out_s = out.to_string_lossy().into_owned();
-        let mut args = vec!["run", "--run-id", &id, "--out", &out_s];
+        let mut args = vec![command, "--run-id", &id, "--out", &out_s];
         args.extend_from_slice(extra);
-        let index = self.start("launcher", &args);
+        let name = if command == "run" {
+            "launcher"
+        } else {
+            command
+        };
+        let index = self.start(name, &args);
         Launched { id, out, index }
     }
 
