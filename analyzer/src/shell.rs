@@ -66,6 +66,12 @@ pub struct AnalyzerArgs {
 /// pid whenever no batch came for this long).
 const PLANT_CHECK: Duration = Duration::from_millis(30);
 
+/// The analyzer's first sample (episode, tick) was not the run's first: it
+/// joined a running run (a restart) and re-initialised the local model.
+fn joined_mid_run(joined_at: Option<[u64; 2]>) -> bool {
+    joined_at.is_some_and(|[episode, tick]| episode > 1 || tick > 0)
+}
+
 /// What the analyzer found (`summary.json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AnalyzerReport {
@@ -192,7 +198,7 @@ impl<'b> Episodes<'b> {
             self.taken += 1;
             if self.joined_at.is_none() && s.check().is_ok() {
                 self.joined_at = Some([s.episode as u64, s.tick]);
-                if s.episode > 1 || s.tick > 0 {
+                if joined_mid_run(self.joined_at) {
                     // Restarted mid-run: start where the plant is.
                     self.sample_episode = s.episode.max(1);
                     self.cmd_episode = self.sample_episode;
@@ -416,7 +422,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
         joined_at: eps.joined_at,
-        local_model_reinitialized: eps.joined_at.is_some_and(|j| j != [1, 0]),
+        local_model_reinitialized: joined_mid_run(eps.joined_at),
         ended_ns,
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files,

@@ -101,15 +101,8 @@ pub struct ControllerReport {
 
 fn refusal(tick: u64, received: u64) -> Command<8, 3> {
     Command {
-        schema: SCHEMA_VERSION,
-        phase: phase::REFUSED,
-        tick,
-        feedback: [0.0; 3],
         e_r: [f64::NAN; 8],
-        macro_index: 0,
-        mode: 0,
-        sample_received_ns: received,
-        sent_ns: 0,
+        ..Command::zero(phase::REFUSED, tick, received)
     }
 }
 
@@ -154,7 +147,8 @@ fn serve(
     report: &mut ControllerReport,
 ) -> Result<()> {
     let mut controller = PlankBlockController::new(bundle, strategy);
-    let mut warned = false;
+    // One line each for the first sample refused on the wire and by the controller.
+    let (mut warned, mut warned_refused) = (false, false);
     let mut last: Option<(u32, u64)> = None;
     let mut previous: Option<Command<8, 3>> = None;
     loop {
@@ -251,11 +245,14 @@ fn serve(
             Ok(c) => c,
             Err(e) => {
                 report.refused += 1;
-                eprintln!(
-                    "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
-                    run.id(),
-                    s.tick
-                );
+                if !warned_refused {
+                    warned_refused = true;
+                    eprintln!(
+                        "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
+                        run.id(),
+                        s.tick
+                    );
+                }
                 refusal(s.tick, received)
             }
         };

@@ -551,9 +551,8 @@ impl Loop<'_> {
         }
     }
 
-    fn inject(&mut self, sample: &StateSample<8, 3>) -> Result<()> {
-        let kinds: Vec<Inject> = self.inject.at(self.episode, sample.tick).collect();
-        for kind in kinds {
+    fn inject(&self, sample: &StateSample<8, 3>) -> Result<()> {
+        for kind in self.inject.at(self.episode, sample.tick) {
             let mut bad = *sample;
             match kind {
                 Inject::NonFinite => bad.x[0] = f64::NAN,

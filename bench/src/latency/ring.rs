@@ -25,10 +25,7 @@ use refspread::transport::{
     AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Role, Run, TransportError, Wake,
     pin_to_cpu, process_usage, set_timer_slack_ns, set_wait_spin_us, stop_requested, wait_until_ns,
 };
-use refspread::wire::{
-    Command, MAX_EVENTS_PER_TICK, Report, SCHEMA_VERSION, StateSample, TickEvent, flags,
-    monotonic_ns, phase,
-};
+use refspread::wire::{Command, Report, SCHEMA_VERSION, StateSample, flags, monotonic_ns, phase};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -109,29 +106,6 @@ pub struct RingPeerReport {
     pub cpu_s: f64,
     /// Peak RSS [KiB].
     pub max_rss_kib: u64,
-}
-
-fn empty_sample() -> StateSample<8, 3> {
-    StateSample {
-        schema: SCHEMA_VERSION,
-        flags: 0,
-        tick: 0,
-        episode: 1,
-        reserved: 0,
-        t: 0.0,
-        x: [0.0; 8],
-        mode: 0,
-        macro_index: 0,
-        micro_index: 0,
-        n_events: 0,
-        events: [TickEvent::NONE; MAX_EVENTS_PER_TICK],
-        u_applied: [0.0; 3],
-        feedback_applied: [0.0; 3],
-        command_tick: u64::MAX,
-        min_contact_force: f64::INFINITY,
-        sent_ns: 0,
-        command_received_ns: 0,
-    }
 }
 
 fn write_report(path: &PathBuf, v: &impl serde::Serialize) -> Result<(), CliError> {
@@ -222,7 +196,7 @@ fn plant(
     let (mut rt, mut p2c, mut c2p, mut wake) = (hist(), hist(), hist(), hist());
     let mut r = RingPlantReport::default();
     let mut analyzed = 0u64;
-    let mut sample = empty_sample();
+    let mut sample = StateSample::<8, 3>::blank(0);
     let t0 = monotonic_ns();
     let mut base = t0 + period_ns;
     for k in 0..samples {
@@ -369,17 +343,8 @@ fn controller(
         if s.flags & flags::FINAL != 0 {
             break;
         }
-        let c = Command {
-            schema: SCHEMA_VERSION,
-            phase: phase::MEASURABLE,
-            tick: s.tick,
-            feedback: [0.0; 3],
-            e_r: [0.0; 8],
-            macro_index: 0,
-            mode: 0,
-            sample_received_ns: received,
-            sent_ns: monotonic_ns(),
-        };
+        let mut c = Command::zero(phase::MEASURABLE, s.tick, received);
+        c.sent_ns = monotonic_ns();
         ports.publish(&c)?;
         ports.notify_plant()?;
         r.commands += 1;

@@ -380,7 +380,7 @@ pub fn wait_on_precise(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Resu
     match l.try_wait(|_| {}) {
         Ok(0) => Ok(Wake::Quiet),
         Ok(_) => Ok(Wake::Notified),
-        Err(e) => Err(TransportError::iceoryx(format!("wait on {what}"), e)),
+        Err(e) => wait_error(e, what),
     }
 }
 

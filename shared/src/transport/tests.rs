@@ -1,5 +1,5 @@
 use super::*;
-use crate::wire::{Command, Hello, SCHEMA_VERSION, StateSample, TickEvent, hello_state, phase};
+use crate::wire::{Command, Hello, SCHEMA_VERSION, StateSample, hello_state, phase};
 use std::time::Duration;
 
 fn unique(tag: &str) -> String {
@@ -8,24 +8,12 @@ fn unique(tag: &str) -> String {
 
 fn sample(tick: u64) -> StateSample<8, 3> {
     StateSample {
-        schema: SCHEMA_VERSION,
-        flags: 0,
-        tick,
         t: tick as f64 * 1e-3,
         x: [tick as f64; 8],
-        mode: 0,
-        macro_index: 0,
         micro_index: 1,
-        n_events: 0,
-        events: [TickEvent::NONE; 4],
         u_applied: [1.0; 3],
-        feedback_applied: [0.0; 3],
-        command_tick: u64::MAX,
-        min_contact_force: f64::INFINITY,
         sent_ns: 7,
-        command_received_ns: 0,
-        episode: 1,
-        reserved: 0,
+        ..StateSample::blank(tick)
     }
 }
 
@@ -45,15 +33,9 @@ impl Drop for Files {
 
 fn command(tick: u64) -> Command<8, 3> {
     Command {
-        schema: SCHEMA_VERSION,
-        phase: phase::MEASURABLE,
-        tick,
         feedback: [0.5; 3],
-        e_r: [0.0; 8],
-        macro_index: 0,
-        mode: 0,
-        sample_received_ns: 1,
         sent_ns: 2,
+        ..Command::zero(phase::MEASURABLE, tick, 1)
     }
 }
 

@@ -219,6 +219,52 @@ pub struct Hello {
     pub version: [u8; 32],
 }
 
+impl<const NX: usize, const NU: usize> StateSample<NX, NU> {
+    /// A sample of tick `tick` with every number zero (no command applied
+    /// yet, no event, no contact force): the payload of the raw-IPC ring and
+    /// of tests, which move samples without a plant behind them.
+    pub fn blank(tick: u64) -> Self {
+        StateSample {
+            schema: SCHEMA_VERSION,
+            flags: 0,
+            tick,
+            t: 0.0,
+            x: [0.0; NX],
+            mode: 0,
+            macro_index: 0,
+            micro_index: 0,
+            n_events: 0,
+            events: [TickEvent::NONE; MAX_EVENTS_PER_TICK],
+            u_applied: [0.0; NU],
+            feedback_applied: [0.0; NU],
+            command_tick: u64::MAX,
+            min_contact_force: f64::INFINITY,
+            sent_ns: 0,
+            command_received_ns: 0,
+            episode: 1,
+            reserved: 0,
+        }
+    }
+}
+
+impl<const NX: usize, const NU: usize> Command<NX, NU> {
+    /// A command of `phase` for tick `tick` with zero feedback and zero e_R,
+    /// answering a sample received at `sample_received_ns` (not yet sent).
+    pub fn zero(phase: u32, tick: u64, sample_received_ns: u64) -> Self {
+        Command {
+            schema: SCHEMA_VERSION,
+            phase,
+            tick,
+            feedback: [0.0; NU],
+            e_r: [0.0; NX],
+            macro_index: 0,
+            mode: 0,
+            sample_received_ns,
+            sent_ns: 0,
+        }
+    }
+}
+
 impl Hello {
     /// This build's version string as a fixed-size field.
     ///
