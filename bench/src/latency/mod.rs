@@ -24,7 +24,7 @@ pub use dist::Dist;
 use crate::error::CliError;
 use crate::inprocess::InProcess;
 use crate::pipeline::prepare::{ScenarioArgs, prepare_bundle};
-use crate::pipeline::run::{RunArgs, default_run_id, execute, placement};
+use crate::pipeline::run::{ProcessArgs, RunArgs, default_run_id, execute};
 use crate::pipeline::spawn::{Children, Restart, Waited};
 use dist::hist;
 use refspread::sim::SimOptions;
@@ -83,22 +83,8 @@ pub struct LatencyArgs {
     /// most 3 s.
     #[arg(long, value_parser = clap::value_parser!(u64).range(2..))]
     pub samples: Option<u64>,
-    /// CPU placement of the ring's and the pipeline's processes (and of the timer loop): `auto`
-    /// (plant and controller on the first allowed CPU, analyzer on the second), `none`, or
-    /// `P,C,A`.
-    #[arg(long, alias = "cpu-affinity", default_value = "auto")]
-    pub pin: String,
-    /// Realtime: sleep until this many microseconds before each deadline, then spin.
-    #[arg(long, default_value_t = 100.0)]
-    pub spin_us: f64,
-    /// Plant and controller (ring and pipeline): poll the event for up to this many
-    /// microseconds before blocking on it (bounded spin-then-block; 0: block at once).
-    #[arg(long, default_value_t = DEFAULT_WAIT_SPIN_US)]
-    pub wait_spin_us: f64,
-    /// SCHED_FIFO at this priority (1-99) for this process and every process it starts;
-    /// refused (exit 2) when the kernel does not permit it.
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=99))]
-    pub rt_priority: Option<u32>,
+    #[command(flatten)]
+    pub process: ProcessArgs,
     /// Run id prefix: the ring runs as <id>-ring, the pipeline as <id>-pipe [default:
     /// l<pid>-<unix seconds>].
     #[arg(long)]
@@ -207,12 +193,12 @@ fn raw_ring(
             .arg("--samples")
             .arg(samples.to_string())
             .arg("--spin-us")
-            .arg(args.spin_us.to_string())
+            .arg(args.process.spin_us.to_string())
             .arg("--wait-spin-us")
             .arg(if role == Role::Analyzer {
                 "0".to_owned()
             } else {
-                args.wait_spin_us.to_string()
+                args.process.wait_spin_us.to_string()
             })
             .arg("--report")
             .arg(report(role))
@@ -306,7 +292,7 @@ fn timer_only(
         Pacing::Realtime => samples,
         Pacing::Lockstep => samples.min((3.0 * args.rate).ceil() as u64 + 1),
     };
-    let spin_ns = (args.spin_us * 1e3) as u64;
+    let spin_ns = (args.process.spin_us * 1e3) as u64;
     let cpu = pins[0];
     let f = std::thread::scope(|s| {
         s.spawn(move || {
@@ -333,7 +319,7 @@ fn timer_only(
         cpu_s: None,
         note: format!(
             "wake-up lateness at {} Hz (sleep to {} us before each deadline, then spin)",
-            args.rate, args.spin_us
+            args.rate, args.process.spin_us
         ),
     })
 }
@@ -464,10 +450,10 @@ fn pipeline(
         out: Some(out.to_path_buf()),
         run_id: Some(run_id.to_owned()),
         bundle: Some(bundle.to_path_buf()),
-        pin: args.pin.clone(),
-        spin_us: args.spin_us,
-        wait_spin_us: args.wait_spin_us,
-        rt_priority: None, // already set on this process, inherited
+        process: ProcessArgs {
+            rt_priority: None, // already set on this process, inherited
+            ..args.process.clone()
+        },
         no_restart: true,
         max_restarts: 0,
         connect_timeout: 30.0,
@@ -543,16 +529,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
             args.rate
         )));
     }
-    if !(args.wait_spin_us.is_finite() && (0.0..=1e6).contains(&args.wait_spin_us)) {
-        return Err(CliError::bad(format!(
-            "--wait-spin-us {}: must be in [0, 1e6] microseconds",
-            args.wait_spin_us
-        )));
-    }
-    if let Some(p) = args.rt_priority {
-        set_rt_priority(p)?;
-    }
-    let pins = placement(&args.pin)?;
+    let pins = args.process.apply()?;
     let base = args.run_id.clone().unwrap_or_else(|| {
         let id = default_run_id();
         format!("l{}", &id[1..])
@@ -581,9 +558,10 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         "{} at {} Hz, {samples} ticks per loop, pin {}, wait spin {} us, {}; load average {}",
         args.pacing,
         args.rate,
-        args.pin,
-        args.wait_spin_us,
-        args.rt_priority
+        args.process.pin,
+        args.process.wait_spin_us,
+        args.process
+            .rt_priority
             .map_or("SCHED_OTHER".to_owned(), |p| format!("SCHED_FIFO {p}")),
         load_average()
     ));
@@ -654,10 +632,10 @@ fn report_json(
         "pacing": args.pacing.as_str(),
         "rate_hz": args.rate,
         "samples": samples,
-        "pin": args.pin,
-        "spin_us": args.spin_us,
-        "wait_spin_us": args.wait_spin_us,
-        "rt_priority": args.rt_priority,
+        "pin": args.process.pin,
+        "spin_us": args.process.spin_us,
+        "wait_spin_us": args.process.wait_spin_us,
+        "rt_priority": args.process.rt_priority,
         "load_average": load_average(),
         "cpus": refspread::transport::allowed_cpus().len(),
         "raw_ring": ring,
@@ -684,9 +662,10 @@ fn report_text(j: &Value, args: &LatencyArgs) -> String {
         j["pacing"].as_str().unwrap_or("?"),
         j["rate_hz"],
         j["samples"],
-        args.pin,
-        args.wait_spin_us,
-        args.rt_priority
+        args.process.pin,
+        args.process.wait_spin_us,
+        args.process
+            .rt_priority
             .map_or("SCHED_OTHER".to_owned(), |p| format!("SCHED_FIFO {p}")),
         j["load_average"].as_str().unwrap_or("?")
     );

@@ -52,24 +52,8 @@ pub struct RunArgs {
     /// Use this Bundle (from `refspread prepare`) instead of building one.
     #[arg(long)]
     pub bundle: Option<PathBuf>,
-    /// CPU placement: `auto` (plant and controller share the first allowed CPU, the analyzer gets
-    /// the second: a hand-off on one vCPU avoids waking an idle vCPU, 30-110 us here; at 10 kHz
-    /// this cut late ticks from 60 % to 5 %), `none`, or three CPU numbers `P,C,A`.
-    #[arg(long, default_value = "auto")]
-    pub pin: String,
-    /// Realtime: the plant sleeps until this many microseconds before each deadline, then spins
-    /// on the clock (capped at a quarter period; 0: sleep only).
-    #[arg(long, default_value_t = 100.0)]
-    pub spin_us: f64,
-    /// Plant and controller: poll the event for up to this many microseconds before blocking
-    /// on it (bounded spin-then-block; 0: block at once). Measured with `refspread latency`
-    /// (BENCHMARKS.md).
-    #[arg(long, default_value_t = crate::latency::DEFAULT_WAIT_SPIN_US)]
-    pub wait_spin_us: f64,
-    /// Run every process with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an
-    /// RLIMIT_RTPRIO; refused with exit code 2 when not permitted).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=99))]
-    pub rt_priority: Option<u32>,
+    #[command(flatten)]
+    pub process: ProcessArgs,
     /// Seconds the processes wait for each other at start-up.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
@@ -86,7 +70,50 @@ pub struct RunArgs {
     pub json: bool,
 }
 
-pub(crate) fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
+/// Where the pipeline's processes run and how they wait: shared by `run`,
+/// `latency` and `soak`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProcessArgs {
+    /// CPU placement: `auto` (plant and controller share the first allowed CPU, the analyzer gets
+    /// the second: a hand-off on one vCPU avoids waking an idle vCPU, 30-110 us here; at 10 kHz
+    /// this cut late ticks from 60 % to 5 %), `none`, or three CPU numbers `P,C,A`. A timer-only
+    /// loop (`latency`, `soak`) runs on the plant's CPU.
+    #[arg(long, alias = "cpu-affinity", default_value = "auto")]
+    pub pin: String,
+    /// Realtime: the plant sleeps until this many microseconds before each deadline, then spins
+    /// on the clock (capped at a quarter period; 0: sleep only).
+    #[arg(long, default_value_t = 100.0)]
+    pub spin_us: f64,
+    /// Plant and controller: poll the event for up to this many microseconds before blocking
+    /// on it (bounded spin-then-block; 0: block at once). Measured with `refspread latency`
+    /// (BENCHMARKS.md).
+    #[arg(long, default_value_t = crate::latency::DEFAULT_WAIT_SPIN_US)]
+    pub wait_spin_us: f64,
+    /// Run every process with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an
+    /// RLIMIT_RTPRIO; refused with exit code 2 when not permitted).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=99))]
+    pub rt_priority: Option<u32>,
+}
+
+impl ProcessArgs {
+    /// Check the options, switch this process (and so the processes it
+    /// starts) to SCHED_FIFO if asked, and return the CPU of plant,
+    /// controller and analyzer.
+    pub fn apply(&self) -> Result<[Option<usize>; 3], CliError> {
+        if !(self.wait_spin_us.is_finite() && (0.0..=1e6).contains(&self.wait_spin_us)) {
+            return Err(CliError::bad(format!(
+                "--wait-spin-us {}: must be in [0, 1e6] microseconds",
+                self.wait_spin_us
+            )));
+        }
+        if let Some(p) = self.rt_priority {
+            crate::latency::set_rt_priority(p)?;
+        }
+        placement(&self.pin)
+    }
+}
+
+fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
     match pin {
         "none" => Ok([None; 3]),
         "auto" => {
@@ -139,7 +166,8 @@ pub(crate) fn role_command(
         .stdout(Stdio::null());
     c.arg("--out").arg(out);
     if role != Role::Analyzer {
-        c.arg("--wait-spin-us").arg(args.wait_spin_us.to_string());
+        c.arg("--wait-spin-us")
+            .arg(args.process.wait_spin_us.to_string());
     }
     if role == Role::Plant {
         c.arg("--pacing")
@@ -147,7 +175,7 @@ pub(crate) fn role_command(
             .arg("--episodes")
             .arg(args.episodes.to_string())
             .arg("--spin-us")
-            .arg(args.spin_us.to_string());
+            .arg(args.process.spin_us.to_string());
     }
     if let Some(cpu) = cpu {
         c.arg("--cpu").arg(cpu.to_string());
@@ -177,12 +205,9 @@ pub fn main(args: &RunArgs) -> Result<(), CliError> {
 /// Run the pipeline and return the `run --json` object (also used by `refspread latency`).
 pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     install_signal_handlers();
-    if let Some(p) = args.rt_priority {
-        crate::latency::set_rt_priority(p)?;
-    }
+    let pins = args.process.apply()?;
     let run_id = args.run_id.clone().unwrap_or_else(default_run_id);
     validate_run_id(&run_id)?;
-    let pins = placement(&args.pin)?;
     let out = args.out.clone().unwrap_or_else(|| default_out_dir(&run_id));
     std::fs::create_dir_all(&out)
         .map_err(|e| CliError::internal(format!("cannot create {}: {e}", out.display())))?;

@@ -25,7 +25,7 @@ mod tail;
 
 use crate::error::CliError;
 use crate::pipeline::prepare::{ScenarioArgs, prepare_bundle};
-use crate::pipeline::run::{RunArgs, default_run_id, placement, role_command};
+use crate::pipeline::run::{ProcessArgs, RunArgs, default_run_id, role_command};
 use crate::pipeline::spawn::{Children, Restart, Waited};
 use refspread::transport::{
     Pacing, Role, Run, TimerFloor, allowed_cpus, default_out_dir, install_signal_handlers,
@@ -112,12 +112,8 @@ pub struct SoakArgs {
     /// than its initial error.
     #[arg(long, default_value_t = 0.25)]
     pub converged_below: f64,
-    /// CPU placement, as for `run`: auto, none, or P,C,A.
-    #[arg(long, default_value = "auto")]
-    pub pin: String,
-    /// Realtime: spin on the clock for the last this many microseconds before a deadline.
-    #[arg(long, default_value_t = 100.0)]
-    pub spin_us: f64,
+    #[command(flatten)]
+    pub process: ProcessArgs,
     /// Seconds the processes wait for each other at start-up.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
@@ -259,7 +255,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
     install_signal_handlers();
     let run_id = args.run_id.clone().unwrap_or_else(default_run_id);
     validate_run_id(&run_id)?;
-    let pins = placement(&args.pin)?;
+    let pins = args.process.apply()?;
     if !(args.converged_below.is_finite() && args.converged_below > 0.0) {
         return Err(CliError::bad(format!(
             "--converged-below {}: must be a positive number",
@@ -287,7 +283,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
     }
     let episodes = episodes as u32;
     let plant_cpu = pins[0].or_else(|| allowed_cpus().first().copied());
-    let spin_ns = ((args.spin_us * 1e3) as u64).min(period_ns / 4);
+    let spin_ns = ((args.process.spin_us * 1e3) as u64).min(period_ns / 4);
     let realtime = args.pacing == Pacing::Realtime;
 
     let hog_cpu = args.stress_cpu.or(plant_cpu);
@@ -395,10 +391,10 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         out: Some(out.clone()),
         run_id: Some(run_id.clone()),
         bundle: Some(bundle_path.clone()),
-        pin: args.pin.clone(),
-        spin_us: args.spin_us,
-        wait_spin_us: crate::latency::DEFAULT_WAIT_SPIN_US,
-        rt_priority: None,
+        process: ProcessArgs {
+            rt_priority: None, // already set on this process, inherited
+            ..args.process.clone()
+        },
         no_restart: true,
         max_restarts: 0,
         connect_timeout: args.connect_timeout,
