@@ -211,7 +211,7 @@ fn raw_ring(
             .spawn(role, c)
             .map_err(|e| CliError::internal(format!("cannot start the ring's {role}: {e}")))?;
     }
-    let waited = children.wait(Restart::NEVER);
+    let waited = children.wait(Restart::Never);
     drop(children); // reaps everything and removes the ring's iceoryx2 files
     match waited {
         Waited::AllOk => {}

@@ -279,9 +279,10 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
             .spawn_role(role, make)
             .map_err(|e| CliError::internal(format!("cannot start the {role}: {e}")))?;
     }
-    let waited = children.wait(Restart {
-        enabled: !args.no_restart,
-        max: args.max_restarts,
+    let waited = children.wait(if args.no_restart {
+        Restart::CarryOn
+    } else {
+        Restart::UpTo(args.max_restarts)
     });
     let restarts = children.restarts.clone();
     drop(children); // reaps everything and removes the run's iceoryx2 files

@@ -25,21 +25,17 @@ pub struct Ended {
 /// What the launcher does when the controller or the analyzer dies while
 /// the plant runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Restart {
-    /// Restart it (else the plant carries on without it: feedforward for a
-    /// dead controller, no science for a dead analyzer).
-    pub enabled: bool,
-    /// At most this many restarts per role.
-    pub max: u32,
-}
-
-impl Restart {
-    /// Never restart: a death is a failure (the latency study and the soak
-    /// measure a healthy pipeline; a death there is a finding, not a fault to mask).
-    pub const NEVER: Restart = Restart {
-        enabled: false,
-        max: 0,
-    };
+pub enum Restart {
+    /// A death is a failure that stops the run (the latency study's ring and
+    /// the soak measure a healthy pipeline: a death there is a finding, not a
+    /// fault to mask).
+    Never,
+    /// Log it and carry on without the process: the plant runs on
+    /// feedforward for a dead controller, no science for a dead analyzer
+    /// (`run --no-restart`).
+    CarryOn,
+    /// Restart it, at most this many times per role (`run --max-restarts`).
+    UpTo(u32),
 }
 
 /// A restart the launcher made.
@@ -173,12 +169,19 @@ impl Children {
         // panic), not a deliberate failure such as a refused Bundle (2) or a
         // handshake timeout (1).
         let died = (e.code > 128 && e.code != 130) || e.code == 101;
-        if e.role == Role::Plant || !died || stop_requested() || !self.plant_running() {
+        if policy == Restart::Never
+            || e.role == Role::Plant
+            || !died
+            || stop_requested()
+            || !self.plant_running()
+        {
             return false;
         }
         let id = self.run_id.clone();
         let done = self.restarts.iter().filter(|r| r.role == e.role).count() as u32;
-        if policy.enabled && done < policy.max {
+        if let Restart::UpTo(max) = policy
+            && done < max
+        {
             let Some(make) = self
                 .commands
                 .iter()
@@ -195,7 +198,7 @@ impl Children {
                         e.pid,
                         describe(e.code),
                         done + 1,
-                        policy.max
+                        max
                     );
                     self.restarts.push(Restarted {
                         role: e.role,
@@ -217,10 +220,10 @@ impl Children {
                 e.role,
                 e.pid,
                 describe(e.code),
-                if policy.enabled {
-                    "--max-restarts reached"
-                } else {
+                if policy == Restart::CarryOn {
                     "--no-restart"
+                } else {
+                    "--max-restarts reached"
                 }
             );
         }

@@ -433,7 +433,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
     // Children::wait reaps, stops the others on a failure or Ctrl-C, and
     // removes the run's iceoryx2 files when dropped: all on its own thread.
     let waiter = std::thread::spawn(move || {
-        let w = children.wait(Restart::NEVER);
+        let w = children.wait(Restart::Never);
         drop(children);
         w
     });
