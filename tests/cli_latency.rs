@@ -123,7 +123,18 @@ fn realtime_counts_late_and_missed_ticks_against_the_timer_floor() {
     let excess = j["late_fraction_pipeline_minus_timer"]
         .as_f64()
         .expect("excess");
-    assert!((-1.0..=1.0).contains(&excess), "{excess}");
+    // The excess is the difference of the two late fractions it names, and
+    // the target verdict follows from it.
+    let late = |sys: &str| j[sys]["late_fraction"].as_f64().unwrap();
+    assert!(
+        (excess - (late("pipeline") - late("timer_only"))).abs() < 1e-12,
+        "{excess}: {j}"
+    );
+    assert_eq!(
+        j["targets"]["late_excess_at_most_1_pp"],
+        serde_json::json!(excess <= 0.01),
+        "{j}"
+    );
     assert!(j["targets"]["zero_missed"].is_boolean(), "{j}");
     assert!(
         j["pipeline"]["hops"]["plant_wake_lateness"].is_object(),
