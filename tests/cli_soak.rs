@@ -60,11 +60,14 @@ fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
     assert_eq!(tk["plant_samples"], expected, "{tk}");
     assert_eq!(tk["lost"], 0, "{tk}");
     assert_eq!(j["checks"]["zero_lost"], true, "{}", j["checks"]);
+    // The memory verdict follows from the measured growth.
     for p in ["plant", "controller", "analyzer"] {
-        assert!(
-            j["checks"]["rss_growth_under_1_mib"][p].is_boolean(),
-            "{}",
-            j["checks"]
+        let growth = j["rss"][p]["growth_kib"].as_i64();
+        assert_eq!(
+            j["checks"]["rss_growth_under_1_mib"][p],
+            serde_json::json!(growth.map(|g| g < 1024)),
+            "{p}: {}",
+            j["rss"]
         );
     }
     assert_eq!(tk["duplicates"], 0, "{tk}");
@@ -145,11 +148,19 @@ fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
     for k in ["late", "missed", "late_fraction", "missed_fraction"] {
         assert!(b[k].is_number(), "{k}: {b}");
     }
-    for k in [
-        "late_not_worse_than_baseline",
-        "missed_not_worse_than_baseline",
+    // The verdicts against the baseline follow from the two fractions.
+    for (k, frac) in [
+        ("late_not_worse_than_baseline", "late_fraction"),
+        ("missed_not_worse_than_baseline", "missed_fraction"),
     ] {
-        assert!(j["checks"][k].is_boolean(), "{k}: {}", j["checks"]);
+        let pipeline = j["ticks"][frac].as_f64().unwrap();
+        let baseline = b[frac].as_f64().unwrap();
+        assert_eq!(
+            j["checks"][k],
+            serde_json::json!(pipeline <= baseline),
+            "{k}: {}",
+            j["checks"]
+        );
     }
     // The two episodes started from different perturbations.
     let list = j["episodes"]["list"].as_array().unwrap();
