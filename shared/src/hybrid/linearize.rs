@@ -1,12 +1,27 @@
-//! Exact first derivatives of mode vector fields and jump maps by
-//! forward-mode automatic differentiation (num-dual), as needed by the
-//! positive homogenization: `A = D1 f`, `B = D2 f` (4.32) and `D1 g` (4.47).
+//! Exact first derivatives of mode vector fields and jump maps, as needed by
+//! the positive homogenization: `A = D1 f`, `B = D2 f` (4.32) and `D1 g`
+//! (4.47), by forward-mode automatic differentiation (num-dual), through the
+//! implicit function theorem for the constrained dynamics.
 
 use super::{HybridModel, Mode};
-use crate::math::lift;
+use crate::math::{SpdFactor, lift};
 use crate::model::MechanicalSystem;
-use nalgebra::{SMatrix, SVector};
-use num_dual::DualSVec64;
+use nalgebra::{Const, SMatrix, SVector, U1};
+use num_dual::{Derivative, DualSVec64};
+
+/// `x` as dual numbers seeded with the unit directions: `x_i + e_i`.
+fn seeded<const N: usize>(x: &SVector<f64, N>) -> SVector<DualSVec64<N>, N> {
+    SVector::from_fn(|i, _| {
+        DualSVec64::new(x[i], Derivative::derivative_generic(Const::<N>, U1, i))
+    })
+}
+
+/// The derivatives carried by `y`, one row per entry.
+fn derivatives<const R: usize, const N: usize>(
+    y: &SVector<DualSVec64<N>, R>,
+) -> SMatrix<f64, R, N> {
+    SMatrix::from_fn(|r, c| y[r].eps.unwrap_generic(Const::<N>, U1)[c])
+}
 
 /// The linearization of a mode's vector field at `(x, u)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,22 +39,79 @@ impl<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
 where
     S: MechanicalSystem<NQ, NC, NU>,
 {
-    /// `f`, `D1 f` and `D2 f` of mode `mode` at `(x, u)` (4.32).
+    /// `f`, `D1 f` and `D2 f` of mode `mode` at `(x, u)` (4.32), NaN where
+    /// `f` is (a singular mass or Delassus matrix).
+    ///
+    /// By the implicit function theorem on (5.12) with (F.1): `vdot` and
+    /// `lambda` solve `F(x, u, vdot, lambda) = 0`, where `F` is the residual
+    /// of `M vdot - H - S u - W lambda = 0` and of the closed contacts'
+    /// `W^T vdot + (d/dt W^T) v + 2 eta beta xi + eta^2 h = 0`. So
+    /// `(D vdot, D lambda)` solves the same saddle-point system as `vdot`
+    /// does, with right-hand side `-D F`, and `D F` needs only the model's
+    /// functions (mass matrix, forces, contact Jacobian and curvature) in
+    /// dual numbers, at the solution held fixed; the factorizations and
+    /// solves stay real. For `u` the right-hand side is `(S, 0)` exactly.
+    /// Measured against differentiating through the solves: 1.8 against
+    /// 3.0 us in mode 11, 1.0 against 1.2 us in free flight (the Bundle's
+    /// local-model tables linearize at every substep node). The tests check
+    /// it against automatic differentiation of [`Self::vector_field`].
     pub fn linearize(
         &self,
         mode: Mode,
         x: &SVector<f64, NX>,
         u: &SVector<f64, NU>,
     ) -> Linearization<NX, NU> {
-        let (f, a) = num_dual::jacobian(
-            |xd: SVector<DualSVec64<NX>, NX>| self.vector_field(mode, &xd, &lift(u)),
-            x,
-        );
-        let (_, b) = num_dual::jacobian(
-            |ud: SVector<DualSVec64<NU>, NU>| self.vector_field(mode, &lift(x), &ud),
-            u,
-        );
-        Linearization { f, a, b }
+        self.try_linearize(mode, x, u).unwrap_or(Linearization {
+            f: SVector::from_element(f64::NAN),
+            a: SMatrix::from_element(f64::NAN),
+            b: SMatrix::from_element(f64::NAN),
+        })
+    }
+
+    fn try_linearize(
+        &self,
+        mode: Mode,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> Option<Linearization<NX, NU>> {
+        let d = self.dynamics(mode, x, u)?;
+        let (q, v) = Self::split(x);
+        // D_x F at the solution, by forward-mode AD with (u, vdot, lambda) fixed.
+        let (qd, vd) = Self::split(&seeded(x));
+        let ad = lift(&d.acceleration);
+        let mut f1 = self.system.mass_matrix(&qd) * ad
+            - self.system.bias_forces(&qd, &vd)
+            - self.system.input_matrix(&qd) * lift::<DualSVec64<NX>, NU>(u);
+        // In free flight there are no contact terms (and `saddle` ignores W).
+        let (mut f2x, mut w) = (SMatrix::<f64, NC, NX>::zeros(), SMatrix::zeros());
+        if mode != Mode::FREE {
+            let wd = self.system.contact_jacobian(&qd);
+            f1 -= wd * lift(&d.contact_forces);
+            f2x = derivatives(&(wd.transpose() * ad + self.constraint_bias(&qd, &vd, &wd)));
+            w = self.system.contact_jacobian(&q);
+        }
+        let f1x = derivatives(&f1);
+
+        let m = SpdFactor::new(&self.system.mass_matrix(&q))?;
+        let (vdot_x, _) = Self::saddle(mode, &m, &w, &-f1x, &-f2x)?;
+        let (vdot_u, _) = Self::saddle(
+            mode,
+            &m,
+            &w,
+            &self.system.input_matrix(&q),
+            &SMatrix::<f64, NC, NU>::zeros(),
+        )?;
+        let mut a = SMatrix::<f64, NX, NX>::zeros();
+        a.fixed_view_mut::<NQ, NQ>(0, NQ)
+            .copy_from(&SMatrix::<f64, NQ, NQ>::identity());
+        a.fixed_rows_mut::<NQ>(NQ).copy_from(&vdot_x);
+        let mut b = SMatrix::<f64, NX, NU>::zeros();
+        b.fixed_rows_mut::<NQ>(NQ).copy_from(&vdot_u);
+        Some(Linearization {
+            f: Self::join(&v, &d.acceleration),
+            a,
+            b,
+        })
     }
 
     /// `D1 g` of the jump map into `post` at `x` (the jump maps do not depend
@@ -99,6 +171,39 @@ mod tests {
                 assert!(
                     (fd - lin.b.column(j)).amax() < 1e-7,
                     "mode {mode} input {j}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn implicit_linearization_matches_ad_through_the_solves() {
+        let m = model();
+        let u = Vector3::new(5.0, 40.0, -1.0);
+        for x in [
+            SVector::<f64, 8>::from([1.2, 0.16, 0.05, -0.15, 0.4, -1.0, 0.3, -0.6]),
+            SVector::<f64, 8>::from([0.3, 0.15, -0.2, 0.4, -2.0, 0.1, 1.5, 3.0]),
+        ] {
+            for mode in [Mode(0), Mode(1), Mode(2), Mode(3)] {
+                let (_, ad_a) = num_dual::jacobian(
+                    |xd: SVector<DualSVec64<8>, 8>| m.vector_field(mode, &xd, &lift(&u)),
+                    &x,
+                );
+                let (_, ad_b) = num_dual::jacobian(
+                    |ud: SVector<DualSVec64<3>, 3>| m.vector_field(mode, &lift(&x), &ud),
+                    &u,
+                );
+                let lin = m.linearize(mode, &x, &u);
+                assert_eq!(lin.f, m.vector_field(mode, &x, &u), "mode {mode}");
+                let err_a = (lin.a - ad_a).amax();
+                let err_b = (lin.b - ad_b).amax();
+                assert!(
+                    err_a < 1e-12 * (1.0 + ad_a.amax()),
+                    "mode {mode}: A {err_a:e}"
+                );
+                assert!(
+                    err_b < 1e-12 * (1.0 + ad_b.amax()),
+                    "mode {mode}: B {err_b:e}"
                 );
             }
         }

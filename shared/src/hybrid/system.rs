@@ -90,27 +90,54 @@ where
         let (q, v) = Self::split(x);
         let m = SpdFactor::new(&self.system.mass_matrix(&q))?;
         let rhs = self.system.bias_forces(&q, &v) + self.system.input_matrix(&q) * u;
-        let a0 = m.solve(&rhs);
         if mode == Mode::FREE {
             return Some(ConstrainedDynamics {
-                acceleration: a0,
+                acceleration: m.solve(&rhs),
                 contact_forces: SVector::zeros(),
             });
         }
         let w = self.system.contact_jacobian(&q);
-        let y = m.solve(&w);
-        let mut g = w.transpose() * y;
-        let h = self.system.contact_distances(&q);
-        let xi = w.transpose() * v;
-        let kappa = self.system.contact_curvature(&q, &v);
-        let wa = w.transpose() * a0;
-        let (eta, beta) = (self.baumgarte.eta, self.baumgarte.beta);
-        let b = -(wa + kappa + xi * T::from(2.0 * eta * beta) + h * T::from(eta * eta));
-        let lambda = solve_closed(&mut g, b, mode)?;
+        let (acceleration, contact_forces) =
+            Self::saddle(mode, &m, &w, &rhs, &-self.constraint_bias(&q, &v, &w))?;
         Some(ConstrainedDynamics {
-            acceleration: a0 + y * lambda,
-            contact_forces: lambda,
+            acceleration,
+            contact_forces,
         })
+    }
+
+    /// The terms of the stabilized contact constraint (F.1) other than
+    /// `W^T vdot`: `(d/dt W^T) v + 2 eta beta xi + eta^2 h`, `xi = W^T v`.
+    pub(crate) fn constraint_bias<T: Real>(
+        &self,
+        q: &SVector<T, NQ>,
+        v: &SVector<T, NQ>,
+        w: &SMatrix<T, NQ, NC>,
+    ) -> SVector<T, NC> {
+        let (eta, beta) = (self.baumgarte.eta, self.baumgarte.beta);
+        self.system.contact_curvature(q, v)
+            + (w.transpose() * v) * T::from(2.0 * eta * beta)
+            + self.system.contact_distances(q) * T::from(eta * eta)
+    }
+
+    /// Solve the saddle-point system of (5.12) in `mode` for `K` right-hand
+    /// sides: `M a - W lambda = r1`, `W_i^T a = r2_i` for every closed
+    /// contact `i` and `lambda_i = 0` for every open one, by the Schur
+    /// complement on the Delassus matrix `G = W^T M^-1 W`.
+    pub(crate) fn saddle<T: Real, const K: usize>(
+        mode: Mode,
+        m: &SpdFactor<T, NQ>,
+        w: &SMatrix<T, NQ, NC>,
+        r1: &SMatrix<T, NQ, K>,
+        r2: &SMatrix<T, NC, K>,
+    ) -> Option<(SMatrix<T, NQ, K>, SMatrix<T, NC, K>)> {
+        let z = m.solve(r1);
+        if mode == Mode::FREE {
+            return Some((z, SMatrix::zeros()));
+        }
+        let y = m.solve(w);
+        let mut g = w.transpose() * y;
+        let lambda = solve_closed(&mut g, r2 - w.transpose() * z, mode)?;
+        Some((z + y * lambda, lambda))
     }
 
     /// The mode vector field `sigma f(x, u) = (v, vdot)` (5.11).
@@ -186,22 +213,23 @@ where
     }
 }
 
-/// Solve `G_c lambda_c = b_c` on the closed contacts of `mode` (the rows of
-/// the Delassus matrix `G = W^T M^-1 W` that belong to open contacts are
-/// replaced by identity rows with a zero right-hand side, so the system keeps
-/// its fixed size `NC` for every mode and `lambda` is zero on open contacts).
-fn solve_closed<T: Real, const NC: usize>(
+/// Solve `G_c lambda_c = b_c` on the closed contacts of `mode` for `K`
+/// right-hand sides (the rows of the Delassus matrix `G = W^T M^-1 W` that
+/// belong to open contacts are replaced by identity rows with a zero
+/// right-hand side, so the system keeps its fixed size `NC` for every mode
+/// and `lambda` is zero on open contacts).
+fn solve_closed<T: Real, const NC: usize, const K: usize>(
     g: &mut SMatrix<T, NC, NC>,
-    mut b: SVector<T, NC>,
+    mut b: SMatrix<T, NC, K>,
     mode: Mode,
-) -> Option<SVector<T, NC>> {
+) -> Option<SMatrix<T, NC, K>> {
     for i in (0..NC).filter(|&i| !mode.is_closed(i)) {
         for j in 0..NC {
             g[(i, j)] = T::zero();
             g[(j, i)] = T::zero();
         }
         g[(i, i)] = T::one();
-        b[i] = T::zero();
+        b.row_mut(i).fill(T::zero());
     }
     Some(SpdFactor::new(g)?.solve(&b))
 }
