@@ -106,7 +106,9 @@ where
 
 /// Transitions of segment `key` over the `n` consecutive intervals
 /// `[a + k h, a + (k+1) h]`, sharing the linearization nodes of adjacent
-/// intervals and evaluating them on two threads (the machines have two cores).
+/// intervals. The first and second halves of the ticks are integrated on
+/// two threads (the machines have two cores); the node between them is
+/// evaluated by both, so the result does not depend on the split.
 pub fn grid_transitions<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
     model: &HybridModel<S, NQ, NX, NC, NU>,
     reference: &ExtendedReference<NX, NU>,
@@ -122,7 +124,6 @@ where
         return Vec::new();
     }
     let m = (h / MAX_SUBSTEP).ceil().max(1.0) as usize;
-    let nodes = 2 * m * n + 1;
     let node_time =
         |j: usize| a + (j / (2 * m)) as f64 * h + (j % (2 * m)) as f64 * h / (2 * m) as f64;
     let lin = |j: usize| {
@@ -130,24 +131,28 @@ where
         let l = model.linearize(key.mode, &reference.state(key, t), &reference.input(key, t));
         (l.a, l.b)
     };
-    let half = nodes / 2;
-    let (mut left, right) = std::thread::scope(|s| {
-        let second = s.spawn(|| (half..nodes).map(lin).collect::<Vec<_>>());
-        let first: Vec<_> = (0..half).map(lin).collect();
-        (first, second.join().expect("linearization thread"))
-    });
-    left.extend(right);
     let hs = h / m as f64;
-    (0..n)
-        .map(|k| {
-            let mut phi = SMatrix::<f64, NX, NX>::identity();
-            let mut gamma = SMatrix::<f64, NX, NU>::zeros();
-            for j in 0..m {
-                let base = 2 * m * k + 2 * j;
-                let nodes = [&left[base], &left[base + 1], &left[base + 2]];
-                rk4_substep(&mut phi, &mut gamma, nodes, hs);
-            }
-            TickTransition { phi, gamma }
-        })
-        .collect()
+    let ticks = |ticks: std::ops::Range<usize>| {
+        let first = 2 * m * ticks.start;
+        let nodes: Vec<_> = (first..=2 * m * ticks.end).map(lin).collect();
+        ticks
+            .map(|k| {
+                let mut phi = SMatrix::<f64, NX, NX>::identity();
+                let mut gamma = SMatrix::<f64, NX, NU>::zeros();
+                for j in 0..m {
+                    let base = 2 * m * k + 2 * j - first;
+                    let nodes = [&nodes[base], &nodes[base + 1], &nodes[base + 2]];
+                    rk4_substep(&mut phi, &mut gamma, nodes, hs);
+                }
+                TickTransition { phi, gamma }
+            })
+            .collect::<Vec<_>>()
+    };
+    let half = n / 2;
+    let (mut first, second) = std::thread::scope(|s| {
+        let second = s.spawn(|| ticks(half..n));
+        (ticks(0..half), second.join().expect("transition thread"))
+    });
+    first.extend(second);
+    first
 }

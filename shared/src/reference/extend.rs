@@ -36,7 +36,9 @@ impl<const NX: usize, const NU: usize> Segment<NX, NU> for NumericSegment<NX, NU
 }
 
 /// Integrate `mode`'s vector field from `(tau, x_tau)` backward to `t_lo` and
-/// forward to `t_hi` under the extended input `input`, ignoring guards.
+/// forward to `t_hi` under the extended input `input`, ignoring guards. The
+/// two halves are independent and run on two threads (the machines have two
+/// cores; they are most of a Bundle's design time).
 pub fn extend_by_integration<
     S,
     const NQ: usize,
@@ -53,13 +55,19 @@ pub fn extend_by_integration<
     tol: Tolerances,
 ) -> Result<NumericSegment<NX, NU>, IntegrationError>
 where
-    S: MechanicalSystem<NQ, NC, NU>,
+    S: MechanicalSystem<NQ, NC, NU> + Sync,
 {
-    let mut f = |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &input(t));
-    let back = DenseTrajectory::integrate(&mut f, tau, x_tau, t_lo, tol, 0.01)?;
-    let fwd = DenseTrajectory::integrate(&mut f, tau, x_tau, t_hi, tol, 0.01)?;
+    let half = |t_end: f64| {
+        let mut f = |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &input(t));
+        DenseTrajectory::integrate(&mut f, tau, x_tau, t_end, tol, 0.01)
+    };
+    let (back, fwd) = std::thread::scope(|s| {
+        let back = s.spawn(|| half(t_lo));
+        let fwd = half(t_hi);
+        (back.join().expect("the backward integration panicked"), fwd)
+    });
     Ok(NumericSegment {
-        trajectory: DenseTrajectory::join(back, fwd),
+        trajectory: DenseTrajectory::join(back?, fwd?),
         input,
     })
 }
@@ -74,7 +82,8 @@ pub const UNSPECIFIED_WINDOW: f64 = 0.5;
 /// `event` (1-based): each mode strictly between the event's ante- and
 /// post-event modes starts at `g^{sigma <- sigma_0}(alpha(tau-))` (unique by
 /// associativity, Assumption 4.1) and flows under the ante-event feedforward
-/// `ante` (B.28) on `tau +- UNSPECIFIED_WINDOW`. Works for any number of guards.
+/// `ante` (B.28) on `tau +- UNSPECIFIED_WINDOW`. Works for any number of guards;
+/// the modes' integrations run on one thread each.
 pub fn insert_unspecified_segments<
     S,
     const NQ: usize,
@@ -89,7 +98,7 @@ pub fn insert_unspecified_segments<
     tol: Tolerances,
 ) -> Result<(), IntegrationError>
 where
-    S: MechanicalSystem<NQ, NC, NU>,
+    S: MechanicalSystem<NQ, NC, NU> + Sync,
 {
     let e = reference.events[event - 1];
     let pre = reference.pre_event(event);
@@ -97,25 +106,36 @@ where
         (e.tau - UNSPECIFIED_WINDOW).max(reference.t0),
         (e.tau + UNSPECIFIED_WINDOW).min(reference.tf),
     );
-    let unspecified = (0..(1u64 << NC)).map(|m| Mode(m as u32)).filter(|m| {
-        e.before.is_subset_of(*m) && m.is_subset_of(e.after) && *m != e.before && *m != e.after
+    let unspecified: Vec<Mode> = (0..(1u64 << NC))
+        .map(|m| Mode(m as u32))
+        .filter(|m| {
+            e.before.is_subset_of(*m) && m.is_subset_of(e.after) && *m != e.before && *m != e.after
+        })
+        .collect();
+    let extend = |mode: Mode| {
+        let x_tau = model.jump_map(mode, &pre);
+        extend_by_integration(model, mode, e.tau, &x_tau, window, ante.clone(), tol)
+    };
+    let segments: Vec<_> = std::thread::scope(|s| {
+        let threads: Vec<_> = unspecified
+            .iter()
+            .map(|&mode| s.spawn(move || extend(mode)))
+            .collect();
+        threads
+            .into_iter()
+            .map(|t| {
+                t.join()
+                    .expect("an unspecified mode's integration panicked")
+            })
+            .collect()
     });
-    for mode in unspecified {
-        let seg = extend_by_integration(
-            model,
-            mode,
-            e.tau,
-            &model.jump_map(mode, &pre),
-            window,
-            ante.clone(),
-            tol,
-        )?;
+    for (mode, seg) in unspecified.into_iter().zip(segments) {
         reference.insert(
             SegmentKey {
                 macro_index: event as u32,
                 mode,
             },
-            Box::new(seg),
+            Box::new(seg?),
         );
     }
     Ok(())
