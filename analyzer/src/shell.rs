@@ -217,6 +217,7 @@ impl<'b> Episodes<'b> {
                     Some(mut r) => {
                         r.analyzed = self.taken;
                         ports.publish_report(&r)?;
+                        self.bundle.release_pages_at(s.tick);
                     }
                     // Refused (malformed, duplicate, out of order): counted, and
                     // its flags mean nothing.

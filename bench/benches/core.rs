@@ -142,8 +142,8 @@ fn episodes(c: &mut Criterion, w: &World) {
     g.sample_size(20);
     let sc = Scenario::builtin("thesis").unwrap();
     g.bench_function(
-        "bundle preparation (design + jump gains + tables, 1 kHz)",
-        |b| b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap().bundle())),
+        "bundle preparation (design + jump gains + tables + archive, 1 kHz)",
+        |b| b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap().bundle().to_bytes())),
     );
     g.bench_function("bundle preparation: design + jump gains only", |b| {
         b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap()))

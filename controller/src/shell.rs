@@ -262,6 +262,7 @@ fn serve(
         }
         ports.publish(&cmd)?;
         ports.notify_plant()?;
+        bundle.release_pages_at(s.tick);
         previous = Some(cmd);
         report.commands += 1;
     }

@@ -34,6 +34,7 @@
 
 use crate::{PlankBlockPlant, PlantError};
 use hdrhistogram::Histogram;
+use refspread::bundle::LoadedBundle;
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
 use refspread::transport::{
@@ -308,6 +309,7 @@ enum Got {
 /// Everything the tick loop needs.
 struct Loop<'a> {
     args: &'a PlantArgs,
+    bundle: &'a LoadedBundle<8, 3>,
     run: &'a Run,
     ports: &'a PlantPorts<8, 3>,
     hs: Handshake,
@@ -621,6 +623,7 @@ impl Loop<'_> {
             if (*k_global).is_multiple_of(self.pump_every) {
                 self.watch_for_peers(k)?;
             }
+            self.bundle.release_pages_at(*k_global);
             if realtime {
                 let deadline = base + k * self.period_ns;
                 let now = monotonic_ns();
@@ -804,6 +807,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     }
     let mut lp = Loop {
         args,
+        bundle: &bundle,
         run: &run,
         ports: &ports,
         limits,

@@ -1,8 +1,8 @@
 //! Building a Bundle from a prepared model and reference.
 
 use super::{
-    BUNDLE_SCHEMA, Bundle, EventRecord, GainRecord, JumpRecord, SegmentRecord, SequenceRecord,
-    TickRecord,
+    BUNDLE_SCHEMA, Bundle, EventRecord, GainRecord, JumpRecord, LocalTable, SegmentRecord,
+    SequenceRecord, SplitRecord,
 };
 use crate::control::GainSchedule;
 use crate::homogenization::{EventGains, TickTransition, grid_transitions, transition};
@@ -32,23 +32,12 @@ fn flat<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>, out: &mut Vec<f6
     }
 }
 
-fn record_tick<const NX: usize, const NU: usize>(
-    event: u32,
-    a: &TickTransition<NX, NU>,
-    b: &TickTransition<NX, NU>,
-) -> TickRecord {
-    let mut r = TickRecord {
-        event,
-        phi_a: Vec::new(),
-        gamma_a: Vec::new(),
-        phi_b: Vec::new(),
-        gamma_b: Vec::new(),
-    };
-    flat(&a.phi, &mut r.phi_a);
-    flat(&a.gamma, &mut r.gamma_a);
-    flat(&b.phi, &mut r.phi_b);
-    flat(&b.gamma, &mut r.gamma_b);
-    r
+impl LocalTable {
+    /// Append the first part of a tick: `(phi, gamma)` over `[t_k, split]`.
+    fn push<const NX: usize, const NU: usize>(&mut self, t: &TickTransition<NX, NU>) {
+        flat(&t.phi, &mut self.phi);
+        flat(&t.gamma, &mut self.gamma);
+    }
 }
 
 /// The tick grid: `N` intervals of `1/rate` covering `[t0, tf]`.
@@ -85,17 +74,18 @@ where
             .into_iter()
             .map(|key| {
                 let seg = reference.segment(key).expect("listed key");
+                let (ticks, knots) = (n as usize + 1, m as usize + 1);
                 let mut rec = SegmentRecord {
                     macro_index: key.macro_index,
                     mode: key.mode.0,
-                    alpha: Vec::new(),
-                    mu: Vec::new(),
+                    alpha: Vec::with_capacity(ticks * NX),
+                    mu: Vec::with_capacity(ticks * NU),
                     gain: Vec::new(),
-                    ff: Vec::new(),
-                    ff_rate: Vec::new(),
+                    ff: Vec::with_capacity(knots * NU),
+                    ff_rate: Vec::with_capacity(knots * NU),
                 };
                 let mut has_gain = true;
-                let mut gain = Vec::new();
+                let mut gain = Vec::with_capacity(ticks * NU * NX);
                 for k in 0..=n {
                     let t = tick(k);
                     let a = seg.state(t);
@@ -171,21 +161,32 @@ where
     };
     std::thread::scope(|scope| {
         let segments_thread = scope.spawn(build_segments);
-        let mut local = Vec::with_capacity(n as usize);
+        let mut local = LocalTable {
+            phi: Vec::with_capacity(n as usize * NX * NX),
+            gamma: Vec::with_capacity(n as usize * NX * NU),
+            splits: Vec::new(),
+        };
         let mut k = 0u32;
         for done in 0..=events.len() {
             let key = key_after(done);
             let end = events.get(done).map_or(n, |e| event_tick(e).min(n));
-            local.extend(
-                grid_transitions(model, reference, key, tick(k), h, (end - k) as usize)
-                    .iter()
-                    .map(|t| record_tick(0, t, &TickTransition::<NX, NU>::identity())),
-            );
+            for t in grid_transitions(model, reference, key, tick(k), h, (end - k) as usize) {
+                local.push(&t);
+            }
             k = end;
             if let Some(e) = events.get(done).filter(|_| k < n) {
                 let pa = transition(model, reference, key, tick(k), e.tau);
                 let pb = transition(model, reference, key_after(done + 1), e.tau, tick(k + 1));
-                local.push(record_tick((done + 1) as u32, &pa, &pb));
+                local.push(&pa);
+                let mut split = SplitRecord {
+                    tick: k,
+                    event: (done + 1) as u32,
+                    phi: Vec::new(),
+                    gamma: Vec::new(),
+                };
+                flat(&pb.phi, &mut split.phi);
+                flat(&pb.gamma, &mut split.gamma);
+                local.splits.push(split);
                 k += 1;
             }
         }

@@ -11,6 +11,10 @@
 //! gains of every nominal event (individual gains with their a-vectors, and
 //! sequence gains); and, per tick, the state-transition matrices `Phi`,
 //! `Gamma` of the local model (split at a nominal event inside the tick).
+//!
+//! Schema 2 (from 1): the local model's transitions are two flat tables plus
+//! the few split ticks (1 was five small vectors per tick, half of them the
+//! identity and zero), and the checksum is XXH3-64 (1 was FNV-1a).
 
 mod build;
 mod error;
@@ -20,7 +24,7 @@ mod view;
 pub use build::{BuildOptions, build};
 pub use error::BundleError;
 pub use file::{TRAILER_LEN, TRAILER_MAGIC, bundle_file_name, content_hash};
-pub use view::{LoadedBundle, LocalTick};
+pub use view::{LoadedBundle, LocalTick, RELEASE_EVERY};
 
 use rkyv::{Archive, Deserialize, Serialize};
 
@@ -28,7 +32,7 @@ use rkyv::{Archive, Deserialize, Serialize};
 mod tests;
 
 /// Bumped whenever the Bundle's layout or meaning changes.
-pub const BUNDLE_SCHEMA: u32 = 1;
+pub const BUNDLE_SCHEMA: u32 = 2;
 
 /// A nominal event.
 #[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
@@ -95,20 +99,35 @@ pub struct JumpRecord {
     pub sequences: Vec<SequenceRecord>,
 }
 
-/// Transitions of the local model over tick `k`: `a` over `[t_k, split]`,
-/// then the jump of nominal event `event` (if any), then `b` over `[split, t_{k+1}]`.
+/// The local model's transitions on the tick grid, flat so that tick `k`'s
+/// matrices sit at `k * NX * NX` and `k * NX * NU`, and a process reading
+/// them tick after tick walks two tables front to back.
+///
+/// Over tick `k` the local model flows with `(phi, gamma)` over `[t_k, split]`,
+/// then jumps at the nominal event inside the tick (if any), then flows with
+/// the split's `(phi, gamma)` over `[split, t_{k+1}]`. Without an event
+/// `split = t_{k+1}`. This is the local model (4.31) on the tick grid.
 #[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
-pub struct TickRecord {
-    /// 1-based nominal event inside `(t_k, t_{k+1}]`, or 0.
+pub struct LocalTable {
+    /// `Phi` of every tick's first part, `N x NX x NX` row-major.
+    pub phi: Vec<f64>,
+    /// `Gamma` of every tick's first part, `N x NX x NU`.
+    pub gamma: Vec<f64>,
+    /// The ticks with a nominal event inside, by increasing tick.
+    pub splits: Vec<SplitRecord>,
+}
+
+/// A tick with a nominal event inside: the flow after the event.
+#[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
+pub struct SplitRecord {
+    /// The tick `k`.
+    pub tick: u32,
+    /// The 1-based nominal event inside `(t_k, t_{k+1}]`.
     pub event: u32,
-    /// `Phi` of the first part, `NX x NX`.
-    pub phi_a: Vec<f64>,
-    /// `Gamma` of the first part, `NX x NU`.
-    pub gamma_a: Vec<f64>,
-    /// `Phi` of the second part (identity without an event).
-    pub phi_b: Vec<f64>,
-    /// `Gamma` of the second part (zero without an event).
-    pub gamma_b: Vec<f64>,
+    /// `Phi` over `[tau_event, t_{k+1}]`, `NX x NX`.
+    pub phi: Vec<f64>,
+    /// `Gamma` over `[tau_event, t_{k+1}]`, `NX x NU`.
+    pub gamma: Vec<f64>,
 }
 
 /// The archived root.
@@ -144,6 +163,6 @@ pub struct Bundle {
     pub segments: Vec<SegmentRecord>,
     /// Jump gains, one per nominal event.
     pub jumps: Vec<JumpRecord>,
-    /// Local-model transitions, `N` of them.
-    pub local: Vec<TickRecord>,
+    /// Local-model transitions of the `N` ticks.
+    pub local: LocalTable,
 }

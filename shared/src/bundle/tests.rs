@@ -147,6 +147,78 @@ fn a_bundle_survives_the_file_round_trip() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Resident KiB of this process's mapping of `path` (`/proc/self/smaps`).
+fn mapped_rss_kib(path: &std::path::Path) -> u64 {
+    let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
+    let name = path.to_str().unwrap();
+    let mut lines = smaps.lines().skip_while(|l| !l.ends_with(name));
+    lines.next().expect("the Bundle is mapped");
+    lines
+        .find_map(|l| l.strip_prefix("Rss:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
+
+#[test]
+fn a_mapped_bundle_holds_only_the_pages_read_since_the_last_release() {
+    let (_, bundle) = setup();
+    let dir = std::env::temp_dir().join(format!("refspread-bundle-rss-{}", std::process::id()));
+    let path = dir.join(bundle_file_name(bundle.scenario_hash));
+    bundle.write(&path).unwrap();
+    let file_kib = std::fs::metadata(&path).unwrap().len() / 1024;
+    let b = LoadedBundle::<8, 3>::open(&path).unwrap();
+    // Validation read every byte, but keeps none of the tables resident.
+    let after_open = mapped_rss_kib(&path);
+    assert!(
+        after_open < file_kib / 8,
+        "{after_open} of {file_kib} KiB after open"
+    );
+    let mut sum = 0.0;
+    for k in 0..b.ticks() as u64 {
+        sum += b.local_tick(k).a.phi[(0, 0)] + b.alpha(0, k)[0] + b.mu(0, k)[0];
+    }
+    assert!(sum.is_finite());
+    let walked = mapped_rss_kib(&path);
+    assert!(
+        walked > file_kib / 2,
+        "{walked} of {file_kib} KiB after reading the tables"
+    );
+    b.release_pages();
+    let released = mapped_rss_kib(&path);
+    assert!(released < 64, "{released} KiB resident after release_pages");
+    // The released pages read back the same bytes.
+    assert_eq!(b.local_tick(1000), loaded().local_tick(1000));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_corrupted_or_truncated_bundle_file_is_refused() {
+    let (_, bundle) = setup();
+    let dir = std::env::temp_dir().join(format!("refspread-bundle-bad-{}", std::process::id()));
+    let path = dir.join(bundle_file_name(bundle.scenario_hash));
+    bundle.write(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut one = bytes.clone();
+    one[bytes.len() / 3] ^= 0x10;
+    std::fs::write(&path, &one).unwrap();
+    let e = LoadedBundle::<8, 3>::open(&path).err().expect("refused");
+    assert!(e.to_string().contains("checksum mismatch"), "{e}");
+    std::fs::write(&path, &bytes[..bytes.len() - 5]).unwrap();
+    let e = LoadedBundle::<8, 3>::open(&path).err().expect("refused");
+    assert!(e.to_string().contains("no checksum trailer"), "{e}");
+    std::fs::write(&path, &bytes[..7]).unwrap();
+    let e = LoadedBundle::<8, 3>::open(&path).err().expect("refused");
+    assert!(e.to_string().contains("too short"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_archive_fits_its_size_hint() {
+    // to_bytes reserves the hint: a larger archive would be copied as it grows.
+    let (_, bundle) = setup();
+    assert!(bundle.to_bytes().len() <= bundle.size_hint() + TRAILER_LEN);
+}
+
 #[test]
 fn truncated_or_corrupted_bytes_are_refused() {
     let bytes = setup().1.to_bytes();

@@ -1,6 +1,14 @@
 //! Reading a Bundle: memory-mapped (or owned) bytes, validated once with
 //! rkyv's bytecheck plus semantic checks, then read zero-copy through typed
 //! accessors.
+//!
+//! A mapped Bundle's pages are shared page cache, but each process's RSS
+//! counts the ones it has touched, and the per-tick tables grow with rate
+//! and horizon (68 MB at 10 kHz over 3 s). So nothing here keeps them
+//! resident: the checksum is computed through `read(2)`, the finiteness
+//! checks give their pages back as they go, and the processes call
+//! [`LoadedBundle::release_pages`] every so many ticks, so each one holds
+//! only the window of the tables it has read since.
 
 use super::build::tick_count;
 use super::{ArchivedBundle, BUNDLE_SCHEMA, Bundle, BundleError};
@@ -23,6 +31,45 @@ impl Backing {
             Backing::Owned(v) => v,
         }
     }
+
+    /// Drop the whole pages inside `range` (bytes of this backing) from the
+    /// process's page tables; owned bytes are kept.
+    fn release(&self, range: &[u8]) {
+        let Backing::Map(map) = self else { return };
+        let page = page_size();
+        let offset = range.as_ptr() as usize - map.as_ptr() as usize;
+        let start = offset.next_multiple_of(page);
+        let end = (offset + range.len()) / page * page;
+        if end > start {
+            // SAFETY: the mapping is read-only and shared, and Bundle files
+            // are replaced by rename, never written in place: a released
+            // page reads back the same validated bytes at its next access,
+            // so no reference into the map observes a change. Failure only
+            // leaves the pages resident.
+            let _ = unsafe {
+                map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start)
+            };
+        }
+    }
+
+    /// `v` is finite everywhere; checked 1 MiB at a time, each part released
+    /// once checked, so that validating never holds a whole table.
+    fn all_finite(&self, v: &[f64_le]) -> bool {
+        v.chunks(1 << 17).all(|part| {
+            let ok = part.iter().all(|x| x.to_native().is_finite());
+            // SAFETY of the cast: f64_le is 8 plain bytes.
+            self.release(unsafe {
+                std::slice::from_raw_parts(part.as_ptr().cast::<u8>(), std::mem::size_of_val(part))
+            });
+            ok
+        })
+    }
+}
+
+fn page_size() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let p = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    usize::try_from(p).unwrap_or(4096).max(1)
 }
 
 /// The local model's transitions over one tick.
@@ -67,33 +114,46 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             path: name.clone(),
             source,
         })?;
-        // SAFETY: the file is mapped read-only and private; Bundles are written by
+        // SAFETY: the file is mapped read-only and shared; Bundles are written by
         // rename (never modified in place), and the bytes are validated below.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| BundleError::Io {
             path: name.clone(),
             source,
         })?;
-        Self::validate(Backing::Map(map), name)
+        let hash = super::file::check_file_trailer(&file, map.len()).map_err(|reason| {
+            BundleError::Corrupt {
+                path: name.clone(),
+                reason,
+            }
+        })?;
+        Self::validate(Backing::Map(map), name, hash)
     }
 
     /// Validate an in-memory Bundle (the in-process runner's path).
     pub fn from_bundle(bundle: &Bundle) -> Result<Self, BundleError> {
-        Self::validate(Backing::Owned(bundle.to_bytes()), "<memory>".into())
+        Self::from_owned(bundle.to_bytes(), "<memory>".into())
     }
 
     /// Validate raw bytes (copied into aligned memory).
     pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Self, BundleError> {
         let mut v = rkyv::util::AlignedVec::<16>::with_capacity(bytes.len());
         v.extend_from_slice(bytes);
-        Self::validate(Backing::Owned(v), origin.into())
+        Self::from_owned(v, origin.into())
     }
 
-    fn validate(backing: Backing, path: String) -> Result<Self, BundleError> {
-        let (bytes, hash) =
-            super::file::check_trailer(backing.bytes()).map_err(|reason| BundleError::Corrupt {
+    fn from_owned(bytes: rkyv::util::AlignedVec, path: String) -> Result<Self, BundleError> {
+        let (_, hash) =
+            super::file::check_trailer(&bytes).map_err(|reason| BundleError::Corrupt {
                 path: path.clone(),
                 reason,
             })?;
+        Self::validate(Backing::Owned(bytes), path, hash)
+    }
+
+    /// Validate bytes whose checksum trailer matched `hash`.
+    fn validate(backing: Backing, path: String, hash: u64) -> Result<Self, BundleError> {
+        let all = backing.bytes();
+        let bytes = &all[..all.len() - super::file::TRAILER_LEN];
         let b = rkyv::access::<ArchivedBundle, rkyv::rancor::Error>(bytes).map_err(|e| {
             BundleError::Corrupt {
                 path: path.clone(),
@@ -130,7 +190,7 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
         }
         let ff_knots = (ticks as f64 * h / ff_dt).round() as u32;
         let n = ticks as usize + 1;
-        let all_finite = |v: &[f64_le]| v.iter().all(|x| x.to_native().is_finite());
+        let all_finite = |v: &[f64_le]| backing.all_finite(v);
         let mut keys = Vec::new();
         for s in b.segments.iter() {
             let key = SegmentKey {
@@ -176,8 +236,8 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
                 after: Mode(e.after.to_native()),
             })
             .collect();
-        if b.jumps.len() != events.len() || b.local.len() != ticks as usize {
-            return Err(bad("jump or tick table count".into()));
+        if b.jumps.len() != events.len() {
+            return Err(bad("jump table count".into()));
         }
         // Every segment the plant can be in must exist: the initial mode and,
         // for each nominal event, every mode of its lattice.
@@ -212,19 +272,28 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
                 k.macro_index, k.mode.0
             )));
         }
-        for t in b.local.iter() {
-            let ok = t.phi_a.len() == NX * NX
-                && t.phi_b.len() == NX * NX
-                && t.gamma_a.len() == NX * NU
-                && t.gamma_b.len() == NX * NU
-                && (t.event.to_native() as usize) <= events.len();
-            if !ok
-                || ![&t.phi_a, &t.phi_b, &t.gamma_a, &t.gamma_b]
-                    .iter()
-                    .all(|v| all_finite(v))
-            {
-                return Err(bad("local-model transition table".into()));
+        let local = &b.local;
+        let mut previous = None;
+        for split in local.splits.iter() {
+            let (tick, event) = (split.tick.to_native(), split.event.to_native());
+            let ok = tick < ticks
+                && previous.is_none_or(|p| p < tick)
+                && (1..=events.len()).contains(&(event as usize))
+                && split.phi.len() == NX * NX
+                && split.gamma.len() == NX * NU
+                && all_finite(&split.phi)
+                && all_finite(&split.gamma);
+            if !ok {
+                return Err(bad(format!("local-model split at tick {tick}")));
             }
+            previous = Some(tick);
+        }
+        let ok = local.phi.len() == ticks as usize * NX * NX
+            && local.gamma.len() == ticks as usize * NX * NU
+            && all_finite(&local.phi)
+            && all_finite(&local.gamma);
+        if !ok {
+            return Err(bad("local-model transition table".into()));
         }
         let mut jumps = Vec::new();
         for (j, e) in b.jumps.iter().zip(&events) {
@@ -269,6 +338,9 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             }
             jumps.push(gains);
         }
+        // The page cache's large folios are mapped whole on a fault, so the
+        // checks above leave some megabytes mapped: give them back too.
+        backing.release(backing.bytes());
         Ok(Self {
             backing,
             path,
@@ -310,7 +382,7 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     pub fn path(&self) -> &str {
         &self.path
     }
-    /// FNV-1a of the file's bytes.
+    /// XXH3-64 of the archive (the file without its trailer).
     pub fn content_hash(&self) -> u64 {
         self.hash
     }
@@ -386,18 +458,51 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     }
     /// The local model's transitions over tick `k` (`[t_k, t_{k+1}]`).
     pub fn local_tick(&self, k: u64) -> LocalTick<NX, NU> {
-        let r = &self.archived().local[k as usize];
-        let e = r.event.to_native() as usize;
-        LocalTick {
-            event: (e > 0).then_some(e),
-            a: TickTransition {
-                phi: read_matrix(&r.phi_a, 0),
-                gamma: read_matrix(&r.gamma_a, 0),
+        let local = &self.archived().local;
+        let k = k as usize;
+        let a = TickTransition {
+            phi: read_matrix(&local.phi, k * NX * NX),
+            gamma: read_matrix(&local.gamma, k * NX * NU),
+        };
+        match local
+            .splits
+            .iter()
+            .find(|s| s.tick.to_native() as usize == k)
+        {
+            Some(s) => LocalTick {
+                event: Some(s.event.to_native() as usize),
+                a,
+                b: TickTransition {
+                    phi: read_matrix(&s.phi, 0),
+                    gamma: read_matrix(&s.gamma, 0),
+                },
             },
-            b: TickTransition {
-                phi: read_matrix(&r.phi_b, 0),
-                gamma: read_matrix(&r.gamma_b, 0),
+            None => LocalTick {
+                event: None,
+                a,
+                b: TickTransition::identity(),
             },
         }
     }
+
+    /// Give back every page of a memory-mapped Bundle that this process has
+    /// touched (they stay in the page cache; the next access maps them
+    /// again, a minor fault). A no-op for a Bundle in memory.
+    pub fn release_pages(&self) {
+        self.backing.release(self.backing.bytes());
+    }
+
+    /// [`release_pages`](Self::release_pages) at every [`RELEASE_EVERY`]-th
+    /// tick `k`: the process shells call it once per tick, so a process
+    /// holds the window of the tables it read since, not the tables,
+    /// whatever the rate and horizon.
+    pub fn release_pages_at(&self, k: u64) {
+        if k.is_multiple_of(RELEASE_EVERY) {
+            self.release_pages();
+        }
+    }
 }
+
+/// Ticks between two releases in [`LoadedBundle::release_pages_at`]: a window
+/// of at most 0.7 MB of local-model table and 0.3 MB of segment tables.
+pub const RELEASE_EVERY: u64 = 1024;
