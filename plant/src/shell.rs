@@ -1,9 +1,9 @@
 //! The plant process: the [`PlankBlockPlant`] component behind iceoryx2.
 //!
 //! How it works:
-//! 1. Load the Bundle (`--bundle`), recover its scenario, design the model
-//!    and the initial state `alpha(t0) + eps * direction` exactly as the
-//!    in-process runner does.
+//! 1. Load the Bundle (`--bundle`), recover its scenario, build the model
+//!    (not its reference: `alpha(t0)` is the Bundle's) and the initial state
+//!    `alpha(t0) + eps * direction`, bit for bit the in-process runner's.
 //! 2. Open the run's data ports, announce the Hello (pacing, episodes) and
 //!    wait, bounded by `--connect-timeout`, until the controller and the
 //!    analyzer are READY and every port is connected.
@@ -36,7 +36,7 @@ use crate::{PlankBlockPlant, PlantError};
 use hdrhistogram::Histogram;
 use refspread::bundle::LoadedBundle;
 use refspread::sim::SimOptions;
-use refspread::study::PlankBlockSetup;
+use refspread::study::{PlankBlockSetup, perturbed_state};
 use refspread::transport::{
     Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run, TransportError, Wake,
     default_out_dir, open_bundle, pin_to_cpu, process_alive, process_usage, set_timer_slack_ns,
@@ -765,9 +765,16 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         .clone()
         .unwrap_or_else(|| default_out_dir(run.id()));
     let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
-    let setup = PlankBlockSetup::new(&scenario)
+    // The model alone: the reference is the Bundle's (designing it again
+    // would cost 15 ms and some megabytes that the plant never reads).
+    let model = PlankBlockSetup::model_of(&scenario)
         .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
-    let x0 = setup.initial_state(scenario.perturbation.eps, &scenario.perturbation.direction);
+    let alpha0 = bundle.initial_reference_state();
+    let x0 = perturbed_state(
+        &alpha0,
+        scenario.perturbation.eps,
+        &scenario.perturbation.direction,
+    );
     let id = Identity::of(&bundle);
     let limits = Limits::new(args.pacing, id.rate_hz, id.ticks, args.episodes);
     std::fs::create_dir_all(&out).map_err(|e| {
@@ -861,12 +868,11 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             Some(seed) => {
                 let p = Perturbation::draw(seed, ep);
                 perturbations.push(p);
-                setup.initial_state(p.eps, &p.direction)
+                perturbed_state(&alpha0, p.eps, &p.direction)
             }
             None => x0,
         };
-        let mut plant =
-            PlankBlockPlant::new(setup.model.clone(), SimOptions::default(), &bundle, x0);
+        let mut plant = PlankBlockPlant::new(model.clone(), SimOptions::default(), &bundle, x0);
         lp.trace.clear();
         lp.episode = ep;
         let r = lp.episode(&mut plant, &mut k_global);

@@ -422,6 +422,17 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     pub fn segment(&self, key: SegmentKey) -> Option<usize> {
         self.keys.iter().position(|k| *k == key)
     }
+    /// `alpha(t0)`: the initial state of the first reference segment.
+    pub fn initial_reference_state(&self) -> SVector<f64, NX> {
+        let key = SegmentKey {
+            macro_index: 0,
+            mode: self.events.first().map_or(Mode::FREE, |e| e.before),
+        };
+        let seg = self
+            .segment(key)
+            .expect("validated: the first segment exists");
+        self.alpha(seg, 0)
+    }
     /// `alphabar(t_k)` of segment `seg`.
     pub fn alpha(&self, seg: usize, k: u64) -> SVector<f64, NX> {
         read(&self.archived().segments[seg].alpha, k as usize * NX)

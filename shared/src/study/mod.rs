@@ -5,7 +5,7 @@ mod episode;
 mod setup;
 
 pub use episode::{Episode, Sample, run_episode};
-pub use setup::{PlankBlockSetup, SetupError};
+pub use setup::{PlankBlockSetup, SetupError, perturbed_state};
 
 #[cfg(test)]
 mod tests;

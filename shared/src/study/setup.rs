@@ -41,11 +41,8 @@ pub struct PlankBlockSetup {
 impl PlankBlockSetup {
     /// Design everything for `scenario`.
     pub fn new(scenario: &Scenario) -> Result<Self, SetupError> {
-        if scenario.model != ModelVariant::PlankBlock {
-            return Err(SetupError::WrongModel(scenario.name.clone()));
-        }
-        let system = PlankBlock::from_scenario(scenario);
-        let model = PlankBlockModel::new(system);
+        let model = Self::model_of(scenario)?;
+        let system = model.system;
         let (reference, impact) = design(&model, &scenario.reference)?;
         let jump_gains = EventGains::compute(&model, &reference, 1)?;
         let gains = PlankBlockGains::new(&scenario.control, system.contact_height());
@@ -57,6 +54,15 @@ impl PlankBlockSetup {
             gains,
             jump_gains,
         })
+    }
+
+    /// The hybrid model of `scenario` alone, without designing its
+    /// reference: what a plant process needs next to the Bundle.
+    pub fn model_of(scenario: &Scenario) -> Result<PlankBlockModel, SetupError> {
+        if scenario.model != ModelVariant::PlankBlock {
+            return Err(SetupError::WrongModel(scenario.name.clone()));
+        }
+        Ok(PlankBlockModel::new(PlankBlock::from_scenario(scenario)))
     }
 
     /// The Bundle of this scenario at its control rate.
@@ -78,7 +84,20 @@ impl PlankBlockSetup {
 
     /// `x(t0) = alpha(t0) + eps * direction` (the perturbed initial state).
     pub fn initial_state(&self, eps: f64, direction: &[f64; 8]) -> nalgebra::SVector<f64, 8> {
-        self.reference.nominal_state(self.reference.t0)
-            + nalgebra::SVector::<f64, 8>::from(*direction) * eps
+        perturbed_state(
+            &self.reference.nominal_state(self.reference.t0),
+            eps,
+            direction,
+        )
     }
+}
+
+/// `alpha(t0) + eps * direction`: the perturbed initial state of (5.27),
+/// (5.28), (5.32) from the reference's initial state.
+pub fn perturbed_state(
+    alpha0: &nalgebra::SVector<f64, 8>,
+    eps: f64,
+    direction: &[f64; 8],
+) -> nalgebra::SVector<f64, 8> {
+    alpha0 + nalgebra::SVector::<f64, 8>::from(*direction) * eps
 }
