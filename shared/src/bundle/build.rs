@@ -33,10 +33,10 @@ fn flat<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>, out: &mut Vec<f6
 }
 
 impl LocalTable {
-    /// Append the first part of a tick: `(phi, gamma)` over `[t_k, split]`.
+    /// Append the row of a tick: `(Phi, Gamma)` over `[t_k, split]`.
     fn push<const NX: usize, const NU: usize>(&mut self, t: &TickTransition<NX, NU>) {
-        flat(&t.phi, &mut self.phi);
-        flat(&t.gamma, &mut self.gamma);
+        flat(&t.phi, &mut self.ticks);
+        flat(&t.gamma, &mut self.ticks);
     }
 }
 
@@ -75,34 +75,31 @@ where
             .map(|key| {
                 let seg = reference.segment(key).expect("listed key");
                 let (ticks, knots) = (n as usize + 1, m as usize + 1);
+                let has_gain = gains.gain(key, &seg.state(t0)).is_some();
+                let row = NX + NU + if has_gain { NU * NX } else { 0 };
                 let mut rec = SegmentRecord {
                     macro_index: key.macro_index,
                     mode: key.mode.0,
-                    alpha: Vec::with_capacity(ticks * NX),
-                    mu: Vec::with_capacity(ticks * NU),
-                    gain: Vec::new(),
-                    ff: Vec::with_capacity(knots * NU),
-                    ff_rate: Vec::with_capacity(knots * NU),
+                    has_gain,
+                    ticks: Vec::with_capacity(ticks * row),
+                    ff: Vec::with_capacity(knots * 2 * NU),
                 };
-                let mut has_gain = true;
-                let mut gain = Vec::with_capacity(ticks * NU * NX);
                 for k in 0..=n {
                     let t = tick(k);
                     let a = seg.state(t);
-                    rec.alpha.extend(a.iter());
-                    rec.mu.extend(seg.input(t).iter());
-                    match gains.gain(key, &a) {
-                        Some(g) if has_gain => flat(&g, &mut gain),
-                        _ => has_gain = false,
+                    rec.ticks.extend(a.iter());
+                    rec.ticks.extend(seg.input(t).iter());
+                    if has_gain {
+                        let g = gains
+                            .gain(key, &a)
+                            .expect("a feedback segment has a gain at every tick");
+                        flat(&g, &mut rec.ticks);
                     }
-                }
-                if has_gain {
-                    rec.gain = gain;
                 }
                 for j in 0..=m {
                     let t = t0 + j as f64 * ff_dt;
                     rec.ff.extend(seg.input(t).iter());
-                    rec.ff_rate.extend(seg.input_rate(t).iter());
+                    rec.ff.extend(seg.input_rate(t).iter());
                 }
                 rec
             })
@@ -162,8 +159,7 @@ where
     std::thread::scope(|scope| {
         let segments_thread = scope.spawn(build_segments);
         let mut local = LocalTable {
-            phi: Vec::with_capacity(n as usize * NX * NX),
-            gamma: Vec::with_capacity(n as usize * NX * NU),
+            ticks: Vec::with_capacity(n as usize * (NX * NX + NX * NU)),
             splits: Vec::new(),
         };
         let mut k = 0u32;

@@ -93,13 +93,7 @@ impl Bundle {
         let segments: usize = self
             .segments
             .iter()
-            .map(|s| {
-                [&s.alpha, &s.mu, &s.gain, &s.ff, &s.ff_rate]
-                    .map(|v| numbers(v))
-                    .iter()
-                    .sum::<usize>()
-                    + 64
-            })
+            .map(|s| numbers(&s.ticks) + numbers(&s.ff) + 64)
             .sum();
         let splits: usize = self
             .local
@@ -125,8 +119,7 @@ impl Bundle {
         segments
             + splits
             + jumps
-            + numbers(&self.local.phi)
-            + numbers(&self.local.gamma)
+            + numbers(&self.local.ticks)
             + 32 * self.events.len()
             + self.scenario_json.len()
             + self.model.len()

@@ -12,9 +12,11 @@
 //! sequence gains); and, per tick, the state-transition matrices `Phi`,
 //! `Gamma` of the local model (split at a nominal event inside the tick).
 //!
-//! Schema 2 (from 1): the local model's transitions are two flat tables plus
-//! the few split ticks (1 was five small vectors per tick, half of them the
-//! identity and zero), and the checksum is XXH3-64 (1 was FNV-1a).
+//! Schema 2 (from 1): every per-tick table is one flat vector of rows that
+//! holds what a process reads at a tick side by side, the local model's
+//! transitions are one such table plus the few split ticks (1 had five small
+//! vectors per tick, half of them the identity and zero, and a vector per
+//! quantity per segment), and the checksum is XXH3-64 (1 was FNV-1a).
 
 mod build;
 mod error;
@@ -45,23 +47,24 @@ pub struct EventRecord {
     pub after: u32,
 }
 
-/// One reference segment `(i, mode)`.
+/// One reference segment `(i, mode)`. Its tables are rows, one per tick
+/// (or knot), with everything a process reads at that tick side by side:
+/// a process walking the ticks reads one stream of pages per table.
 #[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
 pub struct SegmentRecord {
     /// Macro counter `i`.
     pub macro_index: u32,
     /// Mode bitmask.
     pub mode: u32,
-    /// `alphabar(t_k)`, `(N+1) x NX` row-major.
-    pub alpha: Vec<f64>,
-    /// `mubar(t_k)`, `(N+1) x NU`.
-    pub mu: Vec<f64>,
-    /// `K(t_k)`, `(N+1) x NU x NX` row-major per tick; empty without feedback.
-    pub gain: Vec<f64>,
-    /// Dense feedforward values at knots `t0 + j dt_ff`, `(M+1) x NU`.
+    /// Whether the rows carry `K(t_k)` (segments of the unspecified modes
+    /// have no feedback).
+    pub has_gain: bool,
+    /// Per tick `k = 0..=N`: `alphabar(t_k)` (`NX`), `mubar(t_k)` (`NU`) and,
+    /// with feedback, `K(t_k)` (`NU x NX` row-major).
+    pub ticks: Vec<f64>,
+    /// Per dense knot `t0 + j dt_ff`, `j = 0..=M`: the feedforward value
+    /// (`NU`) and rate (`NU`).
     pub ff: Vec<f64>,
-    /// Dense feedforward rates at the same knots.
-    pub ff_rate: Vec<f64>,
 }
 
 /// An individual jump gain (4.46)/(B.25).
@@ -99,20 +102,19 @@ pub struct JumpRecord {
     pub sequences: Vec<SequenceRecord>,
 }
 
-/// The local model's transitions on the tick grid, flat so that tick `k`'s
-/// matrices sit at `k * NX * NX` and `k * NX * NU`, and a process reading
-/// them tick after tick walks two tables front to back.
+/// The local model's transitions on the tick grid: one row per tick,
+/// `Phi` (`NX x NX` row-major) then `Gamma` (`NX x NU`), so a process
+/// reading them tick after tick walks one table front to back.
 ///
-/// Over tick `k` the local model flows with `(phi, gamma)` over `[t_k, split]`,
-/// then jumps at the nominal event inside the tick (if any), then flows with
-/// the split's `(phi, gamma)` over `[split, t_{k+1}]`. Without an event
-/// `split = t_{k+1}`. This is the local model (4.31) on the tick grid.
+/// Over tick `k` the local model flows with the row's `(Phi, Gamma)` over
+/// `[t_k, split]`, then jumps at the nominal event inside the tick (if any),
+/// then flows with the split's `(phi, gamma)` over `[split, t_{k+1}]`.
+/// Without an event `split = t_{k+1}`. This is the local model (4.31) on the
+/// tick grid.
 #[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
 pub struct LocalTable {
-    /// `Phi` of every tick's first part, `N x NX x NX` row-major.
-    pub phi: Vec<f64>,
-    /// `Gamma` of every tick's first part, `N x NX x NU`.
-    pub gamma: Vec<f64>,
+    /// `(Phi, Gamma)` of every tick's first part.
+    pub ticks: Vec<f64>,
     /// The ticks with a nominal event inside, by increasing tick.
     pub splits: Vec<SplitRecord>,
 }

@@ -52,11 +52,16 @@ impl Backing {
         }
     }
 
-    /// `v` is finite everywhere; checked 1 MiB at a time, each part released
-    /// once checked, so that validating never holds a whole table.
-    fn all_finite(&self, v: &[f64_le]) -> bool {
-        v.chunks(1 << 17).all(|part| {
-            let ok = part.iter().all(|x| x.to_native().is_finite());
+    /// `v` is finite wherever `checked(index)`; checked 1 MiB at a time,
+    /// each part released once checked, so that validating never holds a
+    /// whole table.
+    fn all_finite(&self, v: &[f64_le], checked: impl Fn(usize) -> bool) -> bool {
+        const PART: usize = 1 << 17;
+        v.chunks(PART).enumerate().all(|(p, part)| {
+            let ok = part
+                .iter()
+                .enumerate()
+                .all(|(i, x)| x.to_native().is_finite() || !checked(p * PART + i));
             // SAFETY of the cast: f64_le is 8 plain bytes.
             self.release(unsafe {
                 std::slice::from_raw_parts(part.as_ptr().cast::<u8>(), std::mem::size_of_val(part))
@@ -89,6 +94,8 @@ pub struct LoadedBundle<const NX: usize, const NU: usize> {
     path: String,
     hash: u64,
     keys: Vec<SegmentKey>,
+    /// Row length of each segment's tick table.
+    rows: Vec<usize>,
     events: Vec<NominalEvent>,
     jumps: Vec<EventGains<NX>>,
     ticks: u32,
@@ -190,19 +197,16 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
         }
         let ff_knots = (ticks as f64 * h / ff_dt).round() as u32;
         let n = ticks as usize + 1;
-        let all_finite = |v: &[f64_le]| backing.all_finite(v);
+        let all_finite = |v: &[f64_le]| backing.all_finite(v, |_| true);
         let mut keys = Vec::new();
+        let mut rows = Vec::new();
         for s in b.segments.iter() {
             let key = SegmentKey {
                 macro_index: s.macro_index.to_native(),
                 mode: Mode(s.mode.to_native()),
             };
-            let ok = s.alpha.len() == n * NX
-                && s.mu.len() == n * NU
-                && (s.gain.is_empty() || s.gain.len() == n * NU * NX)
-                && s.ff.len() == (ff_knots as usize + 1) * NU
-                && s.ff_rate.len() == s.ff.len();
-            if !ok {
+            let row = NX + NU + if s.has_gain { NU * NX } else { 0 };
+            if s.ticks.len() != n * row || s.ff.len() != (ff_knots as usize + 1) * 2 * NU {
                 return Err(bad(format!(
                     "table sizes of segment ({}, {:b})",
                     key.macro_index, key.mode.0
@@ -210,22 +214,17 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             }
             // Segments without feedback (the unspecified modes) are only
             // defined on a window around tau; their alpha is NaN elsewhere.
-            let alpha_checked = !s.gain.is_empty();
-            for (name, v) in [
-                ("alpha", &s.alpha),
-                ("mu", &s.mu),
-                ("gain", &s.gain),
-                ("ff", &s.ff),
-                ("ff_rate", &s.ff_rate),
-            ] {
-                if (name != "alpha" || alpha_checked) && !all_finite(v) {
-                    return Err(bad(format!(
-                        "non-finite {name} in segment ({}, {:b})",
-                        key.macro_index, key.mode.0
-                    )));
-                }
+            let alpha_checked = s.has_gain;
+            if !backing.all_finite(&s.ticks, |i| alpha_checked || i % row >= NX)
+                || !all_finite(&s.ff)
+            {
+                return Err(bad(format!(
+                    "non-finite table entries in segment ({}, {:b})",
+                    key.macro_index, key.mode.0
+                )));
             }
             keys.push(key);
+            rows.push(row);
         }
         let events: Vec<NominalEvent> = b
             .events
@@ -288,10 +287,8 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             }
             previous = Some(tick);
         }
-        let ok = local.phi.len() == ticks as usize * NX * NX
-            && local.gamma.len() == ticks as usize * NX * NU
-            && all_finite(&local.phi)
-            && all_finite(&local.gamma);
+        let ok =
+            local.ticks.len() == ticks as usize * (NX * NX + NX * NU) && all_finite(&local.ticks);
         if !ok {
             return Err(bad("local-model transition table".into()));
         }
@@ -346,6 +343,7 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             path,
             hash,
             keys,
+            rows,
             events,
             jumps,
             ticks,
@@ -433,18 +431,27 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             .expect("validated: the first segment exists");
         self.alpha(seg, 0)
     }
+    /// Where row `k` of segment `seg`'s tick table starts.
+    fn row(&self, seg: usize, k: u64) -> (&[f64_le], usize) {
+        (
+            &self.archived().segments[seg].ticks,
+            k as usize * self.rows[seg],
+        )
+    }
     /// `alphabar(t_k)` of segment `seg`.
     pub fn alpha(&self, seg: usize, k: u64) -> SVector<f64, NX> {
-        read(&self.archived().segments[seg].alpha, k as usize * NX)
+        let (t, at) = self.row(seg, k);
+        read(t, at)
     }
     /// `mubar(t_k)` of segment `seg`.
     pub fn mu(&self, seg: usize, k: u64) -> SVector<f64, NU> {
-        read(&self.archived().segments[seg].mu, k as usize * NU)
+        let (t, at) = self.row(seg, k);
+        read(t, at + NX)
     }
     /// `K(t_k)` of segment `seg`, if it has feedback.
     pub fn gain(&self, seg: usize, k: u64) -> Option<SMatrix<f64, NU, NX>> {
-        let g = &self.archived().segments[seg].gain;
-        (!g.is_empty()).then(|| read_matrix(g, k as usize * NU * NX))
+        let (t, at) = self.row(seg, k);
+        (self.rows[seg] > NX + NU).then(|| read_matrix(t, at + NX + NU))
     }
     /// `mubar(t)` of segment `seg` at any `t`, by cubic Hermite interpolation
     /// of the dense table (exact for the cubic free-motion feedforward).
@@ -460,8 +467,8 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             -2.0 * u3 + 3.0 * u2,
             u3 - u2,
         );
-        let at = |i: usize| read::<NU>(&s.ff, i * NU);
-        let rate = |i: usize| read::<NU>(&s.ff_rate, i * NU);
+        let at = |i: usize| read::<NU>(&s.ff, i * 2 * NU);
+        let rate = |i: usize| read::<NU>(&s.ff, i * 2 * NU + NU);
         at(j) * h00
             + rate(j) * (h10 * self.ff_dt)
             + at(j + 1) * h01
@@ -471,9 +478,10 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     pub fn local_tick(&self, k: u64) -> LocalTick<NX, NU> {
         let local = &self.archived().local;
         let k = k as usize;
+        let at = k * (NX * NX + NX * NU);
         let a = TickTransition {
-            phi: read_matrix(&local.phi, k * NX * NX),
-            gamma: read_matrix(&local.gamma, k * NX * NU),
+            phi: read_matrix(&local.ticks, at),
+            gamma: read_matrix(&local.ticks, at + NX * NX),
         };
         match local
             .splits
@@ -514,6 +522,10 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     }
 }
 
-/// Ticks between two releases in [`LoadedBundle::release_pages_at`]: a window
-/// of at most 0.7 MB of local-model table and 0.3 MB of segment tables.
+/// Ticks between two releases in [`LoadedBundle::release_pages_at`]. The
+/// rows read in 1024 ticks are small (0.7 MB of local-model table at any
+/// rate), but a fault maps the page cache's whole folio (up to 2 MB on ext4
+/// here), so a process holds about one or two folios per table it walks:
+/// 4-6 MB measured in `/proc/<pid>/smaps` at 10 kHz, against 49 MB for the
+/// whole file.
 pub const RELEASE_EVERY: u64 = 1024;

@@ -9,6 +9,7 @@ use nalgebra::{SMatrix, SVector};
 /// and its reference state at the time of evaluation determine `K`.
 pub trait GainSchedule<const NX: usize, const NU: usize>: Send + Sync {
     /// `K(t, i, 1)` for segment `key` at reference state `alpha`, or `None`
-    /// for segments without feedback (the unspecified modes).
+    /// for segments without feedback (the unspecified modes): the same
+    /// answer, `Some` or `None`, for every state of a segment.
     fn gain(&self, key: SegmentKey, alpha: &SVector<f64, NX>) -> Option<SMatrix<f64, NU, NX>>;
 }
