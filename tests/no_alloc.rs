@@ -1,7 +1,9 @@
 //! The per-tick path of every component allocates nothing: a counting
 //! global allocator (per thread, so parallel tests do not interfere) checks
 //! `Plant::step`, `Controller::on_sample` and `Analyzer::on_sample` /
-//! `on_command` over a whole closed-loop episode, impacts included.
+//! `on_command` over a whole closed-loop episode, impacts included, and
+//! over a second episode after `Analyzer::next_episode`, which must start
+//! over on the same trace buffer.
 
 use refspread::bundle::LoadedBundle;
 use refspread::scenario::{Case, Scenario, UnspecifiedStrategy};
@@ -48,6 +50,29 @@ fn the_counter_sees_allocations() {
     assert!(allocations() > before && v.len() == 64);
 }
 
+/// One closed-loop episode from `x0`: (ticks, heap allocations in the tick loop).
+fn episode(
+    setup: &PlankBlockSetup,
+    bundle: &LoadedBundle<8, 3>,
+    strategy: UnspecifiedStrategy,
+    analyzer: &mut PlankBlockAnalyzer<'_>,
+) -> (u64, u64) {
+    let x0 = setup.initial_state(1.0, &Case::Case3.direction());
+    let mut plant = PlankBlockPlant::new(setup.model.clone(), SimOptions::default(), bundle, x0);
+    let mut controller = PlankBlockController::new(bundle, strategy);
+    let mut sample = plant.initial_sample();
+    let before = allocations();
+    let mut ticks = 0;
+    while !plant.finished() {
+        analyzer.on_sample(&sample, 1);
+        let cmd = controller.on_sample(&sample, 1).unwrap();
+        analyzer.on_command(&cmd, 1);
+        sample = plant.step(Some(&cmd), 1, 0).unwrap();
+        ticks += 1;
+    }
+    (ticks, allocations() - before)
+}
+
 #[test]
 fn components_allocate_nothing_per_tick() {
     for strategy in [
@@ -58,26 +83,39 @@ fn components_allocate_nothing_per_tick() {
         scenario.control.unspecified = strategy;
         let setup = PlankBlockSetup::new(&scenario).unwrap();
         let bundle = LoadedBundle::<8, 3>::from_bundle(&setup.bundle()).unwrap();
-        let x0 = setup.initial_state(1.0, &Case::Case3.direction());
-        let mut plant =
-            PlankBlockPlant::new(setup.model.clone(), SimOptions::default(), &bundle, x0);
-        let mut controller = PlankBlockController::new(&bundle, strategy);
         let mut analyzer = PlankBlockAnalyzer::new(&bundle, Some(1_000_000), strategy);
-        let mut sample = plant.initial_sample();
-        let before = allocations();
-        let mut ticks = 0;
-        while !plant.finished() {
-            analyzer.on_sample(&sample, 1);
-            let cmd = controller.on_sample(&sample, 1).unwrap();
-            analyzer.on_command(&cmd, 1);
-            sample = plant.step(Some(&cmd), 1, 0).unwrap();
-            ticks += 1;
-        }
-        let during = allocations() - before;
+        let (ticks, during) = episode(&setup, &bundle, strategy, &mut analyzer);
         assert_eq!(ticks, 3000);
         assert_eq!(
             during, 0,
             "{during} heap allocations in {ticks} ticks ({strategy:?})"
         );
+        let first = analyzer.summary();
+        let buffer = analyzer.trace().as_ptr();
+        analyzer.next_episode();
+        assert!(analyzer.trace().is_empty());
+        let (ticks, during) = episode(&setup, &bundle, strategy, &mut analyzer);
+        assert_eq!((ticks, during), (3000, 0), "second episode ({strategy:?})");
+        assert_eq!(
+            analyzer.trace().as_ptr(),
+            buffer,
+            "the trace buffer is reused"
+        );
+        // The same episode again: the same science (the latency histograms carry on).
+        // Compared as text: the error at 3.0 s is NaN here (the loop stops
+        // before the final sample), and NaN != NaN.
+        let science = |s: &refspread_analyzer::Summary| {
+            format!(
+                "{} {:?} {:e} {:?} {:?} {:e} {:?}",
+                s.ticks,
+                s.counters,
+                s.e_r_final,
+                s.e_r_at,
+                s.prediction_error_at,
+                s.prediction_error_max_after_impact,
+                s.final_impact_times
+            )
+        };
+        assert_eq!(science(&analyzer.summary()), science(&first));
     }
 }

@@ -63,6 +63,7 @@ pub struct Counters {
 /// The analyzer of a system with `NX` states and `NU` inputs.
 pub struct Analyzer<'b, const NX: usize, const NU: usize> {
     bundle: &'b LoadedBundle<NX, NU>,
+    strategy: UnspecifiedStrategy,
     local: LocalModelRunner<'b, NX, NU>,
     /// Latency histograms.
     pub latency: Latency,
@@ -89,6 +90,7 @@ impl<'b, const NX: usize, const NU: usize> Analyzer<'b, NX, NU> {
         let n = bundle.ticks() as usize + 1;
         Self {
             bundle,
+            strategy,
             local: LocalModelRunner::new(bundle, strategy),
             latency: Latency::new(period_ns),
             counters: Counters::default(),
@@ -98,6 +100,33 @@ impl<'b, const NX: usize, const NU: usize> Analyzer<'b, NX, NU> {
             final_impacts: vec![f64::NAN; bundle.events().len()],
             reinitialized: 0,
         }
+    }
+
+    /// Start the next episode: everything starts over but the latency
+    /// histograms, which carry on ([`Latency::new_episode`]), and the
+    /// trace's buffer, which is kept (a new analyzer per episode fragmented
+    /// the heap: +1.5 MiB per episode at 10 kHz).
+    pub fn next_episode(&mut self) {
+        // Every field, so that a new one cannot be forgotten here.
+        let Self {
+            bundle,
+            strategy,
+            local,
+            latency,
+            counters,
+            trace,
+            last_sample,
+            last_command,
+            final_impacts,
+            reinitialized,
+        } = self;
+        *local = LocalModelRunner::new(bundle, *strategy);
+        latency.new_episode();
+        *counters = Counters::default();
+        trace.clear();
+        (*last_sample, *last_command) = (None, None);
+        final_impacts.fill(f64::NAN);
+        *reinitialized = 0;
     }
 
     /// The per-tick trace so far.

@@ -18,9 +18,8 @@
 //!    and `latency.png` into `--out`.
 
 use crate::output::{latency_plot, latency_table, write_hgrm_files};
-use crate::{Counters, Hop, Latency, Percentiles, PlankBlockAnalyzer, Summary, TraceRow};
+use crate::{Counters, Hop, Percentiles, PlankBlockAnalyzer, Summary, TraceRow};
 use refspread::bundle::LoadedBundle;
-use refspread::scenario::UnspecifiedStrategy;
 use refspread::transport::{
     AnalyzerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
     TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, process_usage, stop_requested,
@@ -118,8 +117,6 @@ pub struct AnalyzerReport {
 
 struct Episodes<'b> {
     bundle: &'b LoadedBundle<8, 3>,
-    period: Option<u64>,
-    strategy: UnspecifiedStrategy,
     an: PlankBlockAnalyzer<'b>,
     sample_episode: u32,
     cmd_episode: u32,
@@ -175,10 +172,7 @@ impl<'b> Episodes<'b> {
         write_trace(&path, self.an.trace())?;
         self.trace_files.push(path.display().to_string());
         let counters = self.an.counters;
-        let fresh = PlankBlockAnalyzer::new(self.bundle, self.period, self.strategy);
-        let mut old = std::mem::replace(&mut self.an, fresh);
-        self.an.latency = std::mem::replace(&mut old.latency, Latency::new(None));
-        self.an.latency.new_episode();
+        self.an.next_episode();
         self.finished.push((summary, counters));
         self.sample_episode += 1;
         Ok(())
@@ -323,8 +317,6 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     let strategy = scenario.control.unspecified;
     let mut eps = Episodes {
         bundle: &bundle,
-        period,
-        strategy,
         an: PlankBlockAnalyzer::new(&bundle, period, strategy),
         sample_episode: 1,
         cmd_episode: 1,
@@ -381,7 +373,9 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         eps.finish_episode()?;
     }
 
-    // Files.
+    // Files. The Bundle's pages go first: the plot needs 7 MB for a moment,
+    // and the last window of the tables would otherwise still be mapped.
+    bundle.release_pages();
     let mut files = std::mem::take(&mut eps.trace_files);
     let mut total = Counters::default();
     for (_, counters) in eps.finished.iter() {

@@ -135,8 +135,10 @@ pub(crate) fn rasterize(fig: &Figure) -> Result<Vec<u8>, String> {
     if k == 1 {
         return Ok(big);
     }
+    // Averaged down in place: output pixel (x, y) is written below every
+    // input byte still to be read (rows from k y, columns from k x), so the
+    // figure never needs a second buffer (1.8 MB for the latency plot).
     let (w, h, k, bw) = (w as usize, h as usize, k as usize, bw as usize);
-    let mut out = vec![0u8; w * h * 3];
     let n = (k * k) as u32;
     for y in 0..h {
         for x in 0..w {
@@ -150,12 +152,14 @@ pub(crate) fn rasterize(fig: &Figure) -> Result<Vec<u8>, String> {
                 }
             }
             let o = (y * w + x) * 3;
-            for (dst, a) in out[o..o + 3].iter_mut().zip(acc) {
+            for (dst, a) in big[o..o + 3].iter_mut().zip(acc) {
                 *dst = ((a + n / 2) / n) as u8;
             }
         }
     }
-    Ok(out)
+    big.truncate(w * h * 3);
+    big.shrink_to_fit();
+    Ok(big)
 }
 
 /// Draw `fig` onto `root`, whose size is `k` times the figure size.
