@@ -33,7 +33,7 @@ fn model(c: &mut Criterion, w: &World) {
     c.bench_function("vector_field mode 11", |b| {
         b.iter(|| black_box(m.vector_field(Mode(3), black_box(&x), &u)))
     });
-    c.bench_function("vector_field + jacobian (AD) mode 11", |b| {
+    c.bench_function("linearize (f, A, B) mode 11", |b| {
         b.iter(|| black_box(m.linearize(Mode(3), black_box(&x), &u)))
     });
     let mut f = |_t: f64, x: &SVector<f64, 8>| {
