@@ -127,13 +127,35 @@ fn per_tick_transitions_reproduce_the_continuous_local_model() {
     }
 }
 
+/// The test Bundle written to a file of its own, removed with its
+/// directory when dropped (also when the test fails).
+struct Written {
+    dir: std::path::PathBuf,
+    path: std::path::PathBuf,
+}
+
+impl Written {
+    fn new(tag: &str) -> Self {
+        let bundle = &setup().1;
+        let dir =
+            std::env::temp_dir().join(format!("refspread-bundle-{tag}-{}", std::process::id()));
+        let path = dir.join(bundle_file_name(bundle.scenario_hash));
+        bundle.write(&path).unwrap();
+        Self { dir, path }
+    }
+}
+
+impl Drop for Written {
+    fn drop(&mut self) {
+        std::fs::remove_dir_all(&self.dir).ok();
+    }
+}
+
 #[test]
 fn a_bundle_survives_the_file_round_trip() {
     let (_, bundle) = setup();
-    let dir = std::env::temp_dir().join(format!("refspread-bundle-test-{}", std::process::id()));
-    let path = dir.join(bundle_file_name(bundle.scenario_hash));
-    bundle.write(&path).unwrap();
-    let a = LoadedBundle::<8, 3>::open(&path).unwrap();
+    let file = Written::new("trip");
+    let a = LoadedBundle::<8, 3>::open(&file.path).unwrap();
     let b = loaded();
     assert_eq!(a.content_hash(), b.content_hash());
     assert_eq!(a.alpha(2, 1234), b.alpha(2, 1234));
@@ -144,7 +166,6 @@ fn a_bundle_survives_the_file_round_trip() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("built for scenario hash"), "{err}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// Resident KiB of this process's mapping of `path` (`/proc/self/smaps`).
@@ -161,14 +182,12 @@ fn mapped_rss_kib(path: &std::path::Path) -> u64 {
 
 #[test]
 fn a_mapped_bundle_holds_only_the_pages_read_since_the_last_release() {
-    let (_, bundle) = setup();
-    let dir = std::env::temp_dir().join(format!("refspread-bundle-rss-{}", std::process::id()));
-    let path = dir.join(bundle_file_name(bundle.scenario_hash));
-    bundle.write(&path).unwrap();
-    let file_kib = std::fs::metadata(&path).unwrap().len() / 1024;
-    let b = LoadedBundle::<8, 3>::open(&path).unwrap();
+    let file = Written::new("rss");
+    let path = &file.path;
+    let file_kib = std::fs::metadata(path).unwrap().len() / 1024;
+    let b = LoadedBundle::<8, 3>::open(path).unwrap();
     // Validation read every byte, but keeps none of the tables resident.
-    let after_open = mapped_rss_kib(&path);
+    let after_open = mapped_rss_kib(path);
     assert!(
         after_open < file_kib / 8,
         "{after_open} of {file_kib} KiB after open"
@@ -178,38 +197,34 @@ fn a_mapped_bundle_holds_only_the_pages_read_since_the_last_release() {
         sum += b.local_tick(k).a.phi[(0, 0)] + b.alpha(0, k)[0] + b.mu(0, k)[0];
     }
     assert!(sum.is_finite());
-    let walked = mapped_rss_kib(&path);
+    let walked = mapped_rss_kib(path);
     assert!(
         walked > file_kib / 2,
         "{walked} of {file_kib} KiB after reading the tables"
     );
     b.release_pages();
-    let released = mapped_rss_kib(&path);
+    let released = mapped_rss_kib(path);
     assert!(released < 64, "{released} KiB resident after release_pages");
     // The released pages read back the same bytes.
     assert_eq!(b.local_tick(1000), loaded().local_tick(1000));
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn a_corrupted_or_truncated_bundle_file_is_refused() {
-    let (_, bundle) = setup();
-    let dir = std::env::temp_dir().join(format!("refspread-bundle-bad-{}", std::process::id()));
-    let path = dir.join(bundle_file_name(bundle.scenario_hash));
-    bundle.write(&path).unwrap();
-    let bytes = std::fs::read(&path).unwrap();
+    let file = Written::new("bad");
+    let path = &file.path;
+    let bytes = std::fs::read(path).unwrap();
     let mut one = bytes.clone();
     one[bytes.len() / 3] ^= 0x10;
-    std::fs::write(&path, &one).unwrap();
-    let e = LoadedBundle::<8, 3>::open(&path).err().expect("refused");
+    std::fs::write(path, &one).unwrap();
+    let e = LoadedBundle::<8, 3>::open(path).err().expect("refused");
     assert!(e.to_string().contains("checksum mismatch"), "{e}");
-    std::fs::write(&path, &bytes[..bytes.len() - 5]).unwrap();
-    let e = LoadedBundle::<8, 3>::open(&path).err().expect("refused");
+    std::fs::write(path, &bytes[..bytes.len() - 5]).unwrap();
+    let e = LoadedBundle::<8, 3>::open(path).err().expect("refused");
     assert!(e.to_string().contains("no checksum trailer"), "{e}");
-    std::fs::write(&path, &bytes[..7]).unwrap();
-    let e = LoadedBundle::<8, 3>::open(&path).err().expect("refused");
+    std::fs::write(path, &bytes[..7]).unwrap();
+    let e = LoadedBundle::<8, 3>::open(path).err().expect("refused");
     assert!(e.to_string().contains("too short"), "{e}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
