@@ -422,16 +422,7 @@ impl Loop<'_> {
                 }
                 None => poll,
             };
-            // Realtime: a precise timeout (the socket's own is rounded up to
-            // jiffies, 4 ms, which would delay noticing a dead controller by
-            // periods). Lockstep has no deadline: the plain blocking wait is
-            // one syscall where ppoll and the drain after it are two, and
-            // that is 2-3 us of a 10 us tick (BENCHMARKS.md).
-            let w = if bound_ns.is_some() {
-                self.ports.wait_command_precise(timeout)?
-            } else {
-                self.ports.wait_command(timeout)?
-            };
+            let w = self.ports.wait_command_for(timeout, bound_ns.is_some())?;
             if w == Wake::Quiet && bound_ns.is_none() {
                 if self.controller_dead(pid) {
                     return Ok(Got::ControllerDead);

@@ -272,7 +272,9 @@ fn plant(
                 break None;
             }
             let left = Duration::from_nanos((bound - now).min(1_000_000_000));
-            if ports.wait_command(left)? == Wake::Quiet && waited.elapsed() > timeout {
+            // The plant's own wait (precise under realtime's deadline).
+            if ports.wait_command_for(left, realtime)? == Wake::Quiet && waited.elapsed() > timeout
+            {
                 return Err(silent(
                     "the controller is silent",
                     run,

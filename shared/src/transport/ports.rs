@@ -549,6 +549,20 @@ impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
     pub fn wait_command_precise(&self, timeout: Duration) -> Result<Wake> {
         wait_on_precise(&self.from_controller, timeout, "command event")
     }
+
+    /// The plant's wait for a command, for the plant and for the raw ring
+    /// that measures its floor: precise when the timeout is a deadline
+    /// (realtime: the socket's own timeout is rounded up to jiffies, 4 ms,
+    /// which would hold a late tick for periods), the plain blocking wait
+    /// otherwise (lockstep: one syscall where ppoll and the drain after it
+    /// are two, 2-3 us of a 10 us tick; BENCHMARKS.md).
+    pub fn wait_command_for(&self, timeout: Duration, deadline: bool) -> Result<Wake> {
+        if deadline {
+            self.wait_command_precise(timeout)
+        } else {
+            self.wait_command(timeout)
+        }
+    }
 }
 
 /// The controller's ports.
