@@ -86,7 +86,8 @@ pub struct ProcessArgs {
     pub spin_us: f64,
     /// Plant and controller: poll the event for up to this many microseconds before blocking
     /// on it (bounded spin-then-block; 0: block at once). Measured with `refspread latency`
-    /// (BENCHMARKS.md).
+    /// (BENCHMARKS.md): 0 is best at 1 kHz; at 10 kHz realtime 50 cuts late ticks from
+    /// about 45 % to about 12 %, for about 1 s of CPU per 3 s.
     #[arg(long, default_value_t = crate::latency::DEFAULT_WAIT_SPIN_US)]
     pub wait_spin_us: f64,
     /// Run every process with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an

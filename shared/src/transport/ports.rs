@@ -306,6 +306,34 @@ fn wait_error(e: ListenerWaitError, what: &str) -> Result<Wake> {
     }
 }
 
+/// The bounded spin of [`set_wait_spin_us`] before a blocking wait: poll
+/// `l` without blocking, yielding between polls, for up to the budget.
+/// Returns the wake if the spin ended the wait, and the timeout left.
+fn spin(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<(Option<Wake>, Duration)> {
+    let spin = wait_spin_ns().min(timeout.as_nanos() as u64);
+    if spin == 0 {
+        return Ok((None, timeout));
+    }
+    let start = crate::wire::monotonic_ns();
+    loop {
+        match l.try_wait(|_| {}) {
+            Ok(0) => {}
+            Ok(_) => return Ok((Some(Wake::Notified), timeout)),
+            Err(e) => return wait_error(e, what).map(|w| (Some(w), timeout)),
+        }
+        let spent = crate::wire::monotonic_ns().saturating_sub(start);
+        if spent >= spin {
+            let left = timeout.saturating_sub(Duration::from_nanos(spent));
+            return Ok((left.is_zero().then_some(Wake::Quiet), left));
+        }
+        // Yield rather than spin on the CPU: the peer that will notify
+        // may be runnable on this very CPU (plant and controller share
+        // one under `--pin auto`); with nothing else runnable here
+        // sched_yield returns at once and this is a plain poll.
+        std::thread::yield_now();
+    }
+}
+
 /// Block on `l` for at most `timeout`, draining what is pending. SIGINT or
 /// SIGTERM gives [`TransportError::Terminated`]. With a spin budget
 /// ([`set_wait_spin_us`]) the listener is polled without blocking for up to
@@ -315,30 +343,9 @@ pub fn wait_on(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake>
     if stop_requested() {
         return Err(TransportError::Terminated);
     }
-    let mut timeout = timeout;
-    let spin = wait_spin_ns().min(timeout.as_nanos() as u64);
-    if spin > 0 {
-        let start = crate::wire::monotonic_ns();
-        loop {
-            match l.try_wait(|_| {}) {
-                Ok(0) => {}
-                Ok(_) => return Ok(Wake::Notified),
-                Err(e) => return wait_error(e, what),
-            }
-            let spent = crate::wire::monotonic_ns().saturating_sub(start);
-            if spent >= spin {
-                timeout = timeout.saturating_sub(Duration::from_nanos(spent));
-                break;
-            }
-            // Yield rather than spin on the CPU: the peer that will notify
-            // may be runnable on this very CPU (plant and controller share
-            // one under `--pin auto`); with nothing else runnable here
-            // sched_yield returns at once and this is a plain poll.
-            std::thread::yield_now();
-        }
-        if timeout.is_zero() {
-            return Ok(Wake::Quiet);
-        }
+    let (done, timeout) = spin(l, timeout, what)?;
+    if let Some(w) = done {
+        return Ok(w);
     }
     match l.timed_wait(|_| {}, timeout) {
         Ok(0) => Ok(Wake::Quiet),
@@ -351,11 +358,16 @@ pub fn wait_on(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake>
 /// is pending: `ppoll(2)` on the listener's socket (an hrtimer, which honours
 /// the process's timer slack) instead of the socket's `SO_RCVTIMEO`, which
 /// the kernel rounds up to jiffies (4 ms late at HZ = 250 on these VMs). For
-/// waits whose *timeout* matters: the plant noticing a dead controller within
-/// a period. SIGINT or SIGTERM gives [`TransportError::Terminated`].
+/// waits whose *timeout* matters: the plant's realtime command wait. The
+/// spin budget of [`set_wait_spin_us`] applies first, as in [`wait_on`].
+/// SIGINT or SIGTERM gives [`TransportError::Terminated`].
 pub fn wait_on_precise(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake> {
     if stop_requested() {
         return Err(TransportError::Terminated);
+    }
+    let (done, timeout) = spin(l, timeout, what)?;
+    if let Some(w) = done {
+        return Ok(w);
     }
     // SAFETY: the descriptor stays owned by the listener, which outlives the call.
     let fd = unsafe { l.file_descriptor().native_handle() };

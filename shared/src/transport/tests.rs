@@ -328,6 +328,23 @@ fn a_spin_budget_takes_notifications_without_blocking_and_still_honours_the_time
             "{:?}",
             t.elapsed()
         );
+        // The plant's precise command wait polls within the same budget.
+        ctl.notify_plant().unwrap();
+        assert_eq!(
+            plant
+                .wait_command_for(Duration::from_secs(5), true)
+                .unwrap(),
+            Wake::Notified
+        );
+        for timeout in [Duration::from_micros(300), Duration::from_millis(20)] {
+            let t = std::time::Instant::now();
+            assert_eq!(plant.wait_command_for(timeout, true).unwrap(), Wake::Quiet);
+            let e = t.elapsed();
+            assert!(
+                e >= timeout && e < timeout + Duration::from_millis(100),
+                "{e:?}"
+            );
+        }
         set_wait_spin_us(0.0);
         assert_eq!(wait_spin_ns(), 0);
         set_wait_spin_us(f64::NAN);
