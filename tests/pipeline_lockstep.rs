@@ -52,3 +52,36 @@ fn lockstep_case2_with_contact_gains_400_from_a_scenario_file_is_bit_identical()
         &["--scenario", &file, "--case", "case2", "--eps", "1"],
     );
 }
+
+#[test]
+fn the_tick_loops_of_all_three_processes_allocate_only_the_iceoryx2_loan() {
+    // Counted by the binaries' counting allocator from episode 2 on. iceoryx2
+    // 0.10 allocates one shared state per loan (one publication per tick in
+    // each process); anything more per tick, or now and then, fails here.
+    let mut g = Guard::new("allocs");
+    let id = g.run_id("allocs");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let args = [
+        "run",
+        "--run-id",
+        &id,
+        "--out",
+        &out_s,
+        "--episodes",
+        "3",
+        "--json",
+    ];
+    let j = g
+        .run("launcher", &args, Duration::from_secs(120))
+        .ok()
+        .json();
+    for role in ["plant", "controller", "analyzer"] {
+        let per_tick = j["allocations_per_tick"][role].as_f64();
+        assert!(
+            per_tick.is_some_and(|a| (0.0..=1.0).contains(&a)),
+            "{role}: {per_tick:?} allocations per tick ({j})"
+        );
+    }
+    assert_run_gone(&id);
+}

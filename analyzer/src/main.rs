@@ -1,4 +1,8 @@
 //! `refspread-analyzer`: the analyzer process (the same as `refspread analyzer`).
+
+/// Counts heap allocations per thread (the shells report them per tick).
+#[global_allocator]
+static ALLOCATOR: refspread::transport::CountingAllocator = refspread::transport::CountingAllocator;
 use clap::Parser;
 
 /// The analyzer process of a refspread pipeline run.

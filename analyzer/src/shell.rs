@@ -22,7 +22,8 @@ use crate::{Counters, Hop, Percentiles, PlankBlockAnalyzer, Summary, TraceRow};
 use refspread::bundle::LoadedBundle;
 use refspread::transport::{
     AnalyzerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, process_usage, stop_requested,
+    TickAllocations, TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, process_usage,
+    stop_requested, thread_allocations,
 };
 use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
 use std::collections::BTreeMap;
@@ -100,6 +101,9 @@ pub struct AnalyzerReport {
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
+    /// Heap allocations per sample from episode 2 on, episode ends and
+    /// liveness checks aside (`TickAllocations`); null for a single episode.
+    pub allocations_per_tick: Option<f64>,
     /// (episode, tick) of the first sample taken: not (1, 0) when this
     /// analyzer joined a running run (a restart).
     pub joined_at: Option<[u64; 2]>,
@@ -129,6 +133,7 @@ struct Episodes<'b> {
     samples: u64,
     taken: u64,
     joined_at: Option<[u64; 2]>,
+    allocs: TickAllocations,
 }
 
 impl<'b> Episodes<'b> {
@@ -190,6 +195,10 @@ impl<'b> Episodes<'b> {
             let received = monotonic_ns();
             n += 1;
             self.taken += 1;
+            // The first episode warms up (first loans, first pages of the Bundle).
+            if s.episode >= 2 {
+                self.allocs.start();
+            }
             if self.joined_at.is_none() && s.check().is_ok() {
                 self.joined_at = Some([s.episode as u64, s.tick]);
                 if joined_mid_run(self.joined_at) {
@@ -212,6 +221,7 @@ impl<'b> Episodes<'b> {
                         r.analyzed = self.taken;
                         ports.publish_report(&r)?;
                         self.bundle.release_pages_at(s.tick);
+                        self.allocs.ticks(1);
                     }
                     // Refused (malformed, duplicate, out of order): counted, and
                     // its flags mean nothing.
@@ -227,7 +237,9 @@ impl<'b> Episodes<'b> {
                 } else {
                     self.sample_episode
                 };
+                let mark = thread_allocations();
                 self.finish_episode()?;
+                self.allocs.exclude_since(mark);
                 if exit || episode >= episodes {
                     return Ok((n, true));
                 }
@@ -328,6 +340,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         samples: 0,
         taken: 0,
         joined_at: None,
+        allocs: TickAllocations::default(),
     };
     let mut noticed = None;
     let outcome: Result<()> = loop {
@@ -349,7 +362,10 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
                 Ok(Wake::Notified) => {}
                 Ok(Wake::Quiet) => {
                     // Every quiet wake checks the plant (kill(pid, 0): microseconds).
-                    if !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_)) {
+                    let alive = eps.allocs.exclude(|| {
+                        matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
+                    });
+                    if !alive {
                         noticed = Some(monotonic_ns());
                         // Remove what the dead plant left, so the next start finds a clean run.
                         run.cleanup_dead_nodes_logged("analyzer");
@@ -366,6 +382,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             }
         }
     };
+    eps.allocs.stop();
     let ended_ns = noticed.unwrap_or_else(monotonic_ns);
     let completed = eps.finished.len() as u32;
     if !eps.an.trace().is_empty() {
@@ -416,6 +433,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         episodes: eps.finished.iter().map(|(s, _)| s.clone()).collect(),
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
+        allocations_per_tick: eps.allocs.per_tick(),
         joined_at: eps.joined_at,
         local_model_reinitialized: joined_mid_run(eps.joined_at),
         ended_ns,

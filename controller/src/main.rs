@@ -1,4 +1,8 @@
 //! `refspread-controller`: the controller process (the same as `refspread controller`).
+
+/// Counts heap allocations per thread (the shells report them per tick).
+#[global_allocator]
+static ALLOCATOR: refspread::transport::CountingAllocator = refspread::transport::CountingAllocator;
 use clap::Parser;
 
 /// The controller process of a refspread pipeline run.

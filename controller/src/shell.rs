@@ -23,7 +23,7 @@ use refspread::bundle::LoadedBundle;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::transport::{
     ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TransportError, Wake, open_bundle, pin_to_cpu, process_usage,
+    TickAllocations, TransportError, Wake, open_bundle, pin_to_cpu, process_usage,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -92,6 +92,12 @@ pub struct ControllerReport {
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
+    /// Heap allocations per command from episode 2 on, episode ends and
+    /// liveness checks aside (`TickAllocations`); null for a single episode.
+    pub allocations_per_tick: Option<f64>,
+    /// The count behind `allocations_per_tick`.
+    #[serde(skip)]
+    pub allocs: TickAllocations,
     /// When it stopped serving (`CLOCK_MONOTONIC` ns): after the plant's death, the
     /// moment it noticed.
     pub ended_ns: u64,
@@ -195,7 +201,9 @@ fn serve(
         let Some((s, received)) = newest else {
             // Every quiet wake checks the plant (kill(pid, 0): microseconds).
             if ports.wait_state(PLANT_CHECK)? == Wake::Quiet
-                && !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
+                && report.allocs.exclude(|| {
+                    !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
+                })
             {
                 report.ended_ns = monotonic_ns();
                 // Remove what the dead plant left, so the next start finds a clean run.
@@ -219,6 +227,10 @@ fn serve(
             report.sample_gaps += s.tick.saturating_sub(t + 1).saturating_sub(skipped_now);
         }
         last = Some(key(&s));
+        // The first episode warms up (first loans, first pages of the Bundle).
+        if s.episode >= 2 {
+            report.allocs.start();
+        }
         if report.first_sample.is_none() {
             report.first_sample = Some([s.episode as u64, s.tick]);
         }
@@ -227,7 +239,7 @@ fn serve(
             let mut marker = refusal(s.tick, received);
             marker.phase = phase::EPISODE_END;
             marker.sent_ns = monotonic_ns();
-            ports.publish(&marker)?;
+            report.allocs.exclude(|| ports.publish(&marker))?;
             // The sample says which episode it ends (a restarted controller
             // has not seen them all); 0 (unknown) falls back to counting.
             let episode = if s.episode > 0 {
@@ -238,7 +250,9 @@ fn serve(
             if episode >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
                 return Ok(());
             }
-            controller = PlankBlockController::new(bundle, strategy);
+            controller = report
+                .allocs
+                .exclude(|| PlankBlockController::new(bundle, strategy));
             continue;
         }
         let mut cmd = match controller.on_sample(&s, received) {
@@ -265,6 +279,7 @@ fn serve(
         bundle.release_pages_at(s.tick);
         previous = Some(cmd);
         report.commands += 1;
+        report.allocs.ticks(1);
     }
 }
 
@@ -330,6 +345,8 @@ fn session(
         plan,
         &mut report,
     );
+    report.allocs.stop();
+    report.allocations_per_tick = report.allocs.per_tick();
     if report.ended_ns == 0 {
         report.ended_ns = monotonic_ns();
     }

@@ -1,4 +1,8 @@
 //! `refspread-plant`: the plant process (the same as `refspread plant`).
+
+/// Counts heap allocations per thread (the shells report them per tick).
+#[global_allocator]
+static ALLOCATOR: refspread::transport::CountingAllocator = refspread::transport::CountingAllocator;
 use clap::Parser;
 
 /// The plant process of a refspread pipeline run.

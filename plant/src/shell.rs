@@ -38,9 +38,9 @@ use refspread::bundle::LoadedBundle;
 use refspread::sim::SimOptions;
 use refspread::study::{PlankBlockSetup, perturbed_state};
 use refspread::transport::{
-    Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run, TransportError, Wake,
-    default_out_dir, open_bundle, pin_to_cpu, process_alive, process_usage, set_timer_slack_ns,
-    stop_requested, wait_until_ns,
+    Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run, TickAllocations,
+    TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, process_alive, process_usage,
+    set_timer_slack_ns, stop_requested, wait_until_ns,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -225,6 +225,9 @@ pub struct PlantReport {
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
+    /// Heap allocations per tick of the tick loop from episode 2 on
+    /// (`TickAllocations`); null for a single episode.
+    pub allocations_per_tick: Option<f64>,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -861,6 +864,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     let mut k_global = 0u64;
     let mut outcome: Result<()> = Ok(());
     let mut perturbations = vec![];
+    let mut allocs = TickAllocations::default();
     for ep in 1..=args.episodes {
         let x0 = match args.perturb_seed {
             Some(seed) => {
@@ -870,16 +874,26 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             }
             None => x0,
         };
-        let mut plant = PlankBlockPlant::new(model.clone(), SimOptions::default(), &bundle, x0);
+        let mut plant = allocs
+            .exclude(|| PlankBlockPlant::new(model.clone(), SimOptions::default(), &bundle, x0));
         lp.trace.clear();
         lp.episode = ep;
+        // The first episode warms up (first loans, histogram buckets).
+        if ep == 2 {
+            allocs.start();
+        }
+        let published = lp.c.samples;
         let r = lp.episode(&mut plant, &mut k_global);
+        allocs.ticks(lp.c.samples - published);
         held += plant.held;
         fallback += plant.fallbacks;
         rejected += plant.rejected;
-        for s in &lp.trace {
-            writeln!(csv, "{}", trace_row(ep, s)).map_err(write_err)?;
-        }
+        allocs.exclude(|| -> Result<()> {
+            for s in &lp.trace {
+                writeln!(csv, "{}", trace_row(ep, s)).map_err(write_err)?;
+            }
+            Ok(())
+        })?;
         match r {
             Ok(None) => lp.c.completed += 1,
             Ok(Some(e)) => {
@@ -896,6 +910,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             }
         }
     }
+    allocs.stop();
     csv.flush().map_err(write_err)?;
     let wall = started.elapsed().as_secs_f64();
 
@@ -926,6 +941,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         digest: format!("{:016x}", lp.c.digest),
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
+        allocations_per_tick: allocs.per_tick(),
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files: vec![
             trace_path.display().to_string(),

@@ -248,6 +248,11 @@ pub fn run_json(
             "controller": files.controller["max_rss_kib"],
             "analyzer": a["max_rss_kib"],
         },
+        "allocations_per_tick": {
+            "plant": p["allocations_per_tick"],
+            "controller": files.controller["allocations_per_tick"],
+            "analyzer": a["allocations_per_tick"],
+        },
         "out": out.display().to_string(),
     })
 }

@@ -26,6 +26,7 @@
 //! once); [`Run::node`] removes dead nodes' stale resources at start-up and
 //! logs it; publishers never block on a dead reader (`DiscardData`).
 
+mod allocations;
 mod bundle;
 mod clock;
 mod error;
@@ -35,6 +36,7 @@ mod run;
 mod signal;
 mod timer_floor;
 
+pub use allocations::{CountingAllocator, TickAllocations, thread_allocations};
 pub use bundle::{open_bundle, scenario_from_json, scenario_of};
 pub use clock::{allowed_cpus, pin_to_cpu, set_timer_slack_ns, sleep_until_ns, wait_until_ns};
 pub use error::{EXIT_FAILED, EXIT_REFUSED, EXIT_TERMINATED, Result, TransportError};

@@ -357,21 +357,38 @@ pub fn process_usage() -> (f64, u64) {
     )
 }
 
-/// True while process `pid` exists and is not a zombie.
+/// True while process `pid` exists and is not a zombie. Allocates nothing:
+/// the plant calls it in its tick loop when a command is missed.
 pub fn process_alive(pid: u32) -> bool {
+    use std::io::{Read, Write};
     // SAFETY: signal 0 only checks for existence and permission.
     let exists = unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
         || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
     if !exists {
         return false;
     }
-    // "pid (comm) S ...": the state follows the last ')'.
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.trim_start().chars().next())
-            .is_none_or(|state| state != 'Z' && state != 'X'),
-        Err(_) => true,
+    // "pid (comm) S ...": the state follows the last ')'. comm has at most
+    // 15 bytes and what follows it up to the state only digits and spaces,
+    // so the first 128 bytes hold the state.
+    let mut path = [0u8; 32];
+    let mut w = &mut path[..];
+    let _ = write!(w, "/proc/{pid}/stat");
+    let len = 32 - w.len();
+    let Ok(path) = std::str::from_utf8(&path[..len]) else {
+        return true;
+    };
+    let mut stat = [0u8; 128];
+    let n = match std::fs::File::open(path).and_then(|mut f| f.read(&mut stat)) {
+        Ok(n) => n,
+        Err(_) => return true,
+    };
+    let stat = &stat[..n];
+    match stat.iter().rposition(|&b| b == b')') {
+        Some(i) => stat[i + 1..]
+            .iter()
+            .find(|b| !b.is_ascii_whitespace())
+            .is_none_or(|&state| state != b'Z' && state != b'X'),
+        None => true,
     }
 }
 

@@ -351,3 +351,26 @@ fn a_spin_budget_takes_notifications_without_blocking_and_still_honours_the_time
         assert_eq!(wait_spin_ns(), 0);
     }
 }
+
+#[test]
+fn process_alive_tells_living_processes_from_zombies_and_the_gone() {
+    assert!(crate::transport::process_alive(std::process::id()));
+    let mut sleeper = std::process::Command::new("sleep")
+        .arg("5")
+        .spawn()
+        .unwrap();
+    assert!(crate::transport::process_alive(sleeper.id()));
+    sleeper.kill().unwrap();
+    // Killed but not reaped: a zombie, not alive.
+    let pid = sleeper.id();
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    while crate::transport::process_alive(pid) && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(
+        !crate::transport::process_alive(pid),
+        "a zombie counts as alive"
+    );
+    sleeper.wait().unwrap();
+    assert!(!crate::transport::process_alive(pid));
+}
