@@ -4,10 +4,12 @@ use crate::pipeline_support::{
     Guard, assert_bit_identical, assert_latency_complete, assert_run_gone,
     scenario_with_contact_gains,
 };
+use std::path::PathBuf;
 use std::time::Duration;
 
-fn lockstep_run(tag: &str, extra: &[&str]) {
-    let mut g = Guard::new(tag);
+/// `refspread run --json` with `extra` under a guard: the run id, the output
+/// directory and the JSON.
+fn run_json(g: &mut Guard, tag: &str, extra: &[&str]) -> (String, PathBuf, serde_json::Value) {
     let id = g.run_id(tag);
     let out = g.dir.join("out");
     let out_s = out.to_string_lossy().into_owned();
@@ -17,6 +19,12 @@ fn lockstep_run(tag: &str, extra: &[&str]) {
         .run("launcher", &args, Duration::from_secs(120))
         .ok()
         .json();
+    (id, out, j)
+}
+
+fn lockstep_run(tag: &str, extra: &[&str]) {
+    let mut g = Guard::new(tag);
+    let (id, out, j) = run_json(&mut g, tag, extra);
     assert_eq!(j["pacing"], "lockstep");
     assert_eq!(j["bit_identical_to_in_process"], true, "{j}");
     assert_eq!(j["ticks"], 3001, "{j}");
@@ -59,23 +67,7 @@ fn the_tick_loops_of_all_three_processes_allocate_only_the_iceoryx2_loan() {
     // 0.10 allocates one shared state per loan (one publication per tick in
     // each process); anything more per tick, or now and then, fails here.
     let mut g = Guard::new("allocs");
-    let id = g.run_id("allocs");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let args = [
-        "run",
-        "--run-id",
-        &id,
-        "--out",
-        &out_s,
-        "--episodes",
-        "3",
-        "--json",
-    ];
-    let j = g
-        .run("launcher", &args, Duration::from_secs(120))
-        .ok()
-        .json();
+    let (id, _, j) = run_json(&mut g, "allocs", &["--episodes", "3"]);
     for role in ["plant", "controller", "analyzer"] {
         let per_tick = j["allocations_per_tick"][role].as_f64();
         assert!(
