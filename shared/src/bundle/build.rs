@@ -32,6 +32,13 @@ fn flat<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>, out: &mut Vec<f6
     }
 }
 
+/// `m` row-major, in a vector of its own.
+fn flattened<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<f64> {
+    let mut v = Vec::with_capacity(R * C);
+    flat(m, &mut v);
+    v
+}
+
 impl LocalTable {
     /// Append the row of a tick: `(Phi, Gamma)` over `[t_k, split]`.
     fn push<const NX: usize, const NU: usize>(&mut self, t: &TickTransition<NX, NU>) {
@@ -76,13 +83,13 @@ where
                 let seg = reference.segment(key).expect("listed key");
                 let (ticks, knots) = (n as usize + 1, m as usize + 1);
                 let has_gain = gains.gain(key, &seg.state(t0)).is_some();
-                let row = NX + NU + if has_gain { NU * NX } else { 0 };
+                let row = SegmentRecord::tick_row(NX, NU, has_gain);
                 let mut rec = SegmentRecord {
                     macro_index: key.macro_index,
                     mode: key.mode.0,
                     has_gain,
                     ticks: Vec::with_capacity(ticks * row),
-                    ff: Vec::with_capacity(knots * 2 * NU),
+                    ff: Vec::with_capacity(knots * SegmentRecord::knot_row(NU)),
                 };
                 for k in 0..=n {
                     let t = tick(k);
@@ -112,29 +119,21 @@ where
             individual: g
                 .individual
                 .iter()
-                .map(|ig| {
-                    let mut gain = Vec::new();
-                    flat(&ig.gain, &mut gain);
-                    GainRecord {
-                        from: ig.from.0,
-                        guard: ig.guard as u32,
-                        to: ig.to.0,
-                        gain,
-                        gamma_dot: ig.gamma_dot,
-                        a: ig.a.iter().copied().collect(),
-                    }
+                .map(|ig| GainRecord {
+                    from: ig.from.0,
+                    guard: ig.guard as u32,
+                    to: ig.to.0,
+                    gain: flattened(&ig.gain),
+                    gamma_dot: ig.gamma_dot,
+                    a: ig.a.iter().copied().collect(),
                 })
                 .collect(),
             sequences: g
                 .sequences
                 .iter()
-                .map(|sg| {
-                    let mut gain = Vec::new();
-                    flat(&sg.gain, &mut gain);
-                    SequenceRecord {
-                        modes: sg.sequence.0.iter().map(|m| m.0).collect(),
-                        gain,
-                    }
+                .map(|sg| SequenceRecord {
+                    modes: sg.sequence.0.iter().map(|m| m.0).collect(),
+                    gain: flattened(&sg.gain),
                 })
                 .collect(),
         })
@@ -159,7 +158,7 @@ where
     std::thread::scope(|scope| {
         let segments_thread = scope.spawn(build_segments);
         let mut local = LocalTable {
-            ticks: Vec::with_capacity(n as usize * (NX * NX + NX * NU)),
+            ticks: Vec::with_capacity(n as usize * LocalTable::tick_row(NX, NU)),
             splits: Vec::new(),
         };
         let mut k = 0u32;
@@ -174,15 +173,12 @@ where
                 let pa = transition(model, reference, key, tick(k), e.tau);
                 let pb = transition(model, reference, key_after(done + 1), e.tau, tick(k + 1));
                 local.push(&pa);
-                let mut split = SplitRecord {
+                local.splits.push(SplitRecord {
                     tick: k,
                     event: (done + 1) as u32,
-                    phi: Vec::new(),
-                    gamma: Vec::new(),
-                };
-                flat(&pb.phi, &mut split.phi);
-                flat(&pb.gamma, &mut split.gamma);
-                local.splits.push(split);
+                    phi: flattened(&pb.phi),
+                    gamma: flattened(&pb.gamma),
+                });
                 k += 1;
             }
         }

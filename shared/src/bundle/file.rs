@@ -86,44 +86,17 @@ impl Bundle {
         v
     }
 
-    /// At least the archive's size (its numbers, plus room for the headers),
-    /// so that it is written without reallocating and copying it.
+    /// At least the archive's size, so that it is written without
+    /// reallocating and copying it: the per-tick tables' numbers, plus room
+    /// for everything else (jump gains, headers, the scenario: kilobytes).
     pub(super) fn size_hint(&self) -> usize {
-        let numbers = |v: &[f64]| 8 * v.len() + 16;
-        let segments: usize = self
+        let tables: usize = self
             .segments
             .iter()
-            .map(|s| numbers(&s.ticks) + numbers(&s.ff) + 64)
-            .sum();
-        let splits: usize = self
-            .local
-            .splits
-            .iter()
-            .map(|s| numbers(&s.phi) + numbers(&s.gamma) + 32)
-            .sum();
-        let jumps: usize = self
-            .jumps
-            .iter()
-            .map(|j| {
-                j.individual
-                    .iter()
-                    .map(|g| numbers(&g.gain) + numbers(&g.a) + 64)
-                    .sum::<usize>()
-                    + j.sequences
-                        .iter()
-                        .map(|q| numbers(&q.gain) + 4 * q.modes.len() + 32)
-                        .sum::<usize>()
-                    + 32
-            })
-            .sum();
-        segments
-            + splits
-            + jumps
-            + numbers(&self.local.ticks)
-            + 32 * self.events.len()
-            + self.scenario_json.len()
-            + self.model.len()
-            + 4096
+            .map(|s| s.ticks.len() + s.ff.len())
+            .sum::<usize>()
+            + self.local.ticks.len();
+        8 * tables + self.scenario_json.len() + (64 << 10)
     }
 
     /// Write atomically (temporary file, then rename), so readers never see a partial file.

@@ -67,6 +67,17 @@ pub struct SegmentRecord {
     pub ff: Vec<f64>,
 }
 
+impl SegmentRecord {
+    /// Numbers in one tick row: `alphabar`, `mubar` and, with feedback, `K`.
+    pub const fn tick_row(nx: usize, nu: usize, has_gain: bool) -> usize {
+        nx + nu + if has_gain { nu * nx } else { 0 }
+    }
+    /// Numbers in one feedforward knot: value and rate.
+    pub const fn knot_row(nu: usize) -> usize {
+        2 * nu
+    }
+}
+
 /// An individual jump gain (4.46)/(B.25).
 #[derive(Debug, Clone, PartialEq, Archive, Serialize, Deserialize)]
 pub struct GainRecord {
@@ -117,6 +128,13 @@ pub struct LocalTable {
     pub ticks: Vec<f64>,
     /// The ticks with a nominal event inside, by increasing tick.
     pub splits: Vec<SplitRecord>,
+}
+
+impl LocalTable {
+    /// Numbers in one tick row: `Phi` and `Gamma`.
+    pub const fn tick_row(nx: usize, nu: usize) -> usize {
+        nx * nx + nx * nu
+    }
 }
 
 /// A tick with a nominal event inside: the flow after the event.

@@ -4,14 +4,14 @@
 //!
 //! A mapped Bundle's pages are shared page cache, but each process's RSS
 //! counts the ones it has touched, and the per-tick tables grow with rate
-//! and horizon (68 MB at 10 kHz over 3 s). So nothing here keeps them
+//! and horizon (49 MB at 10 kHz over 3 s). So nothing here keeps them
 //! resident: the checksum is computed through `read(2)`, the finiteness
 //! checks give their pages back as they go, and the processes call
 //! [`LoadedBundle::release_pages`] every so many ticks, so each one holds
 //! only the window of the tables it has read since.
 
 use super::build::tick_count;
-use super::{ArchivedBundle, BUNDLE_SCHEMA, Bundle, BundleError};
+use super::{ArchivedBundle, BUNDLE_SCHEMA, Bundle, BundleError, LocalTable, SegmentRecord};
 use crate::homogenization::{EventGains, IndividualGain, SequenceGain, TickTransition};
 use crate::hybrid::{Mode, ModeSequence};
 use crate::reference::{NominalEvent, SegmentKey};
@@ -205,8 +205,9 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
                 macro_index: s.macro_index.to_native(),
                 mode: Mode(s.mode.to_native()),
             };
-            let row = NX + NU + if s.has_gain { NU * NX } else { 0 };
-            if s.ticks.len() != n * row || s.ff.len() != (ff_knots as usize + 1) * 2 * NU {
+            let row = SegmentRecord::tick_row(NX, NU, s.has_gain);
+            let knots = ff_knots as usize + 1;
+            if s.ticks.len() != n * row || s.ff.len() != knots * SegmentRecord::knot_row(NU) {
                 return Err(bad(format!(
                     "table sizes of segment ({}, {:b})",
                     key.macro_index, key.mode.0
@@ -287,8 +288,8 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             }
             previous = Some(tick);
         }
-        let ok =
-            local.ticks.len() == ticks as usize * (NX * NX + NX * NU) && all_finite(&local.ticks);
+        let ok = local.ticks.len() == ticks as usize * LocalTable::tick_row(NX, NU)
+            && all_finite(&local.ticks);
         if !ok {
             return Err(bad("local-model transition table".into()));
         }
@@ -451,7 +452,8 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     /// `K(t_k)` of segment `seg`, if it has feedback.
     pub fn gain(&self, seg: usize, k: u64) -> Option<SMatrix<f64, NU, NX>> {
         let (t, at) = self.row(seg, k);
-        (self.rows[seg] > NX + NU).then(|| read_matrix(t, at + NX + NU))
+        (self.rows[seg] == SegmentRecord::tick_row(NX, NU, true))
+            .then(|| read_matrix(t, at + NX + NU))
     }
     /// `mubar(t)` of segment `seg` at any `t`, by cubic Hermite interpolation
     /// of the dense table (exact for the cubic free-motion feedforward).
@@ -467,8 +469,9 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             -2.0 * u3 + 3.0 * u2,
             u3 - u2,
         );
-        let at = |i: usize| read::<NU>(&s.ff, i * 2 * NU);
-        let rate = |i: usize| read::<NU>(&s.ff, i * 2 * NU + NU);
+        let knot = SegmentRecord::knot_row(NU);
+        let at = |i: usize| read::<NU>(&s.ff, i * knot);
+        let rate = |i: usize| read::<NU>(&s.ff, i * knot + NU);
         at(j) * h00
             + rate(j) * (h10 * self.ff_dt)
             + at(j + 1) * h01
@@ -478,7 +481,7 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     pub fn local_tick(&self, k: u64) -> LocalTick<NX, NU> {
         let local = &self.archived().local;
         let k = k as usize;
-        let at = k * (NX * NX + NX * NU);
+        let at = k * LocalTable::tick_row(NX, NU);
         let a = TickTransition {
             phi: read_matrix(&local.ticks, at),
             gamma: read_matrix(&local.ticks, at + NX * NX),
