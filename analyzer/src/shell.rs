@@ -102,8 +102,8 @@ pub struct AnalyzerReport {
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
     /// Heap allocations per sample from episode 2 on, episode ends and
-    /// liveness checks aside (`TickAllocations`); null for a single episode.
-    pub allocations_per_tick: Option<f64>,
+    /// liveness checks aside; null for a single episode.
+    pub allocations_per_tick: TickAllocations,
     /// (episode, tick) of the first sample taken: not (1, 0) when this
     /// analyzer joined a running run (a restart).
     pub joined_at: Option<[u64; 2]>,
@@ -433,7 +433,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         episodes: eps.finished.iter().map(|(s, _)| s.clone()).collect(),
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
-        allocations_per_tick: eps.allocs.per_tick(),
+        allocations_per_tick: eps.allocs,
         joined_at: eps.joined_at,
         local_model_reinitialized: joined_mid_run(eps.joined_at),
         ended_ns,

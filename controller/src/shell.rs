@@ -93,11 +93,8 @@ pub struct ControllerReport {
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
     /// Heap allocations per command from episode 2 on, episode ends and
-    /// liveness checks aside (`TickAllocations`); null for a single episode.
-    pub allocations_per_tick: Option<f64>,
-    /// The count behind `allocations_per_tick`.
-    #[serde(skip)]
-    pub allocs: TickAllocations,
+    /// liveness checks aside; null for a single episode.
+    pub allocations_per_tick: TickAllocations,
     /// When it stopped serving (`CLOCK_MONOTONIC` ns): after the plant's death, the
     /// moment it noticed.
     pub ended_ns: u64,
@@ -201,7 +198,7 @@ fn serve(
         let Some((s, received)) = newest else {
             // Every quiet wake checks the plant (kill(pid, 0): microseconds).
             if ports.wait_state(PLANT_CHECK)? == Wake::Quiet
-                && report.allocs.exclude(|| {
+                && report.allocations_per_tick.exclude(|| {
                     !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
                 })
             {
@@ -229,7 +226,7 @@ fn serve(
         last = Some(key(&s));
         // The first episode warms up (first loans, first pages of the Bundle).
         if s.episode >= 2 {
-            report.allocs.start();
+            report.allocations_per_tick.start();
         }
         if report.first_sample.is_none() {
             report.first_sample = Some([s.episode as u64, s.tick]);
@@ -239,7 +236,9 @@ fn serve(
             let mut marker = refusal(s.tick, received);
             marker.phase = phase::EPISODE_END;
             marker.sent_ns = monotonic_ns();
-            report.allocs.exclude(|| ports.publish(&marker))?;
+            report
+                .allocations_per_tick
+                .exclude(|| ports.publish(&marker))?;
             // The sample says which episode it ends (a restarted controller
             // has not seen them all); 0 (unknown) falls back to counting.
             let episode = if s.episode > 0 {
@@ -251,7 +250,7 @@ fn serve(
                 return Ok(());
             }
             controller = report
-                .allocs
+                .allocations_per_tick
                 .exclude(|| PlankBlockController::new(bundle, strategy));
             continue;
         }
@@ -279,7 +278,7 @@ fn serve(
         bundle.release_pages_at(s.tick);
         previous = Some(cmd);
         report.commands += 1;
-        report.allocs.ticks(1);
+        report.allocations_per_tick.ticks(1);
     }
 }
 
@@ -345,8 +344,7 @@ fn session(
         plan,
         &mut report,
     );
-    report.allocs.stop();
-    report.allocations_per_tick = report.allocs.per_tick();
+    report.allocations_per_tick.stop();
     if report.ended_ns == 0 {
         report.ended_ns = monotonic_ns();
     }

@@ -225,9 +225,9 @@ pub struct PlantReport {
     pub cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
-    /// Heap allocations per tick of the tick loop from episode 2 on
-    /// (`TickAllocations`); null for a single episode.
-    pub allocations_per_tick: Option<f64>,
+    /// Heap allocations per tick of the tick loop from episode 2 on; null
+    /// for a single episode.
+    pub allocations_per_tick: TickAllocations,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -941,7 +941,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         digest: format!("{:016x}", lp.c.digest),
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
-        allocations_per_tick: allocs.per_tick(),
+        allocations_per_tick: allocs,
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files: vec![
             trace_path.display().to_string(),

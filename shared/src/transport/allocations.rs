@@ -54,7 +54,8 @@ pub fn thread_allocations() -> Option<u64> {
 
 /// Allocations over a stretch of ticks: from [`TickAllocations::start`] to
 /// [`TickAllocations::stop`], less what was [`TickAllocations::exclude`]d
-/// (episode ends: files, a new component), per tick.
+/// (episode ends: files, a new component), per tick. A report serializes it
+/// as [`TickAllocations::per_tick`].
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
 pub struct TickAllocations {
     started: Option<u64>,
@@ -106,5 +107,11 @@ impl TickAllocations {
         let (a, b) = (self.started?, self.stopped.or_else(thread_allocations)?);
         let counted = b.saturating_sub(a).saturating_sub(self.excluded);
         (self.ticks > 0).then(|| counted as f64 / self.ticks as f64)
+    }
+}
+
+impl serde::Serialize for TickAllocations {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.per_tick().serialize(s)
     }
 }
