@@ -66,30 +66,14 @@ fn injected_non_finite_duplicate_out_of_order_and_foreign_schema_messages_are_re
 #[test]
 fn a_binary_of_another_version_is_refused_naming_both_versions() {
     let mut g = Guard::new("bad-version");
-    let id = g.run_id("badver");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    g.run(
-        "prepare",
-        &["prepare", "--out", &out_s],
-        Duration::from_secs(120),
-    )
-    .ok();
-    let b = bundle_in(&out).to_string_lossy().into_owned();
-    let common = [
-        "--run-id",
-        id.as_str(),
-        "--bundle",
-        b.as_str(),
-        "--out",
-        out_s.as_str(),
-    ];
-    let mut plant = vec!["plant", "--connect-timeout", "20"];
-    plant.extend(common);
-    g.start("plant", &plant);
-    let mut ctl = vec!["controller", "--connect-timeout", "20"];
-    ctl.extend(common);
-    let i = g.start_env("controller", &ctl, &[("REFSPREAD_TEST_VERSION", "9.9.9")]);
+    let run = g.prepare("badver", &[]);
+    let common = ["--out", run.out_s.as_str(), "--connect-timeout", "20"];
+    g.start("plant", &run.args("plant", &common));
+    let i = g.start_env(
+        "controller",
+        &run.args("controller", &common),
+        &[("REFSPREAD_TEST_VERSION", "9.9.9")],
+    );
     let f = g.wait(i, Duration::from_secs(30));
     assert_eq!(f.code, 2, "{}", f.stderr);
     let own = env!("CARGO_PKG_VERSION");

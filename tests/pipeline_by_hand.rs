@@ -25,10 +25,6 @@ fn wait_until_blocked(pid: i32, cap: Duration) {
     }
 }
 
-fn strs(v: &[String]) -> Vec<&str> {
-    v.iter().map(String::as_str).collect()
-}
-
 #[test]
 fn processes_started_by_hand_in_the_order_analyzer_plant_controller_run_the_episode() {
     let mut g = Guard::new("hand");
@@ -55,11 +51,11 @@ fn processes_started_by_hand_in_the_order_analyzer_plant_controller_run_the_epis
     let analyzer = with("analyzer", &["--out", &out_s]);
     let plant = with("plant", &["--out", &out_s]);
     let controller = with("controller", &[]);
-    let a = g.start("analyzer", &strs(&analyzer));
+    let a = g.start("analyzer", &analyzer);
     std::thread::sleep(Duration::from_millis(400));
-    let p = g.start("plant", &strs(&plant));
+    let p = g.start("plant", &plant);
     std::thread::sleep(Duration::from_millis(400));
-    let c = g.start("controller", &strs(&controller));
+    let c = g.start("controller", &controller);
     let fc = g.wait(c, Duration::from_secs(60)).ok();
     let fp = g.wait(p, Duration::from_secs(60)).ok();
     let fa = g.wait(a, Duration::from_secs(60)).ok();
@@ -143,36 +139,17 @@ fn a_controller_with_another_bundle_is_refused_with_both_hashes_named() {
 #[test]
 fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples() {
     let mut g = Guard::new("stall");
-    let id = g.run_id("stall");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let prepared = g
-        .run(
-            "prepare",
-            &["prepare", "--out", &out_s, "--json"],
-            Duration::from_secs(60),
-        )
-        .ok()
-        .json();
-    let bundle = prepared["path"].as_str().unwrap().to_owned();
-    let common = [
-        "--run-id",
-        id.as_str(),
-        "--bundle",
-        bundle.as_str(),
-        "--quiet",
-    ];
-    let args = |role: &str, extra: &[&str]| -> Vec<String> {
-        let mut v = vec![role.to_owned()];
-        v.extend(common.iter().chain(extra).map(|s| s.to_string()));
-        v
-    };
+    let run = g.prepare("stall", &[]);
+    let (id, out, out_s) = (run.id.as_str(), run.out.as_path(), run.out_s.as_str());
     // 20 episodes: 60020 samples, far more than the analyzer's lockstep buffer (8192).
-    let a = g.start("analyzer", &strs(&args("analyzer", &["--out", &out_s])));
-    let c = g.start("controller", &strs(&args("controller", &[])));
+    let a = g.start(
+        "analyzer",
+        &run.args("analyzer", &["--quiet", "--out", out_s]),
+    );
+    let c = g.start("controller", &run.args("controller", &["--quiet"]));
     let p = g.start(
         "plant",
-        &strs(&args("plant", &["--out", &out_s, "--episodes", "20"])),
+        &run.args("plant", &["--quiet", "--out", out_s, "--episodes", "20"]),
     );
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     while !out.join("plant-trace.csv").exists() {
@@ -204,6 +181,6 @@ fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples()
     assert_eq!(summary["samples"], 20 * 3001, "{summary}");
     assert_eq!(summary["counters"]["sample_gaps"], 0, "{summary}");
     assert_eq!(summary["counters"]["command_gaps"], 0, "{summary}");
-    assert_bit_identical(&out, 20);
-    assert_run_gone(&id);
+    assert_bit_identical(out, 20);
+    assert_run_gone(id);
 }

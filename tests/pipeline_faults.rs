@@ -223,40 +223,17 @@ fn a_killed_analyzer_leaves_the_plant_trace_bit_identical_and_its_restart_reinit
 #[test]
 fn a_killed_plant_makes_the_others_flush_and_exit_and_the_next_start_cleans_up_by_itself() {
     let mut g = Guard::new("fault-plant");
-    let id = g.run_id("fplant");
-    let out = g.dir.join("out");
-    let out_s = out.to_string_lossy().into_owned();
-    let prep = g
-        .run(
-            "prepare",
-            &["prepare", "--out", &out_s],
-            Duration::from_secs(120),
-        )
-        .ok();
-    drop(prep);
-    let bundle = bundle_in(&out).to_string_lossy().into_owned();
-    let common = [
-        "--run-id",
-        id.as_str(),
-        "--bundle",
-        bundle.as_str(),
-        "--out",
-        out_s.as_str(),
-    ];
-    let with = |role: &str, extra: &[&'static str]| -> Vec<String> {
-        let mut v = vec![role.to_owned()];
-        v.extend(common.iter().map(|s| s.to_string()));
-        v.extend(extra.iter().map(|s| s.to_string()));
-        v
+    let run = g.prepare("fplant", &[]);
+    let (id, out) = (run.id.as_str(), run.out.as_path());
+    let with = |role: &str, extra: &[&str]| {
+        let mut args = vec!["--out", run.out_s.as_str()];
+        args.extend_from_slice(extra);
+        run.args(role, &args)
     };
-    let start = |g: &mut Guard, name: &str, args: &[String]| {
-        let a: Vec<&str> = args.iter().map(String::as_str).collect();
-        g.start(name, &a)
-    };
-    let a = start(&mut g, "analyzer", &with("analyzer", &["--no-plot"]));
+    let a = g.start("analyzer", &with("analyzer", &["--no-plot"]));
     // This controller stays for the next plant.
-    let c = start(&mut g, "controller", &with("controller", &["--wait"]));
-    let p = start(&mut g, "plant", &with("plant", &["--pacing", "realtime"]));
+    let c = g.start("controller", &with("controller", &["--wait"]));
+    let p = g.start("plant", &with("plant", &["--pacing", "realtime"]));
     while !out.join("plant-trace.csv").exists() {
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -297,8 +274,8 @@ fn a_killed_plant_makes_the_others_flush_and_exit_and_the_next_start_cleans_up_b
     assert!(ms < 500.0, "the controller noticed after {ms} ms");
     let _ = g.wait(p, Duration::from_secs(5));
     // The next start of the same run: no manual cleanup, and it says what it removed.
-    let a2 = start(&mut g, "analyzer2", &with("analyzer", &["--no-plot"]));
-    let p2 = start(&mut g, "plant2", &with("plant", &[]));
+    let a2 = g.start("analyzer2", &with("analyzer", &["--no-plot"]));
+    let p2 = g.start("plant2", &with("plant", &[]));
     let fp = g.wait(p2, Duration::from_secs(60)).ok();
     let fa2 = g.wait(a2, Duration::from_secs(30)).ok();
     let fc = g.wait(c, Duration::from_secs(30)).ok();
@@ -312,8 +289,8 @@ fn a_killed_plant_makes_the_others_flush_and_exit_and_the_next_start_cleans_up_b
         "{}",
         fc.stderr
     );
-    crate::pipeline_support::assert_bit_identical(&out, 1);
-    assert_run_gone(&id);
+    crate::pipeline_support::assert_bit_identical(out, 1);
+    assert_run_gone(id);
 }
 
 #[test]

@@ -128,12 +128,17 @@ impl Guard {
     }
 
     /// Start `refspread args...` as `name` (stdout/stderr into files).
-    pub fn start(&mut self, name: &str, args: &[&str]) -> usize {
+    pub fn start<S: AsRef<std::ffi::OsStr>>(&mut self, name: &str, args: &[S]) -> usize {
         self.start_env(name, args, &[])
     }
 
     /// [`Guard::start`] with extra environment variables (the test-only hooks).
-    pub fn start_env(&mut self, name: &str, args: &[&str], env: &[(&str, &str)]) -> usize {
+    pub fn start_env<S: AsRef<std::ffi::OsStr>>(
+        &mut self,
+        name: &str,
+        args: &[S],
+        env: &[(&str, &str)],
+    ) -> usize {
         let stdout = self.dir.join(format!("{name}.stdout"));
         let stderr = self.dir.join(format!("{name}.stderr"));
         let child = Command::new(EXE)
@@ -151,6 +156,24 @@ impl Guard {
             stderr,
         });
         self.procs.len() - 1
+    }
+
+    /// A run id and a Bundle from `refspread prepare --out <dir>/out extra...`,
+    /// for a test that starts the processes one by one.
+    pub fn prepare(&mut self, tag: &str, extra: &[&str]) -> Prepared {
+        let id = self.run_id(tag);
+        let out = self.dir.join("out");
+        let out_s = out.to_string_lossy().into_owned();
+        let mut args = vec!["prepare", "--out", &out_s];
+        args.extend_from_slice(extra);
+        self.run("prepare", &args, Duration::from_secs(120)).ok();
+        let bundle = bundle_in(&out).to_string_lossy().into_owned();
+        Prepared {
+            id,
+            out,
+            out_s,
+            bundle,
+        }
     }
 
     /// The process id of process `i`.
@@ -280,6 +303,25 @@ pub fn plant_trace(out: &Path) -> Vec<(u32, u64, u64)> {
 }
 
 /// The only Bundle file in `dir`.
+/// What [`Guard::prepare`] made: the run id, the output directory and the Bundle.
+pub struct Prepared {
+    pub id: String,
+    pub out: PathBuf,
+    pub out_s: String,
+    pub bundle: String,
+}
+
+impl Prepared {
+    /// `role --run-id <id> --bundle <bundle>`, then `extra`.
+    pub fn args(&self, role: &str, extra: &[&str]) -> Vec<String> {
+        [role, "--run-id", &self.id, "--bundle", &self.bundle]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    }
+}
+
 pub fn bundle_in(dir: &Path) -> PathBuf {
     let mut b: Vec<PathBuf> = std::fs::read_dir(dir)
         .expect("out dir")

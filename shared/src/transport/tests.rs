@@ -25,6 +25,16 @@ fn digest(s: Option<StateSample<8, 3>>) -> Option<(u64, u64)> {
 /// Removes a test run's files, also when the test fails.
 struct Files(String);
 
+impl Files {
+    /// A run id of its own (tag + pid + counter), with no files left from
+    /// an earlier test, and the guard that removes them at the end.
+    fn fresh(tag: &str) -> (Self, String) {
+        let id = unique(tag);
+        remove_run_files(&id);
+        (Files(id.clone()), id)
+    }
+}
+
 impl Drop for Files {
     fn drop(&mut self) {
         remove_run_files(&self.0);
@@ -147,9 +157,7 @@ fn a_mismatch_is_refused_naming_the_field_and_both_values() {
 
 #[test]
 fn samples_and_commands_cross_between_nodes_and_the_runs_files_then_go_away() {
-    let id = unique("ports");
-    remove_run_files(&id);
-    let _files = Files(id.clone());
+    let (_files, id) = Files::fresh("ports");
     let run = Run::new(&id).unwrap();
     {
         let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
@@ -247,9 +255,7 @@ fn handshake_thread(
 
 #[test]
 fn the_handshake_passes_the_pacing_on_and_refuses_another_bundle() {
-    let id = unique("hello");
-    remove_run_files(&id);
-    let _files = Files(id.clone());
+    let (_files, id) = Files::fresh("hello");
     // The controller first, then the plant: any order works.
     let ctl = handshake_thread(id.clone(), Role::Controller, identity(7));
     std::thread::sleep(Duration::from_millis(100));
@@ -286,9 +292,7 @@ fn the_handshake_passes_the_pacing_on_and_refuses_another_bundle() {
 
 #[test]
 fn a_spin_budget_takes_notifications_without_blocking_and_still_honours_the_timeout() {
-    let id = unique("spin");
-    remove_run_files(&id);
-    let _files = Files(id.clone());
+    let (_files, id) = Files::fresh("spin");
     let run = Run::new(&id).unwrap();
     {
         let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
