@@ -355,6 +355,17 @@ impl Loop<'_> {
         });
     }
 
+    /// [`Self::fault`], said in one line: `who (pid P) happened at episode E
+    /// tick K` and what the plant does about it.
+    fn fault_said(&mut self, event: &str, pid: u32, k: u64, who: &str, happened: &str, then: &str) {
+        self.fault(event, pid, k);
+        eprintln!(
+            "plant: run {}: {who} (pid {pid}) {happened} at episode {} tick {k}{then}",
+            self.run.id(),
+            self.episode
+        );
+    }
+
     /// The queued command for tick `k`; refuses (and counts) malformed,
     /// duplicate and out-of-order commands, drops stale ones (realtime: a
     /// command for a tick that is over) and episode markers.
@@ -469,22 +480,17 @@ impl Loop<'_> {
             if h.role == role::CONTROLLER && self.controller.is_none() {
                 self.controller = Some(h.pid);
                 self.resume_pending = true;
-                self.fault("controller_rejoined", h.pid, k);
-                eprintln!(
-                    "plant: run {}: a controller (pid {}) joined at episode {} tick {k}; closed-loop control resumes with its first command",
-                    self.run.id(),
+                self.fault_said(
+                    "controller_rejoined",
                     h.pid,
-                    self.episode
+                    k,
+                    "a controller",
+                    "joined",
+                    "; closed-loop control resumes with its first command",
                 );
             } else if h.role == role::ANALYZER && self.analyzer.is_none() {
                 self.analyzer = Some(h.pid);
-                self.fault("analyzer_rejoined", h.pid, k);
-                eprintln!(
-                    "plant: run {}: an analyzer (pid {}) joined at episode {} tick {k}",
-                    self.run.id(),
-                    h.pid,
-                    self.episode
-                );
+                self.fault_said("analyzer_rejoined", h.pid, k, "an analyzer", "joined", "");
             }
         }
         Ok(())
@@ -493,11 +499,13 @@ impl Loop<'_> {
     fn controller_died(&mut self, pid: u32, k: u64) {
         self.controller = None;
         self.resume_pending = false;
-        self.fault("controller_died", pid, k);
-        eprintln!(
-            "plant: run {}: the controller (pid {pid}) died at episode {} tick {k}; running on the extended feedforward (flag FALLBACK) until a controller rejoins",
-            self.run.id(),
-            self.episode
+        self.fault_said(
+            "controller_died",
+            pid,
+            k,
+            "the controller",
+            "died",
+            "; running on the extended feedforward (flag FALLBACK) until a controller rejoins",
         );
     }
 
@@ -505,11 +513,13 @@ impl Loop<'_> {
         self.analyzer = None;
         // A restarted analyzer counts its progress from zero: stop pacing on it.
         self.flow = false;
-        self.fault("analyzer_died", pid, k);
-        eprintln!(
-            "plant: run {}: the analyzer (pid {pid}) died at episode {} tick {k}; carrying on without it",
-            self.run.id(),
-            self.episode
+        self.fault_said(
+            "analyzer_died",
+            pid,
+            k,
+            "the analyzer",
+            "died",
+            "; carrying on without it",
         );
     }
 
