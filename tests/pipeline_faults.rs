@@ -41,6 +41,22 @@ fn role_pid(id: &str, role: &str, out: &Path) -> i32 {
     }
 }
 
+/// `refspread run extra...`, and its `role` SIGKILLed `after` it appeared:
+/// the run and when the kill was sent (`CLOCK_MONOTONIC` ns).
+fn start_and_kill(
+    g: &mut Guard,
+    tag: &str,
+    extra: &[&str],
+    role: &str,
+    after: Duration,
+) -> (Launched, u64) {
+    let run = g.start_run(tag, extra);
+    let pid = role_pid(&run.id, role, &run.out);
+    std::thread::sleep(after);
+    let killed = kill9(pid);
+    (run, killed)
+}
+
 fn kill9(pid: i32) -> u64 {
     let at = monotonic_ns();
     // SAFETY: kill has no memory effects.
@@ -84,10 +100,13 @@ const FALLBACK: u32 = refspread::wire::flags::FALLBACK;
 fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforward_and_a_restarted_controller_resumes()
  {
     let mut g = Guard::new("fault-ctl-rt");
-    let Launched { id, out, index: i } = g.start_run("fctl", &["--pacing", "realtime", "--json"]);
-    let controller = role_pid(&id, "controller", &out);
-    std::thread::sleep(Duration::from_millis(800));
-    let killed = kill9(controller);
+    let (Launched { id, out, index: i }, killed) = start_and_kill(
+        &mut g,
+        "fctl",
+        &["--pacing", "realtime", "--json"],
+        "controller",
+        Duration::from_millis(800),
+    );
     let f = g.wait(i, Duration::from_secs(60)).ok();
     let j = f.json();
     assert!(f.stderr.contains("restarted it"), "{}", f.stderr);
@@ -153,10 +172,13 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
 fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouched_episodes_stay_bit_identical()
  {
     let mut g = Guard::new("fault-ctl-ls");
-    let Launched { id, out, index: i } = g.start_run("fctlls", &["--episodes", "40", "--json"]);
-    let controller = role_pid(&id, "controller", &out);
-    std::thread::sleep(Duration::from_millis(300));
-    let killed = kill9(controller);
+    let (Launched { id, out, index: i }, killed) = start_and_kill(
+        &mut g,
+        "fctlls",
+        &["--episodes", "40", "--json"],
+        "controller",
+        Duration::from_millis(300),
+    );
     let j = g.wait(i, Duration::from_secs(60)).ok().json();
     assert_eq!(j["lost"], 0, "{j}");
     assert_eq!(j["episodes"], 40, "{j}");
@@ -189,10 +211,13 @@ fn a_killed_analyzer_leaves_the_plant_trace_bit_identical_and_its_restart_reinit
     let mut g = Guard::new("fault-ana");
     // 40 lockstep episodes: longer than the analyzer's buffer, so the plant
     // paces itself on the analyzer (flow control) and must notice its death.
-    let Launched { id, out, index: i } = g.start_run("fana", &["--episodes", "40", "--json"]);
-    let analyzer = role_pid(&id, "analyzer", &out);
-    std::thread::sleep(Duration::from_millis(300));
-    kill9(analyzer);
+    let (Launched { id, out, index: i }, _) = start_and_kill(
+        &mut g,
+        "fana",
+        &["--episodes", "40", "--json"],
+        "analyzer",
+        Duration::from_millis(300),
+    );
     let f = g.wait(i, Duration::from_secs(60)).ok();
     let j = f.json();
     assert_eq!(j["restarts"]["analyzer"], 1, "{j}");
@@ -298,7 +323,8 @@ fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end
     let mut g = Guard::new("fault-norestart");
     // Feedforward alone (open loop) from mid-run stays in the validity
     // domain only without a perturbation: --eps 0.
-    let Launched { id, out, index: i } = g.start_run(
+    let (Launched { id, index: i, .. }, _) = start_and_kill(
+        &mut g,
         "fnr",
         &[
             "--pacing",
@@ -308,10 +334,9 @@ fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end
             "--eps",
             "0",
         ],
+        "controller",
+        Duration::from_millis(500),
     );
-    let controller = role_pid(&id, "controller", &out);
-    std::thread::sleep(Duration::from_millis(500));
-    kill9(controller);
     let f = g.wait(i, Duration::from_secs(60)).ok();
     assert!(
         f.stderr.contains("not restarted (--no-restart)"),
