@@ -4,7 +4,7 @@
 //! implicit function theorem for the constrained dynamics.
 
 use super::{HybridModel, Mode};
-use crate::math::lift;
+use crate::math::{SpdFactor, lift};
 use crate::model::MechanicalSystem;
 use nalgebra::{Const, SMatrix, SVector, U1};
 use num_dual::{Derivative, DualSVec64};
@@ -74,26 +74,33 @@ where
         x: &SVector<f64, NX>,
         u: &SVector<f64, NU>,
     ) -> Option<Linearization<NX, NU>> {
+        let d = self.dynamics(mode, x, u)?;
         let (q, v) = Self::split(x);
-        let (d, saddle) = self.solve_dynamics(mode, &q, &v, u)?;
         // D_x F at the solution, by forward-mode AD with (u, vdot, lambda) fixed.
         let (qd, vd) = Self::split(&seeded(x));
         let ad = lift(&d.acceleration);
         let mut f1 = self.system.mass_matrix(&qd) * ad
             - self.system.bias_forces(&qd, &vd)
             - self.system.input_matrix(&qd) * lift::<DualSVec64<NX>, NU>(u);
-        // In free flight there are no contact terms.
-        let mut f2x = SMatrix::<f64, NC, NX>::zeros();
+        // In free flight there are no contact terms (and `saddle` ignores W).
+        let (mut f2x, mut w) = (SMatrix::<f64, NC, NX>::zeros(), SMatrix::zeros());
         if mode != Mode::FREE {
             let wd = self.system.contact_jacobian(&qd);
             f1 -= wd * lift(&d.contact_forces);
             f2x = derivatives(&(wd.transpose() * ad + self.constraint_bias(&qd, &vd, &wd)));
+            w = self.system.contact_jacobian(&q);
         }
-        let (vdot_x, _) = saddle.solve(&-derivatives(&f1), &-f2x);
-        let (vdot_u, _) = saddle.solve(
+        let f1x = derivatives(&f1);
+
+        let m = SpdFactor::new(&self.system.mass_matrix(&q))?;
+        let (vdot_x, _) = Self::saddle(mode, &m, &w, &-f1x, &-f2x)?;
+        let (vdot_u, _) = Self::saddle(
+            mode,
+            &m,
+            &w,
             &self.system.input_matrix(&q),
             &SMatrix::<f64, NC, NU>::zeros(),
-        );
+        )?;
         let mut a = SMatrix::<f64, NX, NX>::zeros();
         a.fixed_view_mut::<NQ, NQ>(0, NQ)
             .copy_from(&SMatrix::<f64, NQ, NQ>::identity());

@@ -88,32 +88,21 @@ where
         u: &SVector<T, NU>,
     ) -> Option<ConstrainedDynamics<T, NQ, NC>> {
         let (q, v) = Self::split(x);
-        self.solve_dynamics(mode, &q, &v, u).map(|(d, _)| d)
-    }
-
-    /// [`Self::dynamics`] with the factored saddle-point system it solved
-    /// (the linearization solves it again for other right-hand sides).
-    pub(crate) fn solve_dynamics<T: Real>(
-        &self,
-        mode: Mode,
-        q: &SVector<T, NQ>,
-        v: &SVector<T, NQ>,
-        u: &SVector<T, NU>,
-    ) -> Option<(ConstrainedDynamics<T, NQ, NC>, Saddle<T, NQ, NC>)> {
-        let rhs = self.system.bias_forces(q, v) + self.system.input_matrix(q) * u;
-        let saddle = Saddle::new(mode, &self.system.mass_matrix(q), || {
-            self.system.contact_jacobian(q)
-        })?;
-        let r2 = match mode {
-            Mode::FREE => SVector::zeros(),
-            _ => -self.constraint_bias(q, v, &saddle.w),
-        };
-        let (acceleration, contact_forces) = saddle.solve(&rhs, &r2);
-        let d = ConstrainedDynamics {
+        let m = SpdFactor::new(&self.system.mass_matrix(&q))?;
+        let rhs = self.system.bias_forces(&q, &v) + self.system.input_matrix(&q) * u;
+        if mode == Mode::FREE {
+            return Some(ConstrainedDynamics {
+                acceleration: m.solve(&rhs),
+                contact_forces: SVector::zeros(),
+            });
+        }
+        let w = self.system.contact_jacobian(&q);
+        let (acceleration, contact_forces) =
+            Self::saddle(mode, &m, &w, &rhs, &-self.constraint_bias(&q, &v, &w))?;
+        Some(ConstrainedDynamics {
             acceleration,
             contact_forces,
-        };
-        Some((d, saddle))
+        })
     }
 
     /// The terms of the stabilized contact constraint (F.1) other than
@@ -128,6 +117,27 @@ where
         self.system.contact_curvature(q, v)
             + (w.transpose() * v) * T::from(2.0 * eta * beta)
             + self.system.contact_distances(q) * T::from(eta * eta)
+    }
+
+    /// Solve the saddle-point system of (5.12) in `mode` for `K` right-hand
+    /// sides: `M a - W lambda = r1`, `W_i^T a = r2_i` for every closed
+    /// contact `i` and `lambda_i = 0` for every open one, by the Schur
+    /// complement on the Delassus matrix `G = W^T M^-1 W`.
+    pub(crate) fn saddle<T: Real, const K: usize>(
+        mode: Mode,
+        m: &SpdFactor<T, NQ>,
+        w: &SMatrix<T, NQ, NC>,
+        r1: &SMatrix<T, NQ, K>,
+        r2: &SMatrix<T, NC, K>,
+    ) -> Option<(SMatrix<T, NQ, K>, SMatrix<T, NC, K>)> {
+        let z = m.solve(r1);
+        if mode == Mode::FREE {
+            return Some((z, SMatrix::zeros()));
+        }
+        let y = m.solve(w);
+        let mut g = w.transpose() * y;
+        let lambda = solve_closed(&mut g, r2 - w.transpose() * z, mode)?;
+        Some((z + y * lambda, lambda))
     }
 
     /// The mode vector field `sigma f(x, u) = (v, vdot)` (5.11).
@@ -191,86 +201,37 @@ where
         q: &SVector<T, NQ>,
         v: &SVector<T, NQ>,
     ) -> (SVector<T, NQ>, SVector<T, NC>) {
-        // M dv - W Lambda = 0 and W_i^T (v + dv) = 0 for every contact closed in `post`.
-        let saddle = Saddle::new(post, &self.system.mass_matrix(q), || {
-            self.system.contact_jacobian(q)
-        })
-        .expect("mass matrix positive definite, contact directions independent");
-        let xi = saddle.w.transpose() * v;
-        saddle.solve(&SVector::zeros(), &-xi)
-    }
-}
-
-/// The saddle-point system of (5.12) in one mode at one configuration,
-/// factored once for any number of right-hand sides: `M a - W lambda = r1`,
-/// `W_i^T a = r2_i` for every closed contact `i` and `lambda_i = 0` for every
-/// open one. Solved by the Schur complement on the Delassus matrix
-/// `G = W^T M^-1 W` restricted to the closed contacts: the rows and columns
-/// of open contacts are replaced by the identity (and their right-hand side
-/// by zero), so the size stays `NC` in every mode.
-pub(crate) struct Saddle<T: Real, const NQ: usize, const NC: usize> {
-    mode: Mode,
-    m: SpdFactor<T, NQ>,
-    /// `W` (zero in free flight, where it is not needed).
-    pub(crate) w: SMatrix<T, NQ, NC>,
-    /// `Y = M^-1 W` and the factor of the restricted `G`; none in free flight.
-    contacts: Option<(SMatrix<T, NQ, NC>, SpdFactor<T, NC>)>,
-}
-
-impl<T: Real, const NQ: usize, const NC: usize> Saddle<T, NQ, NC> {
-    /// Factor the system for mass matrix `mass`; `w` gives `W` and is called
-    /// only when a contact is closed. `None` when `M` or the restricted `G`
-    /// is not numerically positive definite.
-    pub(crate) fn new(
-        mode: Mode,
-        mass: &SMatrix<T, NQ, NQ>,
-        w: impl FnOnce() -> SMatrix<T, NQ, NC>,
-    ) -> Option<Self> {
-        let m = SpdFactor::new(mass)?;
-        if mode == Mode::FREE {
-            return Some(Self {
-                mode,
-                m,
-                w: SMatrix::zeros(),
-                contacts: None,
-            });
-        }
-        let w = w();
+        let m = SpdFactor::new(&self.system.mass_matrix(q))
+            .expect("mass matrix must be positive definite");
+        let w = self.system.contact_jacobian(q);
         let y = m.solve(&w);
         let mut g = w.transpose() * y;
-        for i in (0..NC).filter(|&i| !mode.is_closed(i)) {
-            for j in 0..NC {
-                g[(i, j)] = T::zero();
-                g[(j, i)] = T::zero();
-            }
-            g[(i, i)] = T::one();
-        }
-        let g = SpdFactor::new(&g)?;
-        Some(Self {
-            mode,
-            m,
-            w,
-            contacts: Some((y, g)),
-        })
+        let xi = w.transpose() * v;
+        let lambda =
+            solve_closed(&mut g, -xi, post).expect("contact directions must be independent");
+        (y * lambda, lambda)
     }
+}
 
-    /// `(a, lambda)` for `K` right-hand sides.
-    pub(crate) fn solve<const K: usize>(
-        &self,
-        r1: &SMatrix<T, NQ, K>,
-        r2: &SMatrix<T, NC, K>,
-    ) -> (SMatrix<T, NQ, K>, SMatrix<T, NC, K>) {
-        let z = self.m.solve(r1);
-        let Some((y, g)) = &self.contacts else {
-            return (z, SMatrix::zeros());
-        };
-        let mut b = r2 - self.w.transpose() * z;
-        for i in (0..NC).filter(|&i| !self.mode.is_closed(i)) {
-            b.row_mut(i).fill(T::zero());
+/// Solve `G_c lambda_c = b_c` on the closed contacts of `mode` for `K`
+/// right-hand sides (the rows of the Delassus matrix `G = W^T M^-1 W` that
+/// belong to open contacts are replaced by identity rows with a zero
+/// right-hand side, so the system keeps its fixed size `NC` for every mode
+/// and `lambda` is zero on open contacts).
+fn solve_closed<T: Real, const NC: usize, const K: usize>(
+    g: &mut SMatrix<T, NC, NC>,
+    mut b: SMatrix<T, NC, K>,
+    mode: Mode,
+) -> Option<SMatrix<T, NC, K>> {
+    for i in (0..NC).filter(|&i| !mode.is_closed(i)) {
+        for j in 0..NC {
+            g[(i, j)] = T::zero();
+            g[(j, i)] = T::zero();
         }
-        let lambda = g.solve(&b);
-        (z + y * lambda, lambda)
+        g[(i, i)] = T::one();
+        b.row_mut(i).fill(T::zero());
     }
+    Some(SpdFactor::new(g)?.solve(&b))
 }
 
 #[cfg(test)]
