@@ -62,18 +62,15 @@ fn lockstep_case2_with_contact_gains_400_from_a_scenario_file_is_bit_identical()
 }
 
 #[test]
-fn the_tick_loops_of_all_three_processes_allocate_only_the_iceoryx2_loan() {
-    // Counted by the binaries' counting allocator from episode 2 on. iceoryx2
-    // 0.10 allocates one shared state per loan (one publication per tick in
-    // each process); anything more per tick, or now and then, fails here.
+fn the_tick_loops_of_all_three_processes_allocate_nothing() {
+    // Counted by the binaries' counting allocator from episode 2 on (episode 1
+    // grows the buffers), iceoryx2's loans and sends included: a single
+    // allocation in 6000 ticks fails here.
     let mut g = Guard::new("allocs");
     let (id, _, j) = run_json(&mut g, "allocs", &["--episodes", "3"]);
     for role in ["plant", "controller", "analyzer"] {
         let per_tick = j["allocations_per_tick"][role].as_f64();
-        assert!(
-            per_tick.is_some_and(|a| (0.0..=1.0).contains(&a)),
-            "{role}: {per_tick:?} allocations per tick ({j})"
-        );
+        assert_eq!(per_tick, Some(0.0), "{role}: allocations per tick ({j})");
     }
     assert_run_gone(&id);
 }

@@ -195,7 +195,7 @@ impl<'b> Episodes<'b> {
             let received = monotonic_ns();
             n += 1;
             self.taken += 1;
-            // The first episode warms up (first loans, first pages of the Bundle).
+            // The first episode warms up (buffers grow to size, first pages of the Bundle).
             if s.episode >= 2 {
                 self.allocs.start();
             }

@@ -224,7 +224,7 @@ fn serve(
             report.sample_gaps += s.tick.saturating_sub(t + 1).saturating_sub(skipped_now);
         }
         last = Some(key(&s));
-        // The first episode warms up (first loans, first pages of the Bundle).
+        // The first episode warms up (buffers grow to size, first pages of the Bundle).
         if s.episode >= 2 {
             report.allocations_per_tick.start();
         }

@@ -888,7 +888,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             .exclude(|| PlankBlockPlant::new(model.clone(), SimOptions::default(), &bundle, x0));
         lp.trace.clear();
         lp.episode = ep;
-        // The first episode warms up (first loans, histogram buckets).
+        // The first episode warms up (the trace buffers and histograms grow to size).
         if ep == 2 {
             allocs.start();
         }

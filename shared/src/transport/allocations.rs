@@ -3,10 +3,11 @@
 //! `tests/no_alloc.rs`; this counts what the real processes do around them,
 //! iceoryx2 included, when a binary installs [`CountingAllocator`].
 //!
-//! Found with it: iceoryx2 0.10's `Publisher::loan_uninit` allocates one
-//! reference-counted shared state per loan (freed when the sample is sent),
-//! so every publication costs one small allocation. Nothing else in the
-//! tick loops allocates; `tests/pipeline_lockstep.rs` checks the total.
+//! Found with it: with `ipc::Service`, iceoryx2 0.10's
+//! `Publisher::loan_uninit` allocates one reference-counted shared state per
+//! loan (freed when the sample is sent), one allocation per publication;
+//! [`super::Ipc`] recycles those blocks instead. Nothing in the tick loops
+//! allocates; `tests/pipeline_lockstep.rs` checks it.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

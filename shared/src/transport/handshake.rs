@@ -20,7 +20,8 @@
 //!    services show every publisher, subscriber and listener it needs
 //!    (`dynamic_config`), so nothing of tick 0 is lost.
 
-use super::run::{Ipc, Role, Run};
+use super::run::{Role, Run};
+use super::service::Ipc;
 use super::{Pacing, Result, TransportError, stop_requested, wait_on};
 use crate::bundle::LoadedBundle;
 use crate::wire::{Hello, SCHEMA_VERSION, hello_state, role};

@@ -17,6 +17,8 @@
 //!    [`crate::wire`] through loaned shared memory, and blocks on iceoryx2
 //!    events ([`wait_on`]); nothing polls or spins except the plant's last
 //!    ~100 us before a realtime deadline ([`wait_until_ns`]).
+//!    Everything runs on [`Ipc`], iceoryx2's `ipc::Service` with pooled
+//!    reference counts, so a loan allocates nothing.
 //! 4. SIGINT/SIGTERM set a latched flag ([`stop_requested`]) that every wait
 //!    and loop checks, so processes stop cleanly and flush their files.
 //!
@@ -31,8 +33,10 @@ mod bundle;
 mod clock;
 mod error;
 mod handshake;
+mod pooled_rc;
 pub mod ports;
 mod run;
+mod service;
 mod signal;
 mod timer_floor;
 
@@ -46,10 +50,11 @@ pub use ports::{
     set_wait_spin_us, wait_on, wait_spin_ns,
 };
 pub use run::{
-    Ipc, LastOneOut, MAX_RUN_ID_LEN, NodeInfo, PeerState, RUN_ROOT, Role, Run, SHM_DIR,
-    default_out_dir, process_alive, process_usage, remove_run_files, run_files, run_prefix,
-    run_root, validate_run_id,
+    LastOneOut, MAX_RUN_ID_LEN, NodeInfo, PeerState, RUN_ROOT, Role, Run, SHM_DIR, default_out_dir,
+    process_alive, process_usage, remove_run_files, run_files, run_prefix, run_root,
+    validate_run_id,
 };
+pub use service::Ipc;
 pub use signal::{install_signal_handlers, request_stop, stop_requested};
 pub use timer_floor::{TimerFloor, timer_floor};
 

@@ -24,7 +24,8 @@
 //! 100 % CPU, `/work/iox-report.md` §3). The analyzer is woken in batches:
 //! waking it on every tick cost 20-48 % CPU and shifted the loop's median.
 
-use super::run::{Ipc, Run};
+use super::run::Run;
+use super::service::Ipc;
 use super::{Result, TransportError, stop_requested};
 use crate::wire::{Command, Report, StateSample};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};

@@ -1,14 +1,12 @@
 //! One run: its id, its own iceoryx2 world (prefix and root path), service
 //! names, nodes, peer liveness and the removal of its files.
 
+use super::service::Ipc;
 use super::{Result, TransportError};
 use crate::wire::role;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
-
-/// The iceoryx2 service variant used between processes.
-pub type Ipc = ipc::Service;
 
 /// Where runs keep their iceoryx2 files (`<ROOT>/<run-id>`).
 pub const RUN_ROOT: &str = "/tmp/refspread";
