@@ -151,6 +151,8 @@ fn refused_options_are_one_line_with_exit_code_2() {
     assert_eq!(r.stderr.lines().count(), 1, "{}", r.stderr);
     crate::util::refspread(&["latency", "--rate", "0"]).refused(&["--rate"]);
     crate::util::refspread(&["latency", "--pin", "1,2"]).refused(&["--pin"]);
+    crate::util::refspread(&["latency", "--pin", "5000,0,0"]).refused(&["--pin", "CPU 5000"]);
+    crate::util::refspread(&["run", "--pin", "0,0,4096"]).refused(&["--pin", "CPU 4096"]);
     // SCHED_FIFO without CAP_SYS_NICE (dropped from the bounding set) and RLIMIT_RTPRIO 0.
     if std::path::Path::new("/usr/bin/setpriv").exists() {
         let out = std::process::Command::new("/usr/bin/setpriv")

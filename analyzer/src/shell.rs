@@ -22,7 +22,7 @@ use crate::{Counters, Hop, Percentiles, PlankBlockAnalyzer, Summary, TraceRow};
 use refspread::bundle::LoadedBundle;
 use refspread::transport::{
     AnalyzerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TickAllocations, TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, process_usage,
+    TickAllocations, TransportError, Wake, default_out_dir, open_bundle, pin_or_say, process_usage,
     stop_requested, thread_allocations,
 };
 use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
@@ -298,11 +298,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
 
 /// One connection to a plant, from the handshake to the files.
 fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
-    if let Some(cpu) = args.cpu
-        && let Err(e) = pin_to_cpu(cpu)
-    {
-        eprintln!("analyzer: cannot pin to CPU {cpu}: {e}; running unpinned");
-    }
+    pin_or_say("analyzer", args.cpu);
     let run = Run::new(&args.run_id)?;
     let out = args
         .out

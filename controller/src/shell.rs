@@ -23,7 +23,7 @@ use refspread::bundle::LoadedBundle;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::transport::{
     ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TickAllocations, TransportError, Wake, open_bundle, pin_to_cpu, process_usage,
+    TickAllocations, TransportError, Wake, open_bundle, pin_or_say, process_usage,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -286,11 +286,7 @@ fn serve(
 pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     refspread::transport::init();
     refspread::transport::set_wait_spin_us(args.wait_spin_us);
-    if let Some(cpu) = args.cpu
-        && let Err(e) = pin_to_cpu(cpu)
-    {
-        eprintln!("controller: cannot pin to CPU {cpu}: {e}; running unpinned");
-    }
+    pin_or_say("controller", args.cpu);
     let run = Run::new(&args.run_id)?;
     let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
     let id = Identity::of(&bundle);

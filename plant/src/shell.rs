@@ -39,7 +39,7 @@ use refspread::sim::SimOptions;
 use refspread::study::{PlankBlockSetup, perturbed_state};
 use refspread::transport::{
     Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run, TickAllocations,
-    TransportError, Wake, default_out_dir, open_bundle, pin_to_cpu, process_alive, process_usage,
+    TransportError, Wake, default_out_dir, open_bundle, pin_or_say, process_alive, process_usage,
     set_timer_slack_ns, stop_requested, wait_until_ns,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
@@ -765,11 +765,7 @@ fn fold_digest(h: u64, d: u64) -> u64 {
 pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     refspread::transport::init();
     refspread::transport::set_wait_spin_us(args.wait_spin_us);
-    if let Some(cpu) = args.cpu
-        && let Err(e) = pin_to_cpu(cpu)
-    {
-        eprintln!("plant: cannot pin to CPU {cpu}: {e}; running unpinned");
-    }
+    pin_or_say("plant", args.cpu);
     let run = Run::new(&args.run_id)?;
     let out = args
         .out

@@ -23,7 +23,7 @@ use super::dist::{Dist, hist};
 use crate::error::CliError;
 use refspread::transport::{
     AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Role, Run, TransportError, Wake,
-    pin_to_cpu, process_usage, set_timer_slack_ns, set_wait_spin_us, stop_requested, wait_until_ns,
+    pin_or_say, process_usage, set_timer_slack_ns, set_wait_spin_us, stop_requested, wait_until_ns,
 };
 use refspread::wire::{Command, Report, SCHEMA_VERSION, StateSample, flags, monotonic_ns, phase};
 use std::path::PathBuf;
@@ -125,11 +125,7 @@ fn silent(what: &str, run: &Run, secs: f64) -> CliError {
 pub fn main(args: &RingNodeArgs) -> Result<(), CliError> {
     refspread::transport::init();
     set_wait_spin_us(args.wait_spin_us);
-    if let Some(cpu) = args.cpu
-        && let Err(e) = pin_to_cpu(cpu)
-    {
-        eprintln!("latency-node: cannot pin to CPU {cpu}: {e}; running unpinned");
-    }
+    pin_or_say("latency-node", args.cpu);
     let role = match args.role.as_str() {
         "plant" => Role::Plant,
         "controller" => Role::Controller,

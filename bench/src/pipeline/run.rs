@@ -140,6 +140,14 @@ fn placement(pin: &str) -> Result<[Option<usize>; 3], CliError> {
                     "--pin {list}: expected three CPU numbers P,C,A"
                 )));
             }
+            let allowed = allowed_cpus();
+            if let Some(cpu) = v.iter().find(|c| !allowed.contains(c)) {
+                let allowed: Vec<String> = allowed.iter().map(|c| c.to_string()).collect();
+                return Err(CliError::bad(format!(
+                    "--pin {list}: this process may not run on CPU {cpu} (it may on {})",
+                    allowed.join(",")
+                )));
+            }
             Ok([Some(v[0]), Some(v[1]), Some(v[2])])
         }
     }

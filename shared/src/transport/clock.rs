@@ -60,9 +60,16 @@ pub fn wait_until_ns(deadline_ns: u64, spin_ns: u64, stop: impl Fn() -> bool) ->
     }
 }
 
-/// Pin the calling thread (the process's main thread) to one CPU.
+/// Pin the calling thread (the process's main thread) to one CPU; a CPU
+/// beyond the kernel's CPU set (`CPU_SETSIZE`) is refused, not indexed.
 pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
-    // SAFETY: cpu_set_t is plain data; CPU_SET writes inside it; sched_setaffinity reads it.
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("CPU numbers end at {}", libc::CPU_SETSIZE - 1),
+        ));
+    }
+    // SAFETY: cpu_set_t is plain data; CPU_SET writes inside it (cpu < CPU_SETSIZE); sched_setaffinity reads it.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         libc::CPU_SET(cpu, &mut set);
@@ -71,6 +78,16 @@ pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `--cpu` of a process: pin to it if given; if that fails, say so in one
+/// line on stderr (as `who`) and run unpinned.
+pub fn pin_or_say(who: &str, cpu: Option<usize>) {
+    if let Some(cpu) = cpu
+        && let Err(e) = pin_to_cpu(cpu)
+    {
+        eprintln!("{who}: cannot pin to CPU {cpu}: {e}; running unpinned");
+    }
 }
 
 /// The CPUs this process may run on, in order.

@@ -42,7 +42,9 @@ mod timer_floor;
 
 pub use allocations::{CountingAllocator, TickAllocations, thread_allocations};
 pub use bundle::{open_bundle, scenario_from_json, scenario_of};
-pub use clock::{allowed_cpus, pin_to_cpu, set_timer_slack_ns, sleep_until_ns, wait_until_ns};
+pub use clock::{
+    allowed_cpus, pin_or_say, pin_to_cpu, set_timer_slack_ns, sleep_until_ns, wait_until_ns,
+};
 pub use error::{EXIT_FAILED, EXIT_REFUSED, EXIT_TERMINATED, Result, TransportError};
 pub use handshake::{Handshake, Identity, Peers, compare};
 pub use ports::{

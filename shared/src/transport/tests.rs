@@ -378,3 +378,10 @@ fn process_alive_tells_living_processes_from_zombies_and_the_gone() {
     sleeper.wait().unwrap();
     assert!(!crate::transport::process_alive(pid));
 }
+
+#[test]
+fn pinning_to_a_cpu_beyond_the_cpu_set_is_an_error_not_a_panic() {
+    let e = pin_to_cpu(libc::CPU_SETSIZE as usize).unwrap_err();
+    assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput, "{e}");
+    assert!(pin_to_cpu(usize::MAX).is_err());
+}
