@@ -91,7 +91,9 @@ fn an_output_path_that_is_a_file_is_refused() {
     let dir = scratch("err-out");
     let file = dir.join("not-a-dir");
     std::fs::write(&file, "x").unwrap();
-    refspread(&["simulate", "--out", file.to_str().unwrap()]).refused(&["not-a-dir"]);
+    for command in ["simulate", "run", "latency", "soak"] {
+        refspread(&[command, "--out", file.to_str().unwrap()]).refused(&["not-a-dir"]);
+    }
 }
 
 #[test]

@@ -116,6 +116,9 @@ fn truncated_corrupted_and_foreign_bundles_are_refused_in_one_line() {
         ]);
         refspread(&["plant", "--run-id", "badb", "--bundle", &f]).refused(&[why]);
     }
+    // A directory where the Bundle file should be.
+    refspread(&["analyzer", "--run-id", "badb", "--bundle", &out_s])
+        .refused(&["not a regular file", "refspread prepare"]);
     // A Bundle of another scenario than the options ask for.
     let g_s = good.to_string_lossy().into_owned();
     refspread(&[

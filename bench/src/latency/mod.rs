@@ -546,8 +546,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("refspread-out").join(&base));
-    std::fs::create_dir_all(&out)
-        .map_err(|e| CliError::internal(format!("cannot create {}: {e}", out.display())))?;
+    crate::output::ensure_dir(&out)?;
     let samples = args.samples.unwrap_or(match args.pacing {
         Pacing::Lockstep => 30010,
         Pacing::Realtime => 3001,

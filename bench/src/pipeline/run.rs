@@ -218,8 +218,7 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     let run_id = args.run_id.clone().unwrap_or_else(default_run_id);
     validate_run_id(&run_id)?;
     let out = args.out.clone().unwrap_or_else(|| default_out_dir(&run_id));
-    std::fs::create_dir_all(&out)
-        .map_err(|e| CliError::internal(format!("cannot create {}: {e}", out.display())))?;
+    crate::output::ensure_dir(&out)?;
 
     // The Bundle.
     let bundle_path = match &args.bundle {

@@ -263,8 +263,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         )));
     }
     let out = args.out.clone().unwrap_or_else(|| default_out_dir(&run_id));
-    std::fs::create_dir_all(&out)
-        .map_err(|e| CliError::internal(format!("cannot create {}: {e}", out.display())))?;
+    crate::output::ensure_dir(&out)?;
     let scenario = ScenarioArgs {
         scenario: args.scenario.clone(),
         rate: args.rate,

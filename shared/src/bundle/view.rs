@@ -121,6 +121,13 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
             path: name.clone(),
             source,
         })?;
+        if file.metadata().is_ok_and(|m| !m.is_file()) {
+            return Err(BundleError::Corrupt {
+                path: name,
+                reason: "not a regular file; --bundle takes the file `refspread prepare` wrote"
+                    .into(),
+            });
+        }
         // SAFETY: the file is mapped read-only and shared; Bundles are written by
         // rename (never modified in place), and the bytes are validated below.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| BundleError::Io {
