@@ -166,7 +166,10 @@ fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
     let list = j["episodes"]["list"].as_array().unwrap();
     assert_ne!(list[0]["eps"], list[1]["eps"]);
     // The trace the report streamed has every tick once.
-    let ticks: Vec<(u32, u64)> = plant_trace(&out).iter().map(|r| (r.0, r.1)).collect();
+    let ticks: Vec<(u32, u64)> = plant_trace(&out)
+        .iter()
+        .map(|r| (r.episode, r.tick))
+        .collect();
     let want: Vec<(u32, u64)> = (1..=2)
         .flat_map(|e| (0..=3000).map(move |t| (e, t)))
         .collect();

@@ -9,8 +9,9 @@
 //! times are in docs/reliability.md.
 
 use crate::pipeline_support::{
-    Guard, Launched, assert_run_gone, bundle_in, in_process_digests, processes_of_run,
+    Guard, Launched, assert_run_gone, bundle_in, in_process_digests, plant_trace, processes_of_run,
 };
+use refspread::wire::flags;
 use serde_json::Value;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -323,7 +324,7 @@ fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end
     let mut g = Guard::new("fault-norestart");
     // Feedforward alone (open loop) from mid-run stays in the validity
     // domain only without a perturbation: --eps 0.
-    let (Launched { id, index: i, .. }, _) = start_and_kill(
+    let (Launched { id, out, index: i }, _) = start_and_kill(
         &mut g,
         "fnr",
         &[
@@ -346,8 +347,28 @@ fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end
     let j = f.json();
     assert_eq!(j["restarts"]["controller"], 0);
     assert_eq!(j["lost"], 0);
+    // Feedforward alone from the death on (ticks t0..2999); before it only
+    // where a command missed its deadline with nothing to hold yet (tick 0
+    // on a loaded machine), each such step flagged MISSED as well.
     let t0 = fault(&j, "controller_died")["tick"].as_u64().unwrap();
-    assert_eq!(j["fallback"].as_u64().unwrap(), 3000 - t0, "{j}");
+    let trace = plant_trace(&out);
+    let fallback_before: Vec<u64> = trace
+        .iter()
+        .filter(|r| r.tick >= 1 && r.tick <= t0 && r.flags & flags::FALLBACK != 0)
+        .inspect(|r| assert_ne!(r.flags & flags::MISSED, 0, "tick {}: {j}", r.tick))
+        .map(|r| r.tick - 1)
+        .collect();
+    assert!(
+        trace
+            .iter()
+            .filter(|r| r.tick > t0)
+            .all(|r| r.flags & flags::FALLBACK != 0)
+    );
+    assert_eq!(
+        j["fallback"].as_u64().unwrap(),
+        3000 - t0 + fallback_before.len() as u64,
+        "fallback steps before the death: {fallback_before:?}; {j}"
+    );
     assert_run_gone(&id);
 }
 

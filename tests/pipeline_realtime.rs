@@ -26,7 +26,7 @@ fn realtime_1khz_for_3_s_has_every_tick_once_and_percentiles_for_every_hop() {
     assert!(j["wall_s"].as_f64().unwrap() >= 2.9, "paced: {j}");
 
     // Every tick of the episode exactly once, in order.
-    let ticks: Vec<u64> = plant_trace(&out).iter().map(|r| r.1).collect();
+    let ticks: Vec<u64> = plant_trace(&out).iter().map(|r| r.tick).collect();
     assert_eq!(ticks, (0..=3000).collect::<Vec<u64>>());
     assert_eq!(j["ticks"], 3001);
     assert_eq!(j["analyzer_samples"], 3001, "{j}");

@@ -286,18 +286,28 @@ pub fn assert_run_gone(id: &str) {
     );
 }
 
-/// One parsed row of `plant-trace.csv`: (episode, tick, digest).
-pub fn plant_trace(out: &Path) -> Vec<(u32, u64, u64)> {
+/// One row of `plant-trace.csv`.
+pub struct TraceRow {
+    pub episode: u32,
+    pub tick: u64,
+    /// `wire::flags` of the step that produced this sample.
+    pub flags: u32,
+    pub digest: u64,
+}
+
+/// The rows of `plant-trace.csv` in `out`.
+pub fn plant_trace(out: &Path) -> Vec<TraceRow> {
     let text = std::fs::read_to_string(out.join("plant-trace.csv")).expect("plant-trace.csv");
     text.lines()
         .skip(1)
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            (
-                f[0].parse().expect("episode"),
-                f[1].parse().expect("tick"),
-                u64::from_str_radix(f[9], 16).expect("digest"),
-            )
+            TraceRow {
+                episode: f[0].parse().expect("episode"),
+                tick: f[1].parse().expect("tick"),
+                flags: f[3].parse().expect("flags"),
+                digest: u64::from_str_radix(f[9], 16).expect("digest"),
+            }
         })
         .collect()
 }
@@ -354,13 +364,17 @@ pub fn assert_bit_identical(out: &Path, episodes: u32) {
     let reference = in_process_digests(&bundle_in(out));
     let rows = plant_trace(out);
     for ep in 1..=episodes {
-        let got: Vec<u64> = rows.iter().filter(|r| r.0 == ep).map(|r| r.2).collect();
+        let got: Vec<u64> = rows
+            .iter()
+            .filter(|r| r.episode == ep)
+            .map(|r| r.digest)
+            .collect();
         assert_eq!(got.len(), reference.len(), "episode {ep}: sample count");
         if let Some(k) = got.iter().zip(&reference).position(|(a, b)| a != b) {
             panic!("episode {ep}: the plant trace differs from the in-process run at tick {k}");
         }
     }
-    assert!(rows.iter().all(|r| r.0 >= 1 && r.0 <= episodes));
+    assert!(rows.iter().all(|r| r.episode >= 1 && r.episode <= episodes));
 }
 
 /// The thesis scenario with contact gains K_p = K_d = `k`, written to `dir`.
