@@ -9,7 +9,8 @@
 //! times are in docs/reliability.md.
 
 use crate::pipeline_support::{
-    Guard, Launched, assert_run_gone, bundle_in, in_process_digests, plant_trace, processes_of_run,
+    Guard, Launched, TraceRow, assert_run_gone, bundle_in, in_process_digests, plant_trace,
+    processes_of_run,
 };
 use refspread::wire::flags;
 use serde_json::Value;
@@ -66,22 +67,28 @@ fn kill9(pid: i32) -> u64 {
 }
 
 /// (episode, tick, flags, digest, sent_ns) of every plant-trace row.
-fn rows(out: &Path) -> Vec<(u32, u64, u32, u64, u64)> {
-    std::fs::read_to_string(out.join("plant-trace.csv"))
-        .expect("plant-trace.csv")
-        .lines()
+/// Assert that the steps that ran on feedforward alone (FALLBACK) are those
+/// of `(t0, t1]` (by sample tick: a sample's flags are its step's), plus
+/// at most a prefix of the run whose commands missed their deadline with
+/// no earlier command to hold (MISSED, tick 0 on a loaded machine).
+/// Returns the length of that prefix.
+fn assert_fallback_between(r: &[TraceRow], t0: u64, t1: u64) -> u64 {
+    let prefix = r
+        .iter()
         .skip(1)
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (
-                f[0].parse().unwrap(),
-                f[1].parse().unwrap(),
-                f[3].parse().unwrap(),
-                u64::from_str_radix(f[9], 16).unwrap(),
-                f[10].parse().unwrap(),
-            )
-        })
-        .collect()
+        .take_while(|x| x.tick <= t0 && x.flags & flags::FALLBACK != 0)
+        .inspect(|x| assert_ne!(x.flags & flags::MISSED, 0, "tick {}", x.tick))
+        .count() as u64;
+    for x in r {
+        let ran_on_fallback = x.flags & flags::FALLBACK != 0;
+        let expected = (x.tick > t0 && x.tick <= t1) || (x.tick >= 1 && x.tick <= prefix);
+        assert_eq!(
+            ran_on_fallback, expected,
+            "tick {} flags {} (death {t0}, resume {t1}, missed prefix {prefix})",
+            x.tick, x.flags
+        );
+    }
+    prefix
 }
 
 fn fault<'a>(j: &'a Value, event: &str) -> &'a Value {
@@ -94,8 +101,6 @@ fn fault<'a>(j: &'a Value, event: &str) -> &'a Value {
 fn json_file(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("report file")).expect("JSON")
 }
-
-const FALLBACK: u32 = refspread::wire::flags::FALLBACK;
 
 #[test]
 fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforward_and_a_restarted_controller_resumes()
@@ -132,23 +137,15 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
         resumed["tick"].as_u64().unwrap(),
     );
     assert!(t1 > t0, "{j}");
-    let r = rows(&out);
-    for &(_, tick, fl, _, _) in &r {
-        // Flags describe the tick that ended at this sample.
-        let ran_on_fallback = fl & FALLBACK != 0;
-        let between = tick > t0 && tick <= t1;
-        assert_eq!(
-            ran_on_fallback, between,
-            "tick {tick} flags {fl} (death {t0}, resume {t1})"
-        );
-    }
-    assert_eq!(j["fallback"].as_u64().unwrap(), t1 - t0);
+    let r = plant_trace(&out);
+    let prefix = assert_fallback_between(&r, t0, t1);
+    assert_eq!(j["fallback"].as_u64().unwrap(), t1 - t0 + prefix);
     // The rate is kept: the feedforward ticks are a period apart (the median:
     // a VM stall delays a few ticks, which the schedule then re-anchors).
     let mut gaps: Vec<f64> = r
         .windows(2)
-        .filter(|w| w[1].1 > t0 && w[1].1 <= t1)
-        .map(|w| (w[1].4 - w[0].4) as f64 / 1e6)
+        .filter(|w| w[1].tick > t0 && w[1].tick <= t1)
+        .map(|w| (w[1].sent_ns - w[0].sent_ns) as f64 / 1e6)
         .collect();
     gaps.sort_by(f64::total_cmp);
     let median = gaps[gaps.len() / 2];
@@ -190,16 +187,16 @@ fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouc
     fault(&j, "closed_loop_resumed");
     // Every episode the fault did not touch is bit-identical to the in-process run.
     let reference = in_process_digests(&bundle_in(&out));
-    let r = rows(&out);
+    let r = plant_trace(&out);
     let mut touched = 0;
     for ep in 1..=40 {
-        let e: Vec<_> = r.iter().filter(|x| x.0 == ep).collect();
+        let e: Vec<_> = r.iter().filter(|x| x.episode == ep).collect();
         assert_eq!(e.len(), reference.len(), "episode {ep}");
-        if e.iter().any(|x| x.2 & FALLBACK != 0) {
+        if e.iter().any(|x| x.flags & flags::FALLBACK != 0) {
             touched += 1;
             continue;
         }
-        let digests: Vec<u64> = e.iter().map(|x| x.3).collect();
+        let digests: Vec<u64> = e.iter().map(|x| x.digest).collect();
         assert_eq!(digests, reference, "episode {ep} untouched by the fault");
     }
     assert!((1..=3).contains(&touched), "{touched} episodes touched");
@@ -227,9 +224,13 @@ fn a_killed_analyzer_leaves_the_plant_trace_bit_identical_and_its_restart_reinit
     fault(&j, "analyzer_died");
     // The plant and the controller did exactly what they do without a fault.
     let reference = in_process_digests(&bundle_in(&out));
-    let r = rows(&out);
+    let r = plant_trace(&out);
     for ep in 1..=40u32 {
-        let d: Vec<u64> = r.iter().filter(|x| x.0 == ep).map(|x| x.3).collect();
+        let d: Vec<u64> = r
+            .iter()
+            .filter(|x| x.episode == ep)
+            .map(|x| x.digest)
+            .collect();
         assert_eq!(d, reference, "episode {ep}");
     }
     let a = json_file(&out.join("summary.json"));
@@ -347,28 +348,10 @@ fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end
     let j = f.json();
     assert_eq!(j["restarts"]["controller"], 0);
     assert_eq!(j["lost"], 0);
-    // Feedforward alone from the death on (ticks t0..2999); before it only
-    // where a command missed its deadline with nothing to hold yet (tick 0
-    // on a loaded machine), each such step flagged MISSED as well.
+    // Feedforward alone from the death on (steps t0..2999).
     let t0 = fault(&j, "controller_died")["tick"].as_u64().unwrap();
-    let trace = plant_trace(&out);
-    let fallback_before: Vec<u64> = trace
-        .iter()
-        .filter(|r| r.tick >= 1 && r.tick <= t0 && r.flags & flags::FALLBACK != 0)
-        .inspect(|r| assert_ne!(r.flags & flags::MISSED, 0, "tick {}: {j}", r.tick))
-        .map(|r| r.tick - 1)
-        .collect();
-    assert!(
-        trace
-            .iter()
-            .filter(|r| r.tick > t0)
-            .all(|r| r.flags & flags::FALLBACK != 0)
-    );
-    assert_eq!(
-        j["fallback"].as_u64().unwrap(),
-        3000 - t0 + fallback_before.len() as u64,
-        "fallback steps before the death: {fallback_before:?}; {j}"
-    );
+    let prefix = assert_fallback_between(&plant_trace(&out), t0, 3000);
+    assert_eq!(j["fallback"].as_u64().unwrap(), 3000 - t0 + prefix, "{j}");
     assert_run_gone(&id);
 }
 
@@ -386,9 +369,9 @@ fn sigterm_flushes_every_process_trace_and_report() {
     let samples = plant["samples"].as_u64().unwrap();
     assert!(samples > 100, "{plant}");
     // Every published sample is in the trace, once.
-    let r = rows(&out);
+    let r = plant_trace(&out);
     assert_eq!(r.len() as u64, samples);
-    assert!(r.iter().enumerate().all(|(k, x)| x.1 == k as u64));
+    assert!(r.iter().enumerate().all(|(k, x)| x.tick == k as u64));
     for file in ["controller.json", "summary.json"] {
         let v = json_file(&out.join(file));
         assert!(

@@ -293,6 +293,7 @@ pub struct TraceRow {
     /// `wire::flags` of the step that produced this sample.
     pub flags: u32,
     pub digest: u64,
+    pub sent_ns: u64,
 }
 
 /// The rows of `plant-trace.csv` in `out`.
@@ -307,6 +308,7 @@ pub fn plant_trace(out: &Path) -> Vec<TraceRow> {
                 tick: f[1].parse().expect("tick"),
                 flags: f[3].parse().expect("flags"),
                 digest: u64::from_str_radix(f[9], 16).expect("digest"),
+                sent_ns: f[10].parse().expect("sent_ns"),
             }
         })
         .collect()
