@@ -206,9 +206,10 @@ impl<'b> Episodes<'b> {
                     self.sample_episode = s.episode.max(1);
                     self.cmd_episode = self.sample_episode;
                     self.an.reinitialize();
-                    eprintln!(
+                    refspread::say!(
                         "analyzer: run {run}: joined the running run at episode {} tick {}; the local model is re-initialised from the current e_R",
-                        s.episode, s.tick
+                        s.episode,
+                        s.tick
                     );
                 }
             }
@@ -289,7 +290,7 @@ pub fn main(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     loop {
         match session(args) {
             Err(TransportError::PeerGone(msg)) if args.wait => {
-                eprintln!("{msg}; waiting for a new plant (--wait)");
+                refspread::say!("{msg}; waiting for a new plant (--wait)");
             }
             r => return r,
         }
@@ -407,7 +408,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         );
         match latency_plot(latency, &title, &png) {
             Ok(()) => files.push(png.display().to_string()),
-            Err(e) => eprintln!("analyzer: {e}"),
+            Err(e) => refspread::say!("analyzer: {e}"),
         }
     }
     let summary_path = out.join("summary.json");

@@ -264,7 +264,7 @@ mod tests {
                         .collect()
                 })
                 .collect();
-            eprintln!("{case}: {errs:?}");
+            refspread::say!("{case}: {errs:?}");
             for j in 0..3 {
                 let e: Vec<f64> = errs.iter().map(|v| v[j]).collect();
                 assert!(

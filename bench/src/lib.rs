@@ -134,7 +134,7 @@ pub fn main() -> i32 {
         let at = info
             .location()
             .map_or(String::new(), |l| format!(" at {}:{}", l.file(), l.line()));
-        eprintln!(
+        refspread::say!(
             "error: internal failure: {}{at} (this is a bug in refspread; please report it with the command line)",
             msg.replace('\n', " ")
         );
@@ -144,7 +144,7 @@ pub fn main() -> i32 {
     match result {
         Ok(Ok(())) => 0,
         Ok(Err(e)) => {
-            eprintln!("error: {e}");
+            refspread::say!("error: {e}");
             e.exit_code()
         }
         Err(_) => EXIT_INTERNAL,
@@ -179,7 +179,7 @@ fn clap_error(e: &clap::Error) -> i32 {
                 }
                 line.push_str(p);
             }
-            eprintln!("{line} (see --help)");
+            refspread::say!("{line} (see --help)");
         }
     }
     e.exit_code()

@@ -177,7 +177,7 @@ fn serve(
                 report.rejected += 1;
                 if !warned {
                     warned = true;
-                    eprintln!(
+                    refspread::say!(
                         "controller: run {}: refused a sample (tick {}): {e}; not answered",
                         run.id(),
                         s.tick
@@ -260,7 +260,7 @@ fn serve(
                 report.refused += 1;
                 if !warned_refused {
                     warned_refused = true;
-                    eprintln!(
+                    refspread::say!(
                         "controller: run {}: refused sample {}: {e} (answered with feedforward only)",
                         run.id(),
                         s.tick
@@ -296,7 +296,7 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
         let (report, outcome) = session(args, &run, &bundle, &scenario, &id, &plan)?;
         match outcome {
             Err(TransportError::PeerGone(msg)) if args.wait => {
-                eprintln!("{msg}; waiting for a new plant (--wait)");
+                refspread::say!("{msg}; waiting for a new plant (--wait)");
             }
             Err(e) => return Err(e),
             Ok(()) => return Ok(finish(args, &run, report)),

@@ -16,7 +16,7 @@ struct Cli {
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = refspread_plant::shell::main(&cli.args) {
-        eprintln!("error: {e}");
+        refspread::say!("error: {e}");
         std::process::exit(e.exit_code());
     }
 }

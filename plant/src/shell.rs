@@ -359,7 +359,7 @@ impl Loop<'_> {
     /// tick K` and what the plant does about it.
     fn fault_said(&mut self, event: &str, pid: u32, k: u64, who: &str, happened: &str, then: &str) {
         self.fault(event, pid, k);
-        eprintln!(
+        refspread::say!(
             "plant: run {}: {who} (pid {pid}) {happened} at episode {} tick {k}{then}",
             self.run.id(),
             self.episode
@@ -554,7 +554,7 @@ impl Loop<'_> {
             }
             let waited = started.elapsed();
             if waited.as_secs_f64() > self.args.silence_timeout {
-                eprintln!(
+                refspread::say!(
                     "plant: run {}: the analyzer (pid {pid}) does not keep up; carrying on without waiting for it",
                     self.run.id(),
                 );
@@ -803,7 +803,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         ports.connections().missing_for_plant()
     })?;
     if !args.quiet {
-        eprintln!(
+        refspread::say!(
             "plant: run {}: controller pid {} and analyzer pid {} connected; {} episode(s) of {} ticks, {} at {} Hz",
             run.id(),
             peers.controller.pid,

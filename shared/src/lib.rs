@@ -8,6 +8,7 @@ pub mod model;
 #[cfg(feature = "plot")]
 pub mod plot;
 pub mod reference;
+pub mod say;
 pub mod scenario;
 pub mod sim;
 pub mod study;

@@ -149,7 +149,7 @@ fn hop_value(d: &Dist) -> Value {
 }
 
 fn progress(msg: &str) {
-    eprintln!("latency: {msg}");
+    refspread::say!("latency: {msg}");
 }
 
 fn check_stop() -> Result<(), CliError> {

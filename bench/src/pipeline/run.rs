@@ -260,7 +260,7 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     drop(run);
     let removed = remove_run_files(&run_id);
     if !dead.is_empty() || removed > 0 {
-        eprintln!(
+        refspread::say!(
             "refspread run {run_id}: removed what an earlier run with this id left: stale iceoryx2 resources of {} dead node(s) and {removed} file(s)",
             dead.len()
         );

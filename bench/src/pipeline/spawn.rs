@@ -192,7 +192,7 @@ impl Children {
             };
             match self.spawn(e.role, make) {
                 Ok(pid) => {
-                    eprintln!(
+                    refspread::say!(
                         "refspread run {id}: the {} (pid {}) died ({}); restarted it as pid {pid} (restart {} of at most {})",
                         e.role,
                         e.pid,
@@ -207,7 +207,7 @@ impl Children {
                         pid,
                     });
                 }
-                Err(err) => eprintln!(
+                Err(err) => refspread::say!(
                     "refspread run {id}: the {} (pid {}) died ({}) and could not be restarted: {err}; the plant carries on without it",
                     e.role,
                     e.pid,
@@ -215,7 +215,7 @@ impl Children {
                 ),
             }
         } else {
-            eprintln!(
+            refspread::say!(
                 "refspread run {id}: the {} (pid {}) died ({}); not restarted ({}); the plant carries on without it",
                 e.role,
                 e.pid,
@@ -292,7 +292,7 @@ impl Children {
                         }
                         if plant_done.is_some() && self.restarts.iter().any(|r| r.pid == e.pid) {
                             // A restart that came too late to join the run.
-                            eprintln!(
+                            refspread::say!(
                                 "refspread run {}: the restarted {} (pid {}) ended with {} after the plant had finished; ignored",
                                 self.run_id,
                                 e.role,
@@ -327,7 +327,7 @@ impl Children {
                             if self.restarts.iter().any(|r| r.pid == pid) {
                                 // SAFETY: kill has no memory effects; the pid is our unreaped child.
                                 unsafe { libc::kill(pid, libc::SIGTERM) };
-                                eprintln!(
+                                refspread::say!(
                                     "refspread run {}: stopping the restarted {role} (pid {pid}): the plant has finished",
                                     self.run_id
                                 );

@@ -207,7 +207,7 @@ impl Progress {
             eprint!("\r\x1b[K{line}");
             self.dirty = true;
         } else {
-            eprintln!("{line}");
+            refspread::say!("{line}");
         }
     }
 
@@ -292,7 +292,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         last: None,
         dirty: false,
     };
-    eprintln!(
+    refspread::say!(
         "soak {run_id}: {episodes} episode(s) of {episode_s:.3} s ({} planned), {} at {rate_hz} Hz, seed {}{}; report in {}",
         hms(args.duration.as_secs_f64()),
         args.pacing,
@@ -332,7 +332,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         let floor = th
             .join()
             .map_err(|_| CliError::internal("the timer-only baseline panicked"))?;
-        eprintln!(
+        refspread::say!(
             "soak: timer-only baseline: {} ticks, late {} ({:.4} %), missed {} ({:.4} %)",
             floor.ticks,
             floor.late,
@@ -447,7 +447,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
                 kib: pids.map(|p| if p < 0 { 0 } else { rss_kib(p) }),
             });
             if let Err(e) = tail.poll() {
-                eprintln!("soak: cannot read the plant's trace: {e}");
+                refspread::say!("soak: cannot read the plant's trace: {e}");
             }
             let r = rss.last().map_or([0; 4], |s: &RssSample| s.kib);
             progress.show(&format!(

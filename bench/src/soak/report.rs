@@ -440,7 +440,7 @@ pub fn write(o: &Outcome) -> Result<String, CliError> {
     let md = soak_md(&j);
     write("soak.md", md)?;
     if let Err(e) = soak_png(&j, &o.out.join("soak.png")) {
-        eprintln!("soak: {e}");
+        refspread::say!("soak: {e}");
     }
     let ep = &j["episodes"];
     let tk = &j["ticks"];

@@ -86,7 +86,7 @@ pub fn pin_or_say(who: &str, cpu: Option<usize>) {
     if let Some(cpu) = cpu
         && let Err(e) = pin_to_cpu(cpu)
     {
-        eprintln!("{who}: cannot pin to CPU {cpu}: {e}; running unpinned");
+        crate::say!("{who}: cannot pin to CPU {cpu}: {e}; running unpinned");
     }
 }
 

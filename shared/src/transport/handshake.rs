@@ -309,7 +309,7 @@ impl Handshake {
                 Err(msg) => {
                     if !self.warned.contains(&h.pid) {
                         self.warned.push(h.pid);
-                        eprintln!("{me}: run {}: ignoring: {msg}", self.run_id);
+                        crate::say!("{me}: run {}: ignoring: {msg}", self.run_id);
                     }
                 }
             }
@@ -338,7 +338,7 @@ impl Handshake {
                 if let Err(msg) = compare(&self.own, &self.own_bundle, &h) {
                     if !self.warned.contains(&h.pid) {
                         self.warned.push(h.pid);
-                        eprintln!("plant: run {}: ignoring: {msg}", self.run_id);
+                        crate::say!("plant: run {}: ignoring: {msg}", self.run_id);
                     }
                     continue;
                 }

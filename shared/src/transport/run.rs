@@ -264,7 +264,7 @@ impl Run {
 
     fn log_cleanup(&self, who: &str, cleaned: &[NodeInfo]) {
         if !cleaned.is_empty() {
-            eprintln!(
+            crate::say!(
                 "{who}: run {}: removed the stale iceoryx2 resources of {} dead node(s): {}",
                 self.id,
                 cleaned.len(),
