@@ -348,6 +348,13 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
             Ok(v) => v,
             Err(e) => break Err(e),
         };
+        if done {
+            // The last sample is analysed: the tick loop is over. The closing
+            // notify often finds the plant gone, and iceoryx2 rebuilds a
+            // notifier's connection table, allocating, whenever its set of
+            // listeners changed.
+            eps.allocs.stop();
+        }
         if n > 0 {
             let _ = ports.notify_report();
         }
