@@ -66,7 +66,6 @@ fn kill9(pid: i32) -> u64 {
     at
 }
 
-/// (episode, tick, flags, digest, sent_ns) of every plant-trace row.
 /// Assert that the steps that ran on feedforward alone (FALLBACK) are those
 /// of `(t0, t1]` (by sample tick: a sample's flags are its step's), plus
 /// at most a prefix of the run whose commands missed their deadline with

@@ -264,7 +264,7 @@ mod tests {
                         .collect()
                 })
                 .collect();
-            refspread::say!("{case}: {errs:?}");
+            eprintln!("{case}: {errs:?}");
             for j in 0..3 {
                 let e: Vec<f64> = errs.iter().map(|v| v[j]).collect();
                 assert!(
