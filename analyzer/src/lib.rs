@@ -27,7 +27,7 @@ mod trace;
 pub use latency::{Hop, Latency, Percentiles};
 pub use local::LocalModelRunner;
 pub use summary::Summary;
-pub use trace::TraceRow;
+pub use trace::{TraceFile, TraceRow};
 
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;

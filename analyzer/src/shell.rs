@@ -14,11 +14,11 @@
 //!    [`refspread::wire::Report`] per tick. The controller's
 //!    [`phase::EPISODE_END`] markers delimit episodes in the command stream.
 //! 4. At the end (or after SIGINT/SIGTERM, or when the plant is gone) write
-//!    `trace.csv` (one per episode), `summary.json`, `latency/<hop>.hgrm`
-//!    and `latency.png` into `--out`.
+//!    `summary.json`, `latency/<hop>.hgrm` and `latency.png` into `--out`;
+//!    `trace.csv` ([`TraceFile`]) gets each episode's rows when it ends.
 
 use crate::output::{latency_plot, latency_table, write_hgrm_files};
-use crate::{Counters, Hop, Percentiles, PlankBlockAnalyzer, Summary, TraceRow};
+use crate::{Counters, Hop, Percentiles, PlankBlockAnalyzer, Summary, TraceFile};
 use refspread::bundle::LoadedBundle;
 use refspread::transport::{
     AnalyzerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
@@ -27,7 +27,6 @@ use refspread::transport::{
 };
 use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -40,7 +39,7 @@ pub struct AnalyzerArgs {
     /// The Bundle written by `refspread prepare` (the same file as the plant's).
     #[arg(long)]
     pub bundle: PathBuf,
-    /// Where to write trace.csv, summary.json, latency/*.hgrm and latency.png
+    /// Where to write trace.csv (every episode), summary.json, latency/*.hgrm and latency.png
     /// [default: refspread-out/<run-id>].
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -126,9 +125,9 @@ struct Episodes<'b> {
     cmd_episode: u32,
     peek: Option<Command<8, 3>>,
     finished: Vec<(Summary, Counters)>,
-    /// Where the episodes' traces go, and the trace files written so far.
+    /// Where `trace.csv` goes, and the file once the first episode ended.
     out: PathBuf,
-    trace_files: Vec<String>,
+    trace: Option<TraceFile>,
     stray: u64,
     samples: u64,
     taken: u64,
@@ -163,19 +162,28 @@ impl<'b> Episodes<'b> {
         }
     }
 
-    /// Close the episode: its trace is written at once (`trace.csv`, then
-    /// `trace-epN.csv`) and dropped, so memory does not grow with the episodes.
+    /// Close the episode: its rows are appended to `trace.csv` at once and
+    /// dropped, so memory does not grow with the episodes.
     fn finish_episode(&mut self) -> Result<()> {
         let summary = self.an.summary();
-        // Named by the plant's episode number, so a restarted analyzer that
-        // joined mid-run does not overwrite the traces of earlier episodes.
-        let name = match self.sample_episode {
-            0 | 1 => "trace.csv".to_owned(),
-            e => format!("trace-ep{e}.csv"),
+        let trace = match &mut self.trace {
+            Some(t) => t,
+            None => {
+                // A restarted analyzer that joined mid-run keeps the rows of
+                // the episodes before the join.
+                let path = self.out.join("trace.csv");
+                let opened = if joined_mid_run(self.joined_at) {
+                    TraceFile::append(&path)
+                } else {
+                    TraceFile::create(&path)
+                };
+                self.trace.insert(opened.map_err(io_err(&path))?)
+            }
         };
-        let path = self.out.join(name);
-        write_trace(&path, self.an.trace())?;
-        self.trace_files.push(path.display().to_string());
+        // Keyed by the plant's episode number, also after a join mid-run.
+        trace
+            .write_episode(self.sample_episode, self.an.trace())
+            .map_err(io_err(trace.path()))?;
         let counters = self.an.counters;
         self.an.next_episode();
         self.finished.push((summary, counters));
@@ -267,15 +275,6 @@ fn io_err(what: &Path) -> impl Fn(std::io::Error) -> TransportError + '_ {
     move |e| TransportError::Other(format!("analyzer: cannot write {}: {e}", what.display()))
 }
 
-fn write_trace(path: &Path, rows: &[TraceRow]) -> Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path).map_err(io_err(path))?);
-    writeln!(w, "{}", TraceRow::CSV_HEADER).map_err(io_err(path))?;
-    for r in rows {
-        writeln!(w, "{}", r.csv()).map_err(io_err(path))?;
-    }
-    w.flush().map_err(io_err(path))
-}
-
 fn fmt_map(m: &BTreeMap<String, f64>) -> String {
     m.iter()
         .map(|(t, v)| format!("{t} s: {v:.4e}"))
@@ -332,7 +331,7 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         peek: None,
         finished: vec![],
         out: out.clone(),
-        trace_files: vec![],
+        trace: None,
         stray: 0,
         samples: 0,
         taken: 0,
@@ -397,7 +396,11 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     // Files. The Bundle's pages go first: the plot needs 7 MB for a moment,
     // and the last window of the tables would otherwise still be mapped.
     bundle.release_pages();
-    let mut files = std::mem::take(&mut eps.trace_files);
+    let mut files: Vec<String> = eps
+        .trace
+        .iter()
+        .map(|t| t.path().display().to_string())
+        .collect();
     let mut total = Counters::default();
     for (_, counters) in eps.finished.iter() {
         add(&mut total, counters);
