@@ -1,7 +1,9 @@
 //! `refspread soak`: short soaks write soak.json / soak.md / soak.png with
 //! every key, lose no tick, count episodes consistently across the plant, the
-//! analyzer and the report, and leave nothing behind (also with `--stress`
-//! and after Ctrl-C).
+//! analyzer and the report, print the report's figures as one JSON object
+//! with `--json`, keep a run directory whose files do not depend on the
+//! number of episodes, and leave nothing behind (also with `--stress` and
+//! after Ctrl-C).
 
 use crate::pipeline_support::{Guard, Launched, assert_run_gone, plant_trace};
 use serde_json::Value;
@@ -12,8 +14,71 @@ fn read_json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).expect("file")).expect("JSON")
 }
 
+/// The files of a soak's run directory, the Bundle's hash left out: the
+/// same set whatever the number of episodes (docs/soak.md, "The run
+/// directory").
+const RUN_DIRECTORY: [&str; 11] = [
+    "bundle-*.rkyv",
+    "controller.json",
+    "latency/",
+    "latency.png",
+    "plant-trace.csv",
+    "plant.json",
+    "soak.json",
+    "soak.md",
+    "soak.png",
+    "summary.json",
+    "trace.csv",
+];
+
+fn run_directory(out: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(out)
+        .expect("run directory")
+        .map(|e| {
+            let e = e.unwrap();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with("bundle-") && name.ends_with(".rkyv") {
+                "bundle-*.rkyv".to_owned()
+            } else if e.file_type().unwrap().is_dir() {
+                format!("{name}/")
+            } else {
+                name
+            }
+        })
+        .collect();
+    names.sort();
+    names
+}
+
+/// (episode, tick) of every row of the analyzer's `trace.csv`.
+fn analyzer_trace_keys(out: &Path) -> Vec<(u32, u64)> {
+    let text = std::fs::read_to_string(out.join("trace.csv")).expect("trace.csv");
+    let mut lines = text.lines();
+    let header = lines.next().expect("a header");
+    assert!(header.starts_with("episode,tick,"), "{header}");
+    let width = header.split(',').count();
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), width, "{l}");
+            (f[0].parse().expect("episode"), f[1].parse().expect("tick"))
+        })
+        .collect()
+}
+
 /// The report's keys and the counts that must agree whatever the timing.
 fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
+    // However many episodes ran: the same files, and one analyzer trace
+    // holding the rows of every episode, each tick the plant published once.
+    let mut want: Vec<String> = RUN_DIRECTORY.iter().map(|s| (*s).to_owned()).collect();
+    want.sort();
+    assert_eq!(run_directory(out), want);
+    let plant_keys: Vec<(u32, u64)> = plant_trace(out)
+        .iter()
+        .map(|r| (r.episode, r.tick))
+        .collect();
+    assert_eq!(analyzer_trace_keys(out), plant_keys);
+
     let j = read_json(&out.join("soak.json"));
     for k in [
         "run_id",
@@ -125,19 +190,61 @@ fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
     let Launched { id, out, index } = g.start_launcher(
         "soak",
         "soak",
-        &["--duration", "5s", "--rate", "1000", "--seed", "7"],
+        &[
+            "--duration",
+            "5s",
+            "--rate",
+            "1000",
+            "--seed",
+            "7",
+            "--json",
+        ],
     );
     let r = g.wait(index, Duration::from_secs(120)).ok();
-    assert!(
-        r.stdout.contains("2 episode(s) completed of 2 planned"),
-        "{}",
-        r.stdout
-    );
-    assert!(r.stdout.contains("timer-only baseline"), "{}", r.stdout);
     assert!(
         r.stderr.contains("soak: timer-only baseline"),
         "{}",
         r.stderr
+    );
+    let j = assert_consistent_report(&out, 2);
+    // --json: one object on stdout with the report's figures.
+    let s = r.json();
+    assert_eq!(s["ticks"], 2 * 3001, "{s}");
+    for (key, report) in [
+        ("ticks", &j["ticks"]["recorded"]),
+        ("lost", &j["ticks"]["lost"]),
+        ("late", &j["ticks"]["late"]),
+        ("missed", &j["ticks"]["missed"]),
+        ("interrupted", &j["interrupted"]),
+        ("baseline", &j["baseline"]),
+        (
+            "episodes",
+            &serde_json::json!({
+                "planned": 2,
+                "completed": 2,
+                "converged": j["episodes"]["converged"],
+                "not_tracking": j["episodes"]["not_tracking"],
+            }),
+        ),
+    ] {
+        assert_eq!(&s[key], report, "--json {key} vs soak.json");
+    }
+    assert_eq!(s["interrupted"], false);
+    assert_eq!(s["baseline"]["ticks"], 5000, "{s}");
+    for q in ["p50", "p99", "max"] {
+        assert_eq!(s["round_trip_us"][q], j["round_trip_us"][q], "{q}");
+    }
+    let rt = |q: &str| s["round_trip_us"][q].as_f64().unwrap();
+    assert!(
+        0.0 < rt("p50") && rt("p50") <= rt("p99") && rt("p99") <= rt("max"),
+        "{s}"
+    );
+    for p in ["plant", "controller", "analyzer", "launcher"] {
+        assert_eq!(s["rss_growth_kib"][p], j["rss"][p]["growth_kib"], "{p}");
+    }
+    assert_eq!(
+        s["report"].as_str().map(std::path::PathBuf::from),
+        Some(out.join("soak.json"))
     );
     let j = assert_consistent_report(&out, 2);
     assert_eq!(j["seed"], 7);
@@ -189,6 +296,7 @@ fn a_soak_under_stress_still_reports_and_stops_its_cpu_hog() {
         "{}",
         r.stdout
     );
+    assert!(r.stdout.contains("timer-only baseline: "), "{}", r.stdout);
     let j = assert_consistent_report(&out, 1);
     assert_eq!(j["stress"], true);
     assert_eq!(
@@ -216,7 +324,7 @@ fn ctrl_c_stops_a_soak_cleanly_and_still_writes_the_report() {
     let Launched { id, out, index: i } = g.start_launcher(
         "soak",
         "soak-int",
-        &["--duration", "1h", "--no-timer-baseline"],
+        &["--duration", "1h", "--no-timer-baseline", "--json"],
     );
     // Wait for the first episode's rows (written at its end, ~4 s in).
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -231,6 +339,10 @@ fn ctrl_c_stops_a_soak_cleanly_and_still_writes_the_report() {
     assert!(r.stderr.contains("interrupted"), "{}", r.stderr);
     let j = read_json(&out.join("soak.json"));
     assert_eq!(j["interrupted"], true);
+    // --json still prints its one object, saying so.
+    let s = r.json();
+    assert_eq!(s["interrupted"], true, "{s}");
+    assert_eq!(s["ticks"], j["ticks"]["recorded"], "{s}");
     assert_eq!(j["episodes"]["planned"], 1200);
     let done = j["episodes"]["completed"].as_u64().unwrap();
     assert!(done >= 1, "{}", j["episodes"]);

@@ -18,7 +18,8 @@
 //!    samples every process's RSS from /proc once a second and prints a
 //!    progress line on stderr.
 //! 5. At the end, also after Ctrl-C or a failed process: `soak.json`,
-//!    `soak.md` and `soak.png` in `--out` ([`report`]).
+//!    `soak.md` and `soak.png` in `--out` ([`report`]), and on stdout a
+//!    summary (text, or one JSON object with `--json`).
 
 mod report;
 mod tail;
@@ -68,6 +69,15 @@ pub fn parse_duration(s: &str) -> Result<Duration, String> {
 
 /// `refspread soak`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(after_help = "Examples:\n  \
+refspread soak                                   # 1 h at 1 kHz realtime after a 1 h timer-only baseline\n  \
+refspread soak --duration 10m --out out/soak10m  # the README's figure\n  \
+refspread soak --duration 10s --json             # one JSON object on stdout (soak.json has the rest)\n  \
+refspread soak --duration 1m --stress            # a CPU hog on the plant's CPU\n\n\
+The run directory (--out) holds the same files however long the soak runs: soak.json/md/png, \
+plant-trace.csv and trace.csv (one row per tick of every episode, keyed by an episode column), \
+plant.json, controller.json, summary.json, latency/*.hgrm, latency.png and the Bundle; \
+docs/soak.md shows how to load them in pandas.")]
 pub struct SoakArgs {
     /// How long to run the pipeline (90s, 10m, 1h), rounded up to whole episodes; the
     /// timer-only baseline runs as long again before it.
@@ -117,6 +127,13 @@ pub struct SoakArgs {
     /// Seconds the processes wait for each other at start-up.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
+    /// Print one JSON object instead of the text summary (keys: ticks, lost, late, missed,
+    /// episodes {planned, completed, converged, not_tracking}, round_trip_us {p50, p99, max,
+    /// ...}, rss_growth_kib {plant, controller, analyzer, launcher}, baseline, checks,
+    /// interrupted, error, report: the path of soak.json with everything else), also when
+    /// interrupted or a process failed.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// RSS of the three processes and of the launcher, sampled once a second.
@@ -494,8 +511,12 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
 }
 
 fn finish(outcome: Outcome) -> Result<(), CliError> {
-    let summary = report::write(&outcome)?;
-    print!("{summary}");
+    let j = report::write(&outcome)?;
+    if outcome.args.json {
+        println!("{}", report::summary_json(&j, &outcome.out));
+    } else {
+        print!("{}", report::summary_text(&j, &outcome.out));
+    }
     if outcome.interrupted {
         return Err(CliError::interrupted(format!(
             "soak {}: interrupted; the report of what ran is in {}",

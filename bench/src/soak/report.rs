@@ -9,6 +9,7 @@ use hdrhistogram::Histogram;
 use refspread::plot::{Figure, Marker, Scale, Series, Style, palette};
 use serde_json::{Value, json};
 use std::fmt::Write;
+use std::path::Path;
 
 fn read_json(path: &std::path::Path) -> Value {
     std::fs::read_to_string(path)
@@ -425,8 +426,8 @@ pub fn soak_png(j: &Value, path: &std::path::Path) -> Result<(), refspread::plot
     fig.save_png(path)
 }
 
-/// Write the three files; returns a short text summary for stdout.
-pub fn write(o: &Outcome) -> Result<String, CliError> {
+/// Write the three files; returns soak.json.
+pub fn write(o: &Outcome) -> Result<Value, CliError> {
     let j = soak_json(o);
     let write = |name: &str, text: String| {
         let p = o.out.join(name);
@@ -442,12 +443,64 @@ pub fn write(o: &Outcome) -> Result<String, CliError> {
     if let Err(e) = soak_png(&j, &o.out.join("soak.png")) {
         refspread::say!("soak: {e}");
     }
+    Ok(j)
+}
+
+/// `--json`: the object a script needs, from soak.json (which has the rest,
+/// at `report`). Tick counts are top-level numbers, as in `run --json`.
+pub fn summary_json(j: &Value, out: &Path) -> Value {
+    let tk = &j["ticks"];
+    let ep = &j["episodes"];
+    let per_process = |key: &str| -> Value {
+        PROCS
+            .iter()
+            .map(|p| ((*p).to_owned(), j["rss"][p][key].clone()))
+            .collect::<serde_json::Map<_, _>>()
+            .into()
+    };
+    json!({
+        "run_id": j["run_id"],
+        "pacing": j["pacing"],
+        "rate_hz": j["rate_hz"],
+        "seed": j["seed"],
+        "stress": j["stress"],
+        "duration_s": j["duration_s"],
+        "wall_s": j["wall_s"],
+        "interrupted": j["interrupted"],
+        "error": j["error"],
+        "ticks": tk["recorded"],
+        "lost": tk["lost"],
+        "late": tk["late"],
+        "missed": tk["missed"],
+        "fallback": tk["fallback"],
+        "overruns": tk["overruns"],
+        "duplicates": tk["duplicates"],
+        "late_fraction": tk["late_fraction"],
+        "missed_fraction": tk["missed_fraction"],
+        "episodes": {
+            "planned": ep["planned"],
+            "completed": ep["completed"],
+            "converged": ep["converged"],
+            "not_tracking": ep["not_tracking"],
+        },
+        "round_trip_us": j["round_trip_us"],
+        "rss_growth_kib": per_process("growth_kib"),
+        "max_rss_kib": per_process("max_kib"),
+        "baseline": j["baseline"],
+        "checks": j["checks"],
+        "out": out.display().to_string(),
+        "report": out.join("soak.json").display().to_string(),
+    })
+}
+
+/// The text summary for stdout, from soak.json.
+pub fn summary_text(j: &Value, out: &Path) -> String {
     let ep = &j["episodes"];
     let tk = &j["ticks"];
     let rt = &j["round_trip_us"];
     let mut s = format!(
         "soak {}: {} episode(s) completed of {} planned, {} converged, {} did not track; ticks {} late {} missed {} lost {}; round trip p50 {} p99 {} max {} us\n",
-        o.run_id,
+        j["run_id"].as_str().unwrap_or(""),
         ep["completed"],
         ep["planned"],
         ep["converged"],
@@ -477,6 +530,6 @@ pub fn write(o: &Outcome) -> Result<String, CliError> {
         .collect::<Vec<_>>()
         .join(", ");
     let _ = writeln!(s, "RSS growth [KiB]: {growth}");
-    let _ = writeln!(s, "report: {}", o.out.join("soak.md").display());
-    Ok(s)
+    let _ = writeln!(s, "report: {}", out.join("soak.md").display());
+    s
 }
