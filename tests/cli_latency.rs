@@ -1,11 +1,13 @@
 //! `refspread latency`: one invocation measures the raw iceoryx2 ring, the
-//! timer-only loop, the in-process and the three-process pipeline; its JSON
-//! has every key with ordered percentiles and sane counts, and nothing of
-//! either run (ring or pipeline) is left behind. Sizes are small: these
-//! check the machinery, the numbers are BENCHMARKS.md's business.
+//! timer-only loop, the in-process and the three-process pipeline of
+//! `--scenario`; its JSON has every key with ordered percentiles and sane
+//! counts, the payload sizes of the scenario's system, and nothing of either
+//! run (ring or pipeline) is left behind. Sizes are small: these check the
+//! machinery, the numbers are BENCHMARKS.md's business.
 
 use crate::pipeline_support::{Guard, assert_run_gone};
 use refspread::transport::remove_run_files;
+use refspread::wire::{Command, StateSample};
 use serde_json::Value;
 use std::time::Duration;
 
@@ -51,6 +53,21 @@ fn assert_system(j: &Value, sys: &str) {
     }
 }
 
+/// The plank-block's payloads (state (5.19) and input (5.6)), which every
+/// scenario here has.
+fn assert_plank_block_payload(j: &Value) {
+    assert_eq!(
+        j["payload"],
+        serde_json::json!({
+            "state_len": 8,
+            "input_len": 3,
+            "sample_bytes": std::mem::size_of::<StateSample<8, 3>>(),
+            "command_bytes": std::mem::size_of::<Command<8, 3>>(),
+        }),
+        "{j}"
+    );
+}
+
 fn run_latency(g: &mut Guard, tag: &str, extra: &[&str]) -> (Value, String) {
     let base = format!("t{}-{tag}", std::process::id());
     let out = g.dir.join("out");
@@ -71,11 +88,17 @@ fn run_latency(g: &mut Guard, tag: &str, extra: &[&str]) -> (Value, String) {
 fn lockstep_reports_every_system_with_ordered_percentiles_and_leaves_nothing_behind() {
     let mut g = Guard::new("latency-lockstep");
     let _files = RunFiles(format!("t{}-lls", std::process::id()));
-    let (j, base) = run_latency(&mut g, "lls", &["--max", "--samples", "500"]);
+    let (j, base) = run_latency(
+        &mut g,
+        "lls",
+        &["--scenario", "thesis", "--max", "--samples", "500"],
+    );
     for sys in SYSTEMS {
         assert_system(&j, sys);
     }
     assert_eq!(j["pacing"], "lockstep");
+    assert_eq!(j["scenario"], "thesis");
+    assert_plank_block_payload(&j);
     // The ring runs exactly the ticks asked for; in-process and pipeline whole 3 s episodes.
     assert_eq!(j["raw_ring"]["ticks"], 500, "{j}");
     assert_eq!(j["raw_ring"]["count"], 499, "{j}");
@@ -103,18 +126,41 @@ fn lockstep_reports_every_system_with_ordered_percentiles_and_leaves_nothing_beh
 }
 
 #[test]
-fn realtime_counts_late_and_missed_ticks_against_the_timer_floor() {
+fn realtime_counts_late_and_missed_ticks_against_the_timer_floor_of_a_scenario_file() {
     let mut g = Guard::new("latency-realtime");
     let _files = RunFiles(format!("t{}-lrt", std::process::id()));
+    // A 2 s horizon at 500 Hz: the pipeline rows must run this scenario's
+    // Bundle (1001 samples per episode), not the built-in thesis's (3001 at 1 kHz).
+    let scenario = crate::util::scenario_file(
+        &g.dir,
+        "short",
+        &[
+            ("name =", "name = \"short\""),
+            ("tf =", "tf = 2.0"),
+            ("rate_hz =", "rate_hz = 500.0"),
+        ],
+    );
     let (j, base) = run_latency(
         &mut g,
         "lrt",
-        &["--pacing", "realtime", "--rate", "1000", "--samples", "300"],
+        &[
+            "--scenario",
+            &scenario,
+            "--pacing",
+            "realtime",
+            "--samples",
+            "300",
+        ],
     );
     for sys in SYSTEMS {
         assert_system(&j, sys);
     }
     assert_eq!(j["pacing"], "realtime");
+    assert_eq!(j["scenario"], "short");
+    assert_eq!(j["rate_hz"], 500.0, "the scenario's rate: {j}");
+    assert_plank_block_payload(&j);
+    assert_eq!(j["in_process"]["ticks"], 1001, "{j}");
+    assert_eq!(j["pipeline"]["ticks"], 1001, "{j}");
     assert_eq!(j["raw_ring"]["ticks"], 300, "{j}");
     assert_eq!(j["timer_only"]["ticks"], 300, "{j}");
     for sys in ["raw_ring", "timer_only", "pipeline"] {
@@ -150,6 +196,7 @@ fn refused_options_are_one_line_with_exit_code_2() {
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert_eq!(r.stderr.lines().count(), 1, "{}", r.stderr);
     crate::util::refspread(&["latency", "--rate", "0"]).refused(&["--rate"]);
+    crate::util::refspread(&["latency", "--scenario", "nope"]).refused(&["scenario nope"]);
     crate::util::refspread(&["latency", "--pin", "1,2"]).refused(&["--pin"]);
     crate::util::refspread(&["latency", "--pin", "5000,0,0"]).refused(&["--pin", "CPU 5000"]);
     crate::util::refspread(&["run", "--pin", "0,0,4096"]).refused(&["--pin", "CPU 4096"]);

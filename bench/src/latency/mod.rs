@@ -1,6 +1,9 @@
 //! `refspread latency`: the pipeline's overhead against the floors the
 //! machine and iceoryx2 allow, measured side by side in one invocation.
 //!
+//! 0. Resolve `--scenario` (and `--rate`) and write its Bundle into `--out`:
+//!    the in-process and the three-process pipeline run it, and the raw ring
+//!    sends its system's payload sizes ([`payload`]).
 //! 1. (a) `raw_ring`: three processes (`refspread latency-node`, [`ring`])
 //!    with the pipeline's ports, payloads, buffer sizes and event wake-ups,
 //!    but no computation.
@@ -17,6 +20,7 @@
 //! period) pipeline minus timer-only (target <= 1 percentage point).
 
 mod dist;
+pub mod payload;
 pub mod ring;
 
 pub use dist::Dist;
@@ -27,6 +31,7 @@ use crate::pipeline::prepare::{ScenarioArgs, prepare_bundle};
 use crate::pipeline::run::{ProcessArgs, RunArgs, default_run_id, execute};
 use crate::pipeline::spawn::{Children, Restart, Waited};
 use dist::hist;
+use payload::{Payload, payload_of};
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
 use refspread::transport::{
@@ -44,12 +49,14 @@ pub const DEFAULT_WAIT_SPIN_US: f64 = 0.0;
 /// The long help of `refspread latency` (on the subcommand, see lib.rs).
 pub const LONG_ABOUT: &str = "Measure the three-process pipeline against the floors of this machine, in ONE \
 invocation, with the same rate, pacing and CPU placement for all:\n\n  \
-(a) raw_ring    three processes with the pipeline's iceoryx2 ports, payloads (StateSample<8,3>, \
-Command<8,3>), buffers and event wake-ups, but no computation (the IPC floor)\n  \
+(a) raw_ring    three processes with the pipeline's iceoryx2 ports, payloads (StateSample<NX,NU>, \
+Command<NX,NU> of the scenario's system: NX = 8, NU = 3 for the plank-block), buffers and event \
+wake-ups, but no computation (the IPC floor)\n  \
 (b) timer_only  a loop that only waits for the absolute deadlines at --rate (the OS floor of \
 realtime pacing: sleep, then spin the last --spin-us)\n  \
 (c) in_process  plant, controller and analyzer on three threads over crossbeam channels\n  \
 (d) pipeline    the real plant, controller and analyzer processes (`refspread run`)\n\n\
+(c) and (d) run --scenario's Bundle (built at --rate into --out).\n\n\
 It prints p50/p90/p99/p99.9/max [us] of every hop and of the round trip (sample published -> \
 its command received by the plant; for timer_only: wake-up lateness) with the fraction above \
 0.2 period (`late`), then the targets of issue 6: lockstep round-trip p50 pipeline/raw ring <= \
@@ -63,13 +70,18 @@ take medians (BENCHMARKS.md).";
 refspread latency                               # lockstep (as fast as possible), 30010 ticks each\n  \
 refspread latency --pacing realtime --rate 1000 # 1 kHz on absolute deadlines, 3001 ticks each (~10 s)\n  \
 refspread latency --max --samples 3001 --json   # one episode each, one JSON object\n  \
+refspread latency --scenario my.toml --max      # the pipeline of a scenario file\n  \
 refspread latency --wait-spin-us 20 --pin none  # spin-then-block waits, no pinning\n  \
 refspread latency --rt-priority 50              # SCHED_FIFO (needs CAP_SYS_NICE or RLIMIT_RTPRIO)")]
 pub struct LatencyArgs {
+    /// Built-in scenario (thesis, ground) or a scenario TOML file, run by the in-process and the
+    /// three-process pipeline; the raw ring sends its system's payload sizes [default: thesis].
+    #[arg(long)]
+    pub scenario: Option<String>,
     /// Control rate [Hz]: the realtime deadlines, the late threshold (0.2 period) and the
-    /// pipeline's Bundle grid.
-    #[arg(long, default_value_t = 1000.0, conflicts_with = "max")]
-    pub rate: f64,
+    /// pipeline's Bundle grid [default: the scenario's, 1000 for thesis].
+    #[arg(long, conflicts_with = "max")]
+    pub rate: Option<f64>,
     /// As fast as possible: lockstep pacing, the default (the late threshold stays 0.2 ms, 0.2
     /// period at 1 kHz).
     #[arg(long, conflicts_with = "pacing")]
@@ -92,7 +104,7 @@ pub struct LatencyArgs {
     /// Where the pipeline and the ring write their files [default: refspread-out/<run-id>].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Print one JSON object (keys raw_ring, timer_only, in_process, pipeline, each with p50_us,
+    /// Print one JSON object (keys scenario, payload, raw_ring, timer_only, in_process, pipeline, each with p50_us,
     /// p90_us, p99_us, p999_us, max_us, late_fraction; ratio_p50_pipeline_over_raw,
     /// ticks_per_s_lockstep, ...).
     #[arg(long)]
@@ -162,14 +174,14 @@ fn check_stop() -> Result<(), CliError> {
     }
 }
 
-/// (a) The raw ring.
+/// (a) The raw ring, with the payload sizes of the Bundle's system.
 fn raw_ring(
-    args: &LatencyArgs,
+    m: &Measure,
     run_id: &str,
-    out: &Path,
     pins: [Option<usize>; 3],
     samples: u64,
 ) -> Result<System, CliError> {
+    let (args, out) = (m.args, m.out.as_path());
     let exe = std::env::current_exe()
         .map_err(|e| CliError::internal(format!("cannot find this executable: {e}")))?;
     remove_run_files(run_id);
@@ -186,10 +198,12 @@ fn raw_ring(
             .arg(role.name())
             .arg("--run-id")
             .arg(run_id)
+            .arg("--bundle")
+            .arg(&m.bundle)
             .arg("--pacing")
             .arg(args.pacing.as_str())
             .arg("--rate")
-            .arg(args.rate.to_string())
+            .arg(m.rate.to_string())
             .arg("--samples")
             .arg(samples.to_string())
             .arg("--spin-us")
@@ -238,6 +252,12 @@ fn raw_ring(
         .map_err(|e| CliError::internal(format!("ring controller report: {e}")))?;
     let a: ring::RingPeerReport = serde_json::from_value(read(Role::Analyzer)?)
         .map_err(|e| CliError::internal(format!("ring analyzer report: {e}")))?;
+    if p.payload != m.payload {
+        return Err(CliError::internal(format!(
+            "latency: the raw ring sent {:?}, not the Bundle's {:?}",
+            p.payload, m.payload
+        )));
+    }
     let mut main = p.round_trip;
     if args.pacing == Pacing::Realtime {
         // As the pipeline's plant counts it: commands later than 0.2 period, per tick.
@@ -282,15 +302,12 @@ fn raw_ring(
 }
 
 /// (b) The timer-only loop, on the plant's CPU.
-fn timer_only(
-    args: &LatencyArgs,
-    pins: [Option<usize>; 3],
-    samples: u64,
-) -> Result<System, CliError> {
-    let period_ns = (1e9 / args.rate).round() as u64;
+fn timer_only(m: &Measure, pins: [Option<usize>; 3], samples: u64) -> Result<System, CliError> {
+    let (args, rate) = (m.args, m.rate);
+    let period_ns = (1e9 / rate).round() as u64;
     let ticks = match args.pacing {
         Pacing::Realtime => samples,
-        Pacing::Lockstep => samples.min((3.0 * args.rate).ceil() as u64 + 1),
+        Pacing::Lockstep => samples.min((3.0 * rate).ceil() as u64 + 1),
     };
     let spin_ns = (args.process.spin_us * 1e3) as u64;
     let cpu = pins[0];
@@ -318,23 +335,20 @@ fn timer_only(
         max_rss_kib: None,
         cpu_s: None,
         note: format!(
-            "wake-up lateness at {} Hz (sleep to {} us before each deadline, then spin)",
-            args.rate, args.process.spin_us
+            "wake-up lateness at {rate} Hz (sleep to {} us before each deadline, then spin)",
+            args.process.spin_us
         ),
     })
 }
 
-/// (c) The in-process crossbeam pipeline (three threads, unpaced).
-fn in_process(
-    setup: &PlankBlockSetup,
-    bundle: &refspread::bundle::LoadedBundle<8, 3>,
-    scenario: &refspread::scenario::Scenario,
-    episodes: u32,
-    period_ns: u64,
-) -> Result<System, CliError> {
+/// (c) The in-process crossbeam pipeline (three threads, unpaced) on the
+/// scenario's Bundle (the in-process runner is the plank-block's).
+fn in_process(m: &Measure, episodes: u32, period_ns: u64) -> Result<System, CliError> {
+    let (bundle, scenario) = open_bundle::<8, 3>(&m.bundle)?;
+    let setup = &PlankBlockSetup::new(&scenario).map_err(|e| CliError::bad(e.to_string()))?;
     let runner = InProcess {
         setup,
-        bundle,
+        bundle: &bundle,
         sim: SimOptions::default(),
         strategy: scenario.control.unspecified,
     };
@@ -434,15 +448,9 @@ fn trace_round_trips(path: &Path) -> Result<(Vec<u64>, u64, u64), CliError> {
     Ok((rts, span, steps))
 }
 
-/// (d) The real pipeline.
-fn pipeline(
-    args: &LatencyArgs,
-    run_id: &str,
-    out: &Path,
-    bundle: &Path,
-    episodes: u32,
-    period_ns: u64,
-) -> Result<System, CliError> {
+/// (d) The real pipeline on the scenario's Bundle.
+fn pipeline(m: &Measure, run_id: &str, episodes: u32, period_ns: u64) -> Result<System, CliError> {
+    let (args, out, bundle) = (m.args, m.out.as_path(), m.bundle.as_path());
     let run_args = RunArgs {
         scenario: ScenarioArgs::default(),
         pacing: args.pacing,
@@ -515,6 +523,21 @@ fn load_average() -> String {
         .unwrap_or_default()
 }
 
+/// What every measured system shares: the options, the rate, the
+/// scenario's Bundle and its payload sizes, the output directory.
+struct Measure<'a> {
+    args: &'a LatencyArgs,
+    /// Control rate [Hz] (`--rate`, or the scenario's).
+    rate: f64,
+    /// The scenario's name.
+    scenario: String,
+    /// Its Bundle in `out`.
+    bundle: PathBuf,
+    /// The payload sizes of its system.
+    payload: Payload,
+    out: PathBuf,
+}
+
 /// `refspread latency`.
 pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
     install_signal_handlers();
@@ -523,12 +546,13 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         args.pacing = Pacing::Lockstep;
     }
     let args = &args;
-    if !(args.rate.is_finite() && (1.0..=1e6).contains(&args.rate)) {
-        return Err(CliError::bad(format!(
-            "--rate {}: must be a rate in [1, 1e6] Hz",
-            args.rate
-        )));
+    let scenario = ScenarioArgs {
+        scenario: args.scenario.clone(),
+        rate: args.rate,
+        ..ScenarioArgs::default()
     }
+    .resolve()?;
+    let rate = scenario.control.rate_hz;
     let pins = args.process.apply()?;
     let base = args.run_id.clone().unwrap_or_else(|| {
         let id = default_run_id();
@@ -551,12 +575,12 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         Pacing::Lockstep => 30010,
         Pacing::Realtime => 3001,
     });
-    let period_ns = (1e9 / args.rate).round() as u64;
+    let period_ns = (1e9 / rate).round() as u64;
 
     progress(&format!(
-        "{} at {} Hz, {samples} ticks per loop, pin {}, wait spin {} us, {}; load average {}",
+        "scenario {}, {} at {rate} Hz, {samples} ticks per loop, pin {}, wait spin {} us, {}; load average {}",
+        scenario.name,
         args.pacing,
-        args.rate,
         args.process.pin,
         args.process.wait_spin_us,
         args.process
@@ -565,33 +589,37 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         load_average()
     ));
     progress("preparing the Bundle");
-    let scenario_args = ScenarioArgs {
-        rate: Some(args.rate),
-        ..ScenarioArgs::default()
-    };
-    let scenario = scenario_args.resolve()?;
     let prepared = prepare_bundle(&scenario, &out)?;
-    let bundle_path = PathBuf::from(&prepared.path);
-    let (bundle, scenario) = open_bundle::<8, 3>(&bundle_path)?;
-    let setup = PlankBlockSetup::new(&scenario).map_err(|e| CliError::bad(e.to_string()))?;
-    let per_episode = bundle.ticks() as u64 + 1;
+    let bundle = PathBuf::from(&prepared.path);
+    let m = Measure {
+        args,
+        rate,
+        scenario: scenario.name.clone(),
+        payload: payload_of(&bundle)?,
+        bundle,
+        out,
+    };
+    let per_episode = u64::from(prepared.ticks) + 1;
     let episodes = samples.div_ceil(per_episode).max(1) as u32;
 
-    progress(&format!("(a) raw iceoryx2 ring, run {ring_id}"));
-    let ring = raw_ring(args, &ring_id, &out, pins, samples)?;
+    progress(&format!(
+        "(a) raw iceoryx2 ring, run {ring_id}, {} + {} byte messages",
+        m.payload.sample_bytes, m.payload.command_bytes
+    ));
+    let ring = raw_ring(&m, &ring_id, pins, samples)?;
     check_stop()?;
     progress("(b) timer-only loop");
-    let timer = timer_only(args, pins, samples)?;
+    let timer = timer_only(&m, pins, samples)?;
     progress(&format!(
         "(c) in-process crossbeam pipeline, {episodes} episode(s)"
     ));
-    let inproc = in_process(&setup, &bundle, &scenario, episodes, period_ns)?;
+    let inproc = in_process(&m, episodes, period_ns)?;
     progress(&format!(
         "(d) three-process pipeline, run {pipe_id}, {episodes} episode(s)"
     ));
-    let pipe = pipeline(args, &pipe_id, &out, &bundle_path, episodes, period_ns)?;
+    let pipe = pipeline(&m, &pipe_id, episodes, period_ns)?;
 
-    let j = report_json(args, samples, &ring, &timer, &inproc, &pipe, &out);
+    let j = report_json(&m, samples, &ring, &timer, &inproc, &pipe);
     if args.json {
         println!("{j}");
     } else {
@@ -601,14 +629,14 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
 }
 
 fn report_json(
-    args: &LatencyArgs,
+    m: &Measure,
     samples: u64,
     ring: &System,
     timer: &System,
     inproc: &System,
     pipe: &System,
-    out: &Path,
 ) -> Value {
+    let args = m.args;
     let lockstep = args.pacing == Pacing::Lockstep;
     let ratio_p50 = pipe.main.p50_us / ring.main.p50_us;
     let ratio_tps = match (pipe.ticks_per_s, ring.ticks_per_s) {
@@ -628,8 +656,10 @@ fn report_json(
         })
     };
     json!({
+        "scenario": m.scenario,
+        "payload": m.payload,
         "pacing": args.pacing.as_str(),
-        "rate_hz": args.rate,
+        "rate_hz": m.rate,
         "samples": samples,
         "pin": args.process.pin,
         "spin_us": args.process.spin_us,
@@ -647,7 +677,7 @@ fn report_json(
         "ratio_ticks_per_s_pipeline_over_raw": ratio_tps,
         "late_fraction_pipeline_minus_timer": excess,
         "targets": targets,
-        "out": out.display().to_string(),
+        "out": m.out.display().to_string(),
     })
 }
 
@@ -657,7 +687,10 @@ fn f(v: &Value) -> f64 {
 
 fn report_text(j: &Value, args: &LatencyArgs) -> String {
     let mut s = format!(
-        "refspread latency: {} at {} Hz, {} ticks per loop, pin {}, wait spin {} us, {}, load average {}\n\n",
+        "refspread latency: scenario {} ({} + {} byte messages), {} at {} Hz, {} ticks per loop, pin {}, wait spin {} us, {}, load average {}\n\n",
+        j["scenario"].as_str().unwrap_or("?"),
+        j["payload"]["sample_bytes"],
+        j["payload"]["command_bytes"],
         j["pacing"].as_str().unwrap_or("?"),
         j["rate_hz"],
         j["samples"],

@@ -4,8 +4,9 @@
 //!
 //! They use the very port sets of the pipeline ([`PlantPorts`],
 //! [`ControllerPorts`], [`AnalyzerPorts`]): the same services under the same
-//! per-run iceoryx2 configuration ([`Run`]), the same `StateSample<8, 3>` /
-//! `Command<8, 3>` payloads written in place, the same buffer sizes
+//! per-run iceoryx2 configuration ([`Run`]), the same `StateSample<NX, NU>` /
+//! `Command<NX, NU>` payloads written in place (the sizes of the scenario's
+//! system, from its Bundle: [`with_payload_of`]), the same buffer sizes
 //! ([`Limits`]) and the same event waits ([`refspread::transport::wait_on`],
 //! including its spin budget). Per tick the plant publishes sample k and
 //! notifies the controller (and the analyzer every `wake_every` ticks); the
@@ -20,6 +21,7 @@
 //! the two hops and the tick counters, the analyzer its lag.
 
 use super::dist::{Dist, hist};
+use super::payload::{Payload, WithPayload, with_payload_of};
 use crate::error::CliError;
 use refspread::transport::{
     AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Role, Run, TransportError, Wake,
@@ -38,6 +40,9 @@ pub struct RingNodeArgs {
     /// Run id (services refspread/<run-id>/..., own iceoryx2 files).
     #[arg(long)]
     pub run_id: String,
+    /// The scenario's Bundle: its system's state and input lengths are the payload sizes.
+    #[arg(long)]
+    pub bundle: PathBuf,
     /// lockstep or realtime.
     #[arg(long, default_value = "lockstep")]
     pub pacing: Pacing,
@@ -67,6 +72,8 @@ pub struct RingNodeArgs {
 /// What the ring's plant measured.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct RingPlantReport {
+    /// The sizes of the messages it sent and received.
+    pub payload: Payload,
     /// Samples published.
     pub ticks: u64,
     /// Commands later than 0.2 period after their sample (counted in both pacings).
@@ -136,34 +143,49 @@ pub fn main(args: &RingNodeArgs) -> Result<(), CliError> {
             )));
         }
     };
-    let samples = args.samples.max(2);
-    let run = Run::new(&args.run_id)?;
-    let limits = Limits::new(args.pacing, args.rate, (samples - 1) as u32, 1);
-    let _cleanup = run.remove_files_when_done();
-    let node = run.node(role)?;
-    match role {
-        Role::Plant => {
-            let ports = PlantPorts::<8, 3>::open(&node, &run, &limits)?;
-            let r = plant(args, &run, &ports, &limits, samples)?;
-            write_report(&args.report, &r)
-        }
-        Role::Controller => {
-            let ports = ControllerPorts::<8, 3>::open(&node, &run, &limits)?;
-            let r = controller(args, &run, &ports)?;
-            write_report(&args.report, &r)
-        }
-        Role::Analyzer => {
-            let ports = AnalyzerPorts::<8, 3>::open(&node, &run, &limits)?;
-            let r = analyzer(args, &run, &ports, args.pacing, args.rate)?;
-            write_report(&args.report, &r)
+    with_payload_of(&args.bundle, Node { args, role })
+}
+
+/// One node, generic in the payload sizes.
+struct Node<'a> {
+    args: &'a RingNodeArgs,
+    role: Role,
+}
+
+impl WithPayload for Node<'_> {
+    type Output = ();
+
+    fn run<const NX: usize, const NU: usize>(self) -> Result<(), CliError> {
+        let Node { args, role } = self;
+        let samples = args.samples.max(2);
+        let run = Run::new(&args.run_id)?;
+        let limits = Limits::new(args.pacing, args.rate, (samples - 1) as u32, 1);
+        let _cleanup = run.remove_files_when_done();
+        let node = run.node(role)?;
+        match role {
+            Role::Plant => {
+                let ports = PlantPorts::<NX, NU>::open(&node, &run, &limits)?;
+                let r = plant(args, &run, &ports, &limits, samples)?;
+                write_report(&args.report, &r)
+            }
+            Role::Controller => {
+                let ports = ControllerPorts::<NX, NU>::open(&node, &run, &limits)?;
+                let r = controller(args, &run, &ports)?;
+                write_report(&args.report, &r)
+            }
+            Role::Analyzer => {
+                let ports = AnalyzerPorts::<NX, NU>::open(&node, &run, &limits)?;
+                let r = analyzer(args, &run, &ports, args.rate)?;
+                write_report(&args.report, &r)
+            }
         }
     }
 }
 
-fn plant(
+fn plant<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
     run: &Run,
-    ports: &PlantPorts<8, 3>,
+    ports: &PlantPorts<NX, NU>,
     limits: &Limits,
     samples: u64,
 ) -> Result<RingPlantReport, CliError> {
@@ -190,9 +212,12 @@ fn plant(
         set_timer_slack_ns(1);
     }
     let (mut rt, mut p2c, mut c2p, mut wake) = (hist(), hist(), hist(), hist());
-    let mut r = RingPlantReport::default();
+    let mut r = RingPlantReport {
+        payload: Payload::of::<NX, NU>(),
+        ..RingPlantReport::default()
+    };
     let mut analyzed = 0u64;
-    let mut sample = StateSample::<8, 3>::blank(0);
+    let mut sample = StateSample::<NX, NU>::blank(0);
     let t0 = monotonic_ns();
     let mut base = t0 + period_ns;
     for k in 0..samples {
@@ -309,10 +334,10 @@ fn plant(
     Ok(r)
 }
 
-fn controller(
+fn controller<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
     run: &Run,
-    ports: &ControllerPorts<8, 3>,
+    ports: &ControllerPorts<NX, NU>,
 ) -> Result<RingPeerReport, CliError> {
     let mut r = RingPeerReport::default();
     let mut quiet = Instant::now();
@@ -341,7 +366,7 @@ fn controller(
         if s.flags & flags::FINAL != 0 {
             break;
         }
-        let mut c = Command::zero(phase::MEASURABLE, s.tick, received);
+        let mut c = Command::<NX, NU>::zero(phase::MEASURABLE, s.tick, received);
         c.sent_ns = monotonic_ns();
         ports.publish(&c)?;
         ports.notify_plant()?;
@@ -351,15 +376,13 @@ fn controller(
     Ok(r)
 }
 
-fn analyzer(
+fn analyzer<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
     run: &Run,
-    ports: &AnalyzerPorts<8, 3>,
-    pacing: Pacing,
+    ports: &AnalyzerPorts<NX, NU>,
     rate: f64,
 ) -> Result<RingPeerReport, CliError> {
     let period_ns = (1e9 / rate).round() as u64;
-    let _ = pacing;
     let mut lag = hist();
     let mut r = RingPeerReport::default();
     let mut quiet = Instant::now();
