@@ -7,7 +7,8 @@
 //!
 //! Index:
 //! * [`util`]          — running the binary, parsing its JSON, scratch dirs, scenario files
-//! * [`cli_help`]      — `--help` documents every subcommand and flag with the thesis's equations
+//! * [`cli_help`]      — `--help` documents every subcommand and flag with the thesis's equations; the
+//!   README's command table, "every command takes" sentence, command lines and JSON keys hold
 //! * [`cli_reference`] — `reference`: keys, psi with the model's mass matrix, the thesis's 1.9843
 //! * [`cli_simulate`]  — `simulate`: impact order and times of case2/case3, samples, CSV trace
 //! * [`cli_timestep`]  — `--engine timestep` and `compare-timestep` (Moreau-Jean (F.2), (F.5))
