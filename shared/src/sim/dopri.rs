@@ -60,6 +60,20 @@ pub enum IntegrationError {
         /// Steps taken.
         steps: u64,
     },
+    /// Newton's method did not land on an event located inside a step: the
+    /// event time is not known to the guard tolerance, so no time is reported.
+    #[error(
+        "could not locate the impact of guard {} near t = {t:.9} s (the guard is still {residual:.3e} m there after Newton's method)",
+        guard + 1
+    )]
+    EventNotLocated {
+        /// The last time tried.
+        t: f64,
+        /// The guard (0-based).
+        guard: usize,
+        /// Its value there.
+        residual: f64,
+    },
     /// The step size fell below its floor (the problem is stiff or singular here).
     #[error("step size underflow at t = {t:.9} s (h = {h:.3e})")]
     StepUnderflow {

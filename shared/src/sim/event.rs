@@ -8,9 +8,14 @@
 //! time order. Closed contacts stay closed (Assumptions 3.2 and 4.1).
 
 use super::dopri::{DenseStep, Dopri5, IntegrationError, Tolerances};
+use super::locate;
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::{DomainViolation, MechanicalSystem};
 use nalgebra::SVector;
+
+/// How close to zero [m] a guard must be at a located impact (a picometre:
+/// far below the integrator's tolerance, far above rounding in `h_s(q)`).
+pub const GUARD_TOL: f64 = 1e-12;
 
 /// Where the hybrid system is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -218,8 +223,12 @@ where
                     };
                     state.x = step.x1;
                 }
-                Some((t_guess, guards, lead)) => {
-                    let (t_e, x_e) = self.refine(&step.dense, &x0, t_guess, lead, mode, &*input);
+                Some((t_guess, guards, lead, at_start)) => {
+                    let (t_e, x_e) = if at_start {
+                        (t0, x0)
+                    } else {
+                        self.refine(&step.dense, &x0, t_guess, lead, mode, &*input)?
+                    };
                     self.after_step(t_e, &x_e, mode, &*input)?;
                     observer.on_step(&step.dense, t_e, mode);
                     let after = mode.union(guards);
@@ -248,42 +257,52 @@ where
     }
 
     /// The earliest guard crossing inside the step, the set of guards crossing
-    /// within `simultaneity` of it, and the guard that leads.
+    /// within `simultaneity` of it, the guard that leads, and whether it
+    /// crossed already at the start of the step (an open guard at or below
+    /// zero and approaching: closed at once, nothing to refine).
+    ///
+    /// Each open guard is screened from its values and rates `W^T v` at the
+    /// two ends of the step ([`locate::may_cross`]); a guard that passes is
+    /// scanned on the dense output for its first crossing from above
+    /// ([`locate::first_root`]), so a corner that dips below the surface and
+    /// comes back inside one step (grazing) is an impact, the first of
+    /// several roots is the one taken, and a guard that starts at or below
+    /// zero but separates is left open.
     fn first_crossing(
         &self,
         dense: &DenseStep<NX>,
         x0: &SVector<f64, NX>,
         x1: &SVector<f64, NX>,
         mode: Mode,
-    ) -> Option<(f64, Mode, usize)> {
-        let g0 = self.model.guard_values(x0);
-        let g1 = self.model.guard_values(x1);
+    ) -> Option<(f64, Mode, usize, bool)> {
+        let model = &self.model;
+        let (g0, r0) = (model.guard_values(x0), model.guard_rates(x0));
+        let (g1, r1) = (model.guard_values(x1), model.guard_rates(x1));
+        let (t0, t1) = (dense.t0, dense.t1());
         let mut roots = [f64::INFINITY; NC];
-        let mut any = false;
+        let mut at_start = false;
         for i in mode.open_guards(NC) {
-            if g1[i] <= 0.0 {
-                any = true;
-                roots[i] = if g0[i] <= 0.0 {
-                    dense.t0
-                } else {
-                    bracketed_root(
-                        |t| self.model.guard_values(&dense.eval(t))[i],
-                        dense.t0,
-                        dense.t1(),
-                        g0[i],
-                        g1[i],
-                    )
+            if g0[i] <= 0.0 && r0[i] < -self.options.tol.atol {
+                roots[i] = t0;
+                at_start = true;
+            } else if locate::may_cross(g0[i], r0[i], g1[i], r1[i], dense.h) {
+                let along = |t: f64| {
+                    let x = dense.eval(t);
+                    (model.guard_values(&x)[i], model.guard_rates(&x)[i])
                 };
+                if let Some(t) = locate::first_root(along, t0, t1, (g0[i], r0[i]), (g1[i], r1[i])) {
+                    roots[i] = t;
+                }
             }
-        }
-        if !any {
-            return None;
         }
         let (lead, t_first) =
             roots.iter().enumerate().fold(
                 (0, f64::INFINITY),
                 |acc, (i, &t)| if t < acc.1 { (i, t) } else { acc },
             );
+        if !t_first.is_finite() {
+            return None;
+        }
         let mut guards = Mode::FREE;
         let horizon = t_first + self.options.simultaneity;
         for i in mode.open_guards(NC) {
@@ -292,18 +311,20 @@ where
             // the simultaneity window, closes with the others: judged on the
             // step's interpolant extended to the end of the window.
             let late = !t.is_finite()
-                && horizon > dense.t1()
-                && self.model.guard_values(&dense.eval(horizon))[i] <= 0.0;
+                && horizon > t1
+                && model.guard_values(&dense.eval(horizon))[i] <= 0.0;
             if (t.is_finite() && t <= horizon) || late {
                 guards = guards.union(Mode::guard(i));
             }
         }
-        Some((t_first, guards, lead))
+        Some((t_first, guards, lead, at_start && t_first == t0))
     }
 
     /// Land exactly on the event: re-step from the start of the step with the
     /// integrator's own formula and correct the time by Newton's method on the
-    /// leading guard, so the event state is the integrator's, not the interpolant's.
+    /// leading guard, so the event state is the integrator's, not the
+    /// interpolant's. The guard must reach [`GUARD_TOL`] or the event is an
+    /// error: a time at which the guard is not zero would be a wrong answer.
     fn refine<I: InputLaw<NX, NU>>(
         &mut self,
         dense: &DenseStep<NX>,
@@ -312,35 +333,32 @@ where
         lead: usize,
         mode: Mode,
         input: &I,
-    ) -> (f64, SVector<f64, NX>) {
+    ) -> Result<(f64, SVector<f64, NX>), IntegrationError> {
         let model = &self.model;
+        let solver = &mut self.solver;
         let mut rhs =
             |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &input.input(t, x, mode));
-        let (ta, tb) = (dense.t0, dense.t1());
-        let mut t_e = t_guess;
-        let mut x_e = if t_e > ta {
-            self.solver.step_exact(&mut rhs, ta, x0, t_e - ta)
-        } else {
-            *x0
-        };
-        for _ in 0..4 {
-            let g = model.guard_values(&x_e)[lead];
-            let rate = model.guard_rates(&x_e)[lead];
-            if rate >= 0.0 || !g.is_finite() {
-                break;
-            }
-            let t_new = (t_e - g / rate).clamp(ta, tb);
-            if (t_new - t_e).abs() <= 1e-15 * t_e.abs().max(1.0) {
-                break;
-            }
-            t_e = t_new;
-            x_e = if t_e > ta {
-                self.solver.step_exact(&mut rhs, ta, x0, t_e - ta)
+        let ta = dense.t0;
+        let mut x_e = *x0;
+        let guard_at = |t: f64| {
+            x_e = if t > ta {
+                solver.step_exact(&mut rhs, ta, x0, t - ta)
             } else {
                 *x0
             };
+            (
+                model.guard_values(&x_e)[lead],
+                model.guard_rates(&x_e)[lead],
+            )
+        };
+        match locate::newton(guard_at, t_guess, ta, dense.t1(), GUARD_TOL) {
+            Ok(t_e) => Ok((t_e, x_e)),
+            Err((t, residual)) => Err(IntegrationError::EventNotLocated {
+                t,
+                guard: lead,
+                residual,
+            }),
         }
-        (t_e, x_e)
     }
 
     fn check_domain(&self, t: f64, x: &SVector<f64, NX>, mode: Mode) -> Result<(), SimError> {
@@ -391,47 +409,4 @@ where
         }
         Ok(())
     }
-}
-
-/// A root of `g` on `[a, b]` with `g(a) > 0 >= g(b)`, by the Illinois variant
-/// of regula falsi, to a relative time accuracy of about `1e-15`.
-fn bracketed_root(
-    mut g: impl FnMut(f64) -> f64,
-    mut a: f64,
-    mut b: f64,
-    mut ga: f64,
-    mut gb: f64,
-) -> f64 {
-    let mut side = 0i8;
-    for _ in 0..200 {
-        if gb == 0.0 {
-            return b;
-        }
-        let t = (a * gb - b * ga) / (gb - ga);
-        let t = if t.is_finite() && t > a.min(b) && t < a.max(b) {
-            t
-        } else {
-            0.5 * (a + b)
-        };
-        if (b - a).abs() <= 1e-15 * t.abs().max(1.0) {
-            return b;
-        }
-        let gt = g(t);
-        if gt > 0.0 {
-            a = t;
-            ga = gt;
-            if side == -1 {
-                gb *= 0.5;
-            }
-            side = -1;
-        } else {
-            b = t;
-            gb = gt;
-            if side == 1 {
-                ga *= 0.5;
-            }
-            side = 1;
-        }
-    }
-    b
 }

@@ -10,6 +10,7 @@ pub use dopri::{
     Accepted, DenseStep, Dopri5, IntegrationError, MAX_STEPS, Ode, Tolerances, integrate,
 };
 pub mod event;
+mod locate;
 pub mod moreau;
 
 pub use event::{

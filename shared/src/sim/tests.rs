@@ -256,3 +256,176 @@ fn a_pulling_contact_after_completion_leaves_the_model() {
         .unwrap();
     assert!(sim.forces.pulled);
 }
+
+type Gm = HybridModel<Ground, 3, 6, 2, 3>;
+
+fn ground() -> Gm {
+    HybridModel::new(Ground::from_scenario(&Scenario::builtin("ground").unwrap()))
+}
+
+/// A block in free flight over the floor, spinning at `omega`, whose left
+/// corner C_L is lowest at `t_d`: then `depth` below the floor, with the
+/// centre moving at `vy_d`. C_L's distance is `y - s - R cos(theta - phi)`
+/// with `R = |(L_B/2, l_B/2)|`, `tan phi = L_B / l_B` ((5.7)).
+fn spinning(g: &Ground, omega: f64, t_d: f64, depth: f64, vy_d: f64) -> SVector<f64, 6> {
+    let (hl, hh) = (0.5 * g.block_length, 0.5 * g.block_height);
+    let (r, phi) = (hl.hypot(hh), hl.atan2(hh));
+    let y_d = g.floor_height + r - depth;
+    let y0 = y_d - vy_d * t_d - 0.5 * g.gravity * t_d * t_d;
+    SVector::<f64, 6>::from([
+        1.0,
+        y0,
+        phi - omega * t_d,
+        0.0,
+        vy_d + g.gravity * t_d,
+        omega,
+    ])
+}
+
+/// Every event of the free (zero-input) motion from `x0` over `[0, t_end]`,
+/// with steps of at most `h_max`, advanced in pieces of at most `piece`.
+fn events_of(x0: SVector<f64, 6>, t_end: f64, h_max: f64, piece: f64) -> Vec<Event<6>> {
+    let mut sim = EventSimulator::new(ground(), SimOptions { h_max, ..tight() });
+    let mut st = HybridState {
+        t: 0.0,
+        x: x0,
+        mode: Mode::FREE,
+    };
+    struct All(Vec<Event<6>>);
+    impl Observer<6> for All {
+        fn on_event(&mut self, e: &Event<6>) {
+            self.0.push(*e);
+        }
+    }
+    let mut all = All(vec![]);
+    while st.t < t_end {
+        let to = (st.t + piece).min(t_end);
+        sim.advance(&mut st, to, &mut Vector3::zeros(), &mut all)
+            .unwrap();
+    }
+    all.0
+}
+
+#[test]
+fn a_corner_that_grazes_the_floor_inside_one_step_is_an_impact() {
+    // C_L dips 1 um below the floor for about 0.4 ms around t = 0.1 s; free
+    // flight is integrated exactly, so the steps grow to h_max = 0.05 s and
+    // one of them spans the whole dip with the corner above the floor at
+    // both of its ends.
+    let g = ground().system;
+    let x0 = spinning(&g, 10.0, 0.1, 1e-6, 0.0);
+    assert!(ground().guard_values(&x0).min() > 0.05);
+    let fine = events_of(x0, 0.15, 1e-4, 0.15);
+    let coarse = events_of(x0, 0.15, 0.05, 0.15);
+    assert_eq!(fine.len(), 1, "the fine-step reference sees the graze");
+    assert!((fine[0].t - 0.1).abs() < 1e-3, "{}", fine[0].t);
+    let first = coarse
+        .first()
+        .expect("the graze inside a 50 ms step is found");
+    assert_eq!(first.guards, Mode::guard(0));
+    assert!(
+        (first.t - fine[0].t).abs() < 1e-10,
+        "impact at {} vs the fine-step {}",
+        first.t,
+        fine[0].t
+    );
+}
+
+#[test]
+fn a_guard_with_several_roots_in_one_step_closes_at_the_first() {
+    // Spinning at 150 rad/s while falling at 1 m/s, C_L dips 0.1 mm below the
+    // floor at 0.205 s (two roots), comes back up and crosses again near
+    // 0.245 s: three roots in the step [0.2, 0.25] (steps are 50 ms there).
+    let g = ground().system;
+    let x0 = spinning(&g, 150.0, 0.205, 1e-4, -1.0);
+    let m = ground();
+    assert!(m.guard_values(&x0).min() > 0.0);
+    let fine = events_of(x0, 0.25, 1e-4, 0.25);
+    assert!(
+        (fine[0].t - 0.205).abs() < 1e-3 && fine[0].guards == Mode::guard(0),
+        "{:?}",
+        fine.iter().map(|e| (e.t, e.guards)).collect::<Vec<_>>()
+    );
+    // Advance to 0.2 s, then one call over [0.2, 0.25]: one 50 ms step.
+    let mut sim = EventSimulator::new(m, tight());
+    let mut st = HybridState {
+        t: 0.0,
+        x: x0,
+        mode: Mode::FREE,
+    };
+    let mut rec = Recorder6::default();
+    sim.advance(&mut st, 0.2, &mut Vector3::zeros(), &mut rec)
+        .unwrap();
+    assert!(rec.0.is_empty());
+    sim.advance(&mut st, 0.25, &mut Vector3::zeros(), &mut rec)
+        .unwrap();
+    let first = rec.0.first().expect("an impact in [0.2, 0.25]");
+    assert!(
+        (first.t - fine[0].t).abs() < 1e-10,
+        "impact at {} vs the first root {}",
+        first.t,
+        fine[0].t
+    );
+}
+
+#[derive(Default)]
+struct Recorder6(Vec<Event<6>>);
+impl Observer<6> for Recorder6 {
+    fn on_event(&mut self, e: &Event<6>) {
+        self.0.push(*e);
+    }
+}
+
+#[test]
+fn a_guard_at_or_below_zero_but_separating_at_a_step_start_stays_open() {
+    // Both corners 1 um into the floor, the block moving up at 0.5 m/s: it
+    // leaves the floor and lands again near t = 2 * 0.5 / g = 0.102 s. The
+    // first call is a 1 us tick, so that both ends of its step are below zero.
+    let m = ground();
+    let g = m.system;
+    let y = g.floor_height + 0.5 * g.block_height - 1e-6;
+    let x0 = SVector::<f64, 6>::from([1.0, y, 0.0, 0.0, 0.5, 0.0]);
+    assert!(m.guard_values(&x0).max() < 0.0 && m.guard_rates(&x0).min() > 0.0);
+    let mut sim = EventSimulator::new(m, tight());
+    let mut st = HybridState {
+        t: 0.0,
+        x: x0,
+        mode: Mode::FREE,
+    };
+    let mut rec = Recorder6::default();
+    sim.advance(&mut st, 1e-6, &mut Vector3::zeros(), &mut rec)
+        .unwrap();
+    assert!(
+        m_guard_below(&sim, &st.x),
+        "still below the floor after 1 us"
+    );
+    sim.advance(&mut st, 0.09, &mut Vector3::zeros(), &mut rec)
+        .unwrap();
+    assert!(
+        rec.0.is_empty(),
+        "closed at {:?}",
+        rec.0.iter().map(|e| e.t).collect::<Vec<_>>()
+    );
+    let t = 0.09;
+    let y_exact = y + 0.5 * t - 0.5 * g.gravity * t * t;
+    assert!(
+        (st.x[1] - y_exact).abs() < 1e-12,
+        "{} vs {y_exact}",
+        st.x[1]
+    );
+    // It lands where free flight says: both corners at once.
+    sim.advance(&mut st, 0.12, &mut Vector3::zeros(), &mut rec)
+        .unwrap();
+    let t_land = (0.5 + (0.25 - 2.0 * g.gravity * 1e-6f64).sqrt()) / g.gravity;
+    assert_eq!(rec.0.len(), 1);
+    assert_eq!(rec.0[0].guards, Mode::full(2));
+    assert!(
+        (rec.0[0].t - t_land).abs() < 1e-10,
+        "{} vs {t_land}",
+        rec.0[0].t
+    );
+}
+
+fn m_guard_below(sim: &EventSimulator<Ground, 3, 6, 2, 3>, x: &SVector<f64, 6>) -> bool {
+    sim.model.guard_values(x).max() < 0.0
+}
