@@ -153,6 +153,30 @@ impl ContactForceLog {
     }
 }
 
+/// Guard values `h_s(q)` and rates `W^T v` at one state.
+#[derive(Debug, Clone, Copy)]
+struct GuardsAt<const NX: usize, const NC: usize> {
+    x: SVector<f64, NX>,
+    g: SVector<f64, NC>,
+    r: SVector<f64, NC>,
+}
+
+impl<const NX: usize, const NC: usize> GuardsAt<NX, NC> {
+    fn of<S, const NQ: usize, const NU: usize>(
+        model: &HybridModel<S, NQ, NX, NC, NU>,
+        x: &SVector<f64, NX>,
+    ) -> Self
+    where
+        S: MechanicalSystem<NQ, NC, NU>,
+    {
+        Self {
+            x: *x,
+            g: model.guard_values(x),
+            r: model.guard_rates(x),
+        }
+    }
+}
+
 /// The event-based hybrid simulator. Owns only its integrator workspace.
 #[derive(Debug, Clone)]
 pub struct EventSimulator<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> {
@@ -161,6 +185,9 @@ pub struct EventSimulator<S, const NQ: usize, const NX: usize, const NC: usize, 
     /// Settings.
     pub options: SimOptions,
     solver: Dopri5<NX>,
+    /// The guards' values and rates at the end of the last step, reused at
+    /// the start of the next (the same state, also across calls, e.g. ticks).
+    guards_at_end: Option<GuardsAt<NX, NC>>,
     /// Contact force bookkeeping.
     pub forces: ContactForceLog,
 }
@@ -178,6 +205,7 @@ where
             model,
             options,
             solver,
+            guards_at_end: None,
             forces: ContactForceLog::new(NC),
         }
     }
@@ -269,15 +297,20 @@ where
     /// several roots is the one taken, and a guard that starts at or below
     /// zero but separates is left open.
     fn first_crossing(
-        &self,
+        &mut self,
         dense: &DenseStep<NX>,
         x0: &SVector<f64, NX>,
         x1: &SVector<f64, NX>,
         mode: Mode,
     ) -> Option<(f64, Mode, usize, bool)> {
         let model = &self.model;
-        let (g0, r0) = (model.guard_values(x0), model.guard_rates(x0));
-        let (g1, r1) = (model.guard_values(x1), model.guard_rates(x1));
+        let start = match self.guards_at_end {
+            Some(at) if at.x == *x0 => at,
+            _ => GuardsAt::of(model, x0),
+        };
+        let end = GuardsAt::of(model, x1);
+        self.guards_at_end = Some(end);
+        let (g0, r0, g1, r1) = (start.g, start.r, end.g, end.r);
         let (t0, t1) = (dense.t0, dense.t1());
         let mut roots = [f64::INFINITY; NC];
         let mut at_start = false;
