@@ -43,9 +43,15 @@ impl<T: Send + Debug + Abandonable> PooledRc<T> {
 }
 
 impl<T: Send + Debug + Abandonable> Clone for PooledRc<T> {
+    /// Aborts the process when the count would overflow, as `Rc` does: a
+    /// wrapped count would free the value while owners still refer to it
+    /// (reachable only by leaking clones, e.g. with `mem::forget`).
     fn clone(&self) -> Self {
         let owners = &self.shared().owners;
-        owners.set(owners.get() + 1);
+        let Some(more) = owners.get().checked_add(1) else {
+            std::process::abort();
+        };
+        owners.set(more);
         Self {
             shared: self.shared,
             _owns: PhantomData,
@@ -288,6 +294,38 @@ mod tests {
             abandoned: abandoned.clone(),
         };
         (p, drops, abandoned)
+    }
+
+    #[test]
+    fn a_clone_that_would_overflow_the_count_aborts() {
+        // Run in a child process (this test binary, this test only): an
+        // abort ends the whole process.
+        const CHILD: &str = "REFSPREAD_TEST_POOLED_RC_OVERFLOW";
+        if std::env::var_os(CHILD).is_some() {
+            let (p, _, _) = probe();
+            let a = PooledRc::new(p).unwrap();
+            a.shared().owners.set(usize::MAX);
+            std::mem::forget(a.clone());
+            std::process::exit(0);
+        }
+        let name = concat!(
+            module_path!(),
+            "::a_clone_that_would_overflow_the_count_aborts"
+        );
+        let name = name.split_once("::").map_or(name, |(_, rest)| rest);
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", name, "--test-threads=1"])
+            .env(CHILD, "1")
+            .output()
+            .unwrap();
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(
+            out.status.signal(),
+            Some(libc::SIGABRT),
+            "the clone did not abort: {:?}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
 
     #[test]
