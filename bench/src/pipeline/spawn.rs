@@ -3,8 +3,13 @@
 //! period) when one fails, on Ctrl-C, or when the guard is dropped; the
 //! run's iceoryx2 files are removed once all are gone. No orphans, no stale
 //! shared memory.
+//!
+//! Signals go through a pidfd taken at spawn, never through the pid: a
+//! waiter thread reaps its child as soon as it exits, before the launcher's
+//! loop hears of it, and from then on the pid may name another process.
 
 use refspread::transport::{Role, remove_run_files, stop_requested};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::process::{Command, ExitStatus};
 use std::sync::mpsc;
@@ -63,10 +68,52 @@ fn code_of(s: ExitStatus) -> i32 {
     s.code().unwrap_or_else(|| 128 + s.signal().unwrap_or(0))
 }
 
+/// A pidfd (pidfd_open(2)) of a child, opened before its waiter thread can
+/// reap it: it names that process only, also after its pid is reused.
+struct Pidfd(OwnedFd);
+
+impl Pidfd {
+    fn open(pid: i32) -> std::io::Result<Self> {
+        // SAFETY: pidfd_open reads only its two integer arguments.
+        let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid, 0) };
+        if fd < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        // SAFETY: a new descriptor that nothing else owns.
+        Ok(Self(unsafe { OwnedFd::from_raw_fd(fd as i32) }))
+    }
+
+    /// Send `sig`; a process that has exited (reaped or not) gets nothing.
+    fn signal(&self, sig: i32) {
+        // SAFETY: pidfd_send_signal reads only its arguments; `info` is null.
+        unsafe {
+            libc::syscall(
+                libc::SYS_pidfd_send_signal,
+                self.0.as_raw_fd(),
+                sig,
+                std::ptr::null::<libc::siginfo_t>(),
+                0u32,
+            )
+        };
+    }
+
+    /// Whether the process has not exited yet (a pidfd polls readable once it has).
+    fn alive(&self) -> bool {
+        let mut p = libc::pollfd {
+            fd: self.0.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd, no waiting.
+        unsafe { libc::poll(&mut p, 1, 0) == 0 }
+    }
+}
+
 /// Running children of one run.
 pub struct Children {
     run_id: String,
     pids: Vec<(Role, i32)>,
+    pidfds: Vec<(i32, Pidfd)>,
     commands: Vec<(Role, Box<dyn Fn() -> Command + Send>)>,
     /// Restarts made so far.
     pub restarts: Vec<Restarted>,
@@ -96,6 +143,7 @@ impl Children {
         Self {
             run_id: run_id.to_owned(),
             pids: vec![],
+            pidfds: vec![],
             commands: vec![],
             restarts: vec![],
             waiters: vec![],
@@ -134,7 +182,16 @@ impl Children {
         }
         let mut child = cmd.spawn()?;
         let pid = child.id() as i32;
+        let pidfd = match Pidfd::open(pid) {
+            Ok(fd) => fd,
+            Err(e) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(e);
+            }
+        };
         self.pids.push((role, pid));
+        self.pidfds.push((pid, pidfd));
         let tx = self.tx.clone();
         self.waiters.push(std::thread::spawn(move || {
             let code = child.wait().map(code_of).unwrap_or(-1);
@@ -159,7 +216,14 @@ impl Children {
     fn plant_running(&self) -> bool {
         self.running()
             .iter()
-            .any(|(r, p)| *r == Role::Plant && refspread::transport::process_alive(*p as u32))
+            .any(|&(r, p)| r == Role::Plant && self.pidfd(p).is_some_and(Pidfd::alive))
+    }
+
+    fn pidfd(&self, pid: i32) -> Option<&Pidfd> {
+        self.pidfds
+            .iter()
+            .find(|(p, _)| *p == pid)
+            .map(|(_, fd)| fd)
     }
 
     /// The controller or the analyzer ended badly while the plant runs:
@@ -232,9 +296,10 @@ impl Children {
 
     fn signal(&self, sig: i32, only: Option<Role>) {
         for (role, pid) in self.running() {
-            if only.is_none_or(|r| r == role) {
-                // SAFETY: kill has no memory effects; the pid is our unreaped child.
-                unsafe { libc::kill(pid, sig) };
+            if only.is_none_or(|r| r == role)
+                && let Some(fd) = self.pidfd(pid)
+            {
+                fd.signal(sig);
             }
         }
     }
@@ -325,8 +390,9 @@ impl Children {
                         // A restarted process still waiting for a plant that is done.
                         for (role, pid) in self.running() {
                             if self.restarts.iter().any(|r| r.pid == pid) {
-                                // SAFETY: kill has no memory effects; the pid is our unreaped child.
-                                unsafe { libc::kill(pid, libc::SIGTERM) };
+                                if let Some(fd) = self.pidfd(pid) {
+                                    fd.signal(libc::SIGTERM);
+                                }
                                 refspread::say!(
                                     "refspread run {}: stopping the restarted {role} (pid {pid}): the plant has finished",
                                     self.run_id
