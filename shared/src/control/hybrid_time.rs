@@ -82,7 +82,9 @@ impl HybridClock {
         self.mode
     }
 
-    /// Micro counter `k`: 1 plus the guards closed so far within event `i` (1 when none).
+    /// Micro counter `k`: the guards closed so far within nominal event `i`
+    /// (every closing counts, Assumption 4.1), so `k = c(i)` once it is
+    /// completed; 1 before the first event is initiated (Section 3.2.2).
     pub fn k(&self) -> u32 {
         match self
             .i

@@ -100,7 +100,8 @@ fn falling_block_on_ground_impacts_at_the_analytic_time() {
     let m: HybridModel<Ground, 3, 6, 2, 3> = HybridModel::new(g);
     let (y0, th) = (1.0, 0.2);
     let x0 = SVector::<f64, 6>::from([1.0, y0, th, 0.0, 0.0, 0.0]);
-    // Right corner C_R is lowest for theta > 0: h_2 = y - l_P/2 - l_B/2 cos - L_B/2 sin(-theta)...
+    // The left corner C_L is lowest for theta > 0 (5.7):
+    // h_1 = y - l_P/2 - l_B/2 cos(theta) - L_B/2 sin(theta).
     let drop = y0
         - g.floor_height
         - 0.5 * g.block_height * th.cos()
