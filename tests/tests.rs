@@ -21,7 +21,8 @@
 //! * [`cli_latency`]   — `latency`: raw ring, timer floor, in-process and pipeline in one run; keys, order, nothing left
 //! * [`pipeline_support`]   — start/reap processes, run ids, traces, in-process reference
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
-//! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG
+//! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG;
+//!   the Bundle overwritten and truncated under a running run kills nothing
 //! * [`pipeline_isolation`] — two runs at once; Ctrl-C and a killed controller leave nothing behind
 //! * [`pipeline_faults`]    — SIGKILL of the controller, analyzer or plant mid-run: noticed, survived, restarted, flushed
 //! * [`pipeline_bad_input`] — injected NaN / duplicate / out-of-order / foreign-schema messages refused and

@@ -21,6 +21,7 @@
 mod build;
 mod error;
 mod file;
+mod sealed;
 mod view;
 
 pub use build::{BuildOptions, build};

@@ -168,11 +168,17 @@ fn a_bundle_survives_the_file_round_trip() {
     assert!(err.contains("built for scenario hash"), "{err}");
 }
 
-/// Resident KiB of this process's mapping of `path` (`/proc/self/smaps`).
+/// Resident KiB of this process's mapping of the Bundle opened from `path`
+/// (`/proc/self/smaps`; the mapping is of its sealed copy).
 fn mapped_rss_kib(path: &std::path::Path) -> u64 {
     let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
-    let name = path.to_str().unwrap();
-    let mut lines = smaps.lines().skip_while(|l| !l.ends_with(name));
+    let name = format!(
+        "/memfd:{} (deleted)",
+        super::sealed::memfd_name(path.to_str().unwrap())
+            .to_str()
+            .unwrap()
+    );
+    let mut lines = smaps.lines().skip_while(|l| !l.ends_with(&name));
     lines.next().expect("the Bundle is mapped");
     lines
         .find_map(|l| l.strip_prefix("Rss:"))
@@ -206,6 +212,31 @@ fn a_mapped_bundle_holds_only_the_pages_read_since_the_last_release() {
     let released = mapped_rss_kib(path);
     assert!(released < 64, "{released} KiB resident after release_pages");
     // The released pages read back the same bytes.
+    assert_eq!(b.local_tick(1000), loaded().local_tick(1000));
+}
+
+#[test]
+fn a_bundle_file_overwritten_or_truncated_in_place_changes_nothing_it_opened() {
+    use std::io::Write;
+    let file = Written::new("cp-over");
+    let path = &file.path;
+    let len = std::fs::metadata(path).unwrap().len();
+    let b = LoadedBundle::<8, 3>::open(path).unwrap();
+    let walk = |b: &LoadedBundle<8, 3>| {
+        (0..b.ticks() as u64)
+            .map(|k| (b.alpha(0, k), b.mu(0, k), b.local_tick(k)))
+            .collect::<Vec<_>>()
+    };
+    let before = walk(&b);
+    b.release_pages();
+    // `cp other.rkyv bundle.rkyv` writes in place: truncate, then new bytes.
+    let mut w = std::fs::OpenOptions::new().write(true).open(path).unwrap();
+    w.write_all(&vec![0xA5; len as usize]).unwrap();
+    w.sync_all().unwrap();
+    assert_eq!(walk(&b), before, "an in-place overwrite reached the reader");
+    b.release_pages();
+    w.set_len(0).unwrap();
+    assert_eq!(walk(&b), before, "a truncation reached the reader");
     assert_eq!(b.local_tick(1000), loaded().local_tick(1000));
 }
 

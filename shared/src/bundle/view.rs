@@ -41,11 +41,10 @@ impl Backing {
         let start = offset.next_multiple_of(page);
         let end = (offset + range.len()) / page * page;
         if end > start {
-            // SAFETY: the mapping is read-only and shared, and Bundle files
-            // are replaced by rename, never written in place: a released
-            // page reads back the same validated bytes at its next access,
-            // so no reference into the map observes a change. Failure only
-            // leaves the pages resident.
+            // SAFETY: the mapping is read-only and shared, of a sealed
+            // memfd (see `open`): a released page reads back the same
+            // validated bytes at its next access, so no reference into the
+            // map observes a change. Failure only leaves the pages resident.
             let _ = unsafe {
                 map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start)
             };
@@ -114,13 +113,26 @@ fn read_matrix<const R: usize, const C: usize>(v: &[f64_le], at: usize) -> SMatr
 }
 
 impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
-    /// Memory-map and validate a Bundle file.
+    /// Memory-map and validate a Bundle file, through a sealed copy.
+    ///
+    /// A mapping of the file itself would see every later write to it, and
+    /// a truncation would turn reads of the validated bytes into SIGBUS:
+    /// undefined behaviour through a safe API whenever someone `cp`s over a
+    /// Bundle in use. So the file is copied once into a memfd that is then
+    /// sealed against writing, shrinking and growing (`F_SEAL_WRITE |
+    /// F_SEAL_SHRINK | F_SEAL_GROW | F_SEAL_SEAL`), and that is mapped: what
+    /// was validated can no longer change. A file that already carries those
+    /// seals (a memfd handed over by a parent, e.g. `/proc/<pid>/fd/<n>`) is
+    /// mapped as it is. Cost: one copy (read at memory speed, a few ms for a
+    /// 1 kHz Bundle) and the Bundle's size in memory per process, instead of
+    /// one page-cache copy shared by all (BENCHMARKS.md, "Bundle opening").
     pub fn open(path: &Path) -> Result<Self, BundleError> {
         let name = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(|source| BundleError::Io {
+        let io = |source| BundleError::Io {
             path: name.clone(),
             source,
-        })?;
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
         if file.metadata().is_ok_and(|m| !m.is_file()) {
             return Err(BundleError::Corrupt {
                 path: name,
@@ -128,18 +140,18 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
                     .into(),
             });
         }
-        // SAFETY: the file is mapped read-only and shared; Bundles are written by
-        // rename (never modified in place), and the bytes are validated below.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| BundleError::Io {
-            path: name.clone(),
-            source,
-        })?;
-        let hash = super::file::check_file_trailer(&file, map.len()).map_err(|reason| {
+        let sealed = super::sealed::sealed(file, &name).map_err(io)?;
+        let len = sealed.metadata().map_err(io)?.len() as usize;
+        let hash = super::file::check_file_trailer(&sealed, len).map_err(|reason| {
             BundleError::Corrupt {
                 path: name.clone(),
                 reason,
             }
         })?;
+        // SAFETY: the mapping is read-only and shared, of a file sealed
+        // against writing, shrinking and growing: its bytes, validated
+        // below, cannot change while mapped.
+        let map = unsafe { memmap2::Mmap::map(&sealed) }.map_err(io)?;
         Self::validate(Backing::Map(map), name, hash)
     }
 
