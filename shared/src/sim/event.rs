@@ -7,6 +7,7 @@
 //! sequential ones by associativity, Definition 4.1); others are applied in
 //! time order. Closed contacts stay closed (Assumptions 3.2 and 4.1).
 
+use super::complementarity::impact_lcp;
 use super::dopri::{DenseStep, Dopri5, IntegrationError, Tolerances};
 use super::locate;
 use crate::hybrid::{HybridModel, Mode};
@@ -28,7 +29,9 @@ pub struct HybridState<const NX: usize> {
     pub mode: Mode,
 }
 
-/// A located event: one or more guards became active at `t`.
+/// A located event: one or more guards became active at `t` (an impact),
+/// or, with complementary contacts, one became inactive (a release: `after`
+/// lacks it, `pre == post`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Event<const NX: usize> {
     /// Event time [s].
@@ -43,6 +46,23 @@ pub struct Event<const NX: usize> {
     pub pre: SVector<f64, NX>,
     /// State just after the jump.
     pub post: SVector<f64, NX>,
+}
+
+impl<const NX: usize> Event<NX> {
+    /// True when the event opens its guards (a release with complementary
+    /// contacts, [`Contacts::Complementary`]); false for an impact.
+    pub fn is_release(&self) -> bool {
+        !self.before.is_subset_of(self.after)
+    }
+
+    /// `"impact"` or `"release"`.
+    pub fn kind(&self) -> &'static str {
+        if self.is_release() {
+            "release"
+        } else {
+            "impact"
+        }
+    }
 }
 
 /// The input applied to the plant: a function of `(t, x, mode)` for
@@ -84,6 +104,25 @@ pub struct SimOptions {
     pub track_contact_forces: bool,
     /// Largest step size [s].
     pub h_max: f64,
+    /// Whether closed contacts are held (Assumption 3.2) or released when
+    /// their force would pull.
+    pub contacts: Contacts,
+}
+
+/// The contact law of closed contacts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Contacts {
+    /// Closed contacts stay closed (Assumptions 3.2 and 4.1), also where
+    /// their force is negative (a held contact pulls; reported in
+    /// [`ContactForceLog`]). The thesis's model, and the default.
+    #[default]
+    Held,
+    /// Signorini's complementarity `0 <= h_s ⟂ lambda_s >= 0`: a closed
+    /// contact opens when its force crosses zero (located like an impact,
+    /// reported as a release event), and an impact is the LCP of
+    /// [`impact_lcp`], so a closed contact whose impulse would pull opens
+    /// too. A released contact may close again by a new impact.
+    Complementary,
 }
 
 impl Default for SimOptions {
@@ -94,6 +133,7 @@ impl Default for SimOptions {
             check_domain: true,
             track_contact_forces: true,
             h_max: 0.05,
+            contacts: Contacts::Held,
         }
     }
 }
@@ -240,7 +280,43 @@ where
                 self.solver.step(&mut rhs, t0, &x0, t_end)?
             };
             let t1 = step.dense.t1();
-            match self.first_crossing(&step.dense, &x0, &step.x1, mode) {
+            let crossing = self.first_crossing(&step.dense, &x0, &step.x1, mode);
+            let release = match self.options.contacts {
+                Contacts::Held => None,
+                Contacts::Complementary => {
+                    self.first_release(&step.dense, &x0, &step.x1, mode, &*input)
+                }
+            };
+            if let Some((t_r, guard, at_start)) = release
+                && crossing.is_none_or(|c| t_r < c.0)
+            {
+                let (t_r, x_r) = if at_start {
+                    (t0, x0)
+                } else {
+                    self.land_on_release(&step.dense, &x0, guard, mode, &*input)
+                };
+                self.after_step(t_r, &x_r, mode, &*input)?;
+                observer.on_step(&step.dense, t_r, mode);
+                let after = without(mode, guard);
+                let event = Event {
+                    t: t_r,
+                    guards: Mode::guard(guard),
+                    before: mode,
+                    after,
+                    pre: x_r,
+                    post: x_r,
+                };
+                input.on_event(&event);
+                observer.on_event(&event);
+                *state = HybridState {
+                    t: t_r,
+                    x: x_r,
+                    mode: after,
+                };
+                self.solver.reset();
+                continue;
+            }
+            match crossing {
                 None => {
                     self.after_step(t1, &step.x1, mode, &*input)?;
                     observer.on_step(&step.dense, t1, mode);
@@ -259,19 +335,40 @@ where
                     };
                     self.after_step(t_e, &x_e, mode, &*input)?;
                     observer.on_step(&step.dense, t_e, mode);
-                    let after = mode.union(guards);
-                    let post = self.model.jump_map(after, &x_e);
+                    let (after, post) = self.jump(mode.union(guards), &x_e);
                     self.check_domain(t_e, &post, after)?;
-                    let event = Event {
-                        t: t_e,
-                        guards,
-                        before: mode,
-                        after,
-                        pre: x_e,
-                        post,
-                    };
-                    input.on_event(&event);
-                    observer.on_event(&event);
+                    // The contacts that took an impulse close (an impact);
+                    // with complementary contacts, closed ones whose impulse
+                    // would pull open at the same instant (releases).
+                    let closed = Mode(after.0 & !mode.0);
+                    let mut current = mode;
+                    if closed != Mode::FREE {
+                        current = mode.union(closed);
+                        let e = Event {
+                            t: t_e,
+                            guards: closed,
+                            before: mode,
+                            after: current,
+                            pre: x_e,
+                            post,
+                        };
+                        input.on_event(&e);
+                        observer.on_event(&e);
+                    }
+                    let opened = Mode(current.0 & !after.0);
+                    for i in (0..NC).filter(|&i| opened.is_closed(i)) {
+                        let e = Event {
+                            t: t_e,
+                            guards: Mode::guard(i),
+                            before: current,
+                            after: without(current, i),
+                            pre: post,
+                            post,
+                        };
+                        current = e.after;
+                        input.on_event(&e);
+                        observer.on_event(&e);
+                    }
                     *state = HybridState {
                         t: t_e,
                         x: post,
@@ -282,6 +379,111 @@ where
             }
         }
         Ok(())
+    }
+
+    /// The jump at an impact that closes `closing` (the mode's closed
+    /// contacts and the crossing guards): with held contacts the jump map
+    /// (5.17) into `closing`; with complementary contacts the impact LCP
+    /// over them ([`impact_lcp`]), which keeps only the contacts that push.
+    fn jump(&self, closing: Mode, x: &SVector<f64, NX>) -> (Mode, SVector<f64, NX>) {
+        match self.options.contacts {
+            Contacts::Held => (closing, self.model.jump_map(closing, x)),
+            Contacts::Complementary => {
+                let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(x);
+                let (pushing, dv, _) = impact_lcp(&self.model, closing, &q, &v);
+                (
+                    pushing,
+                    HybridModel::<S, NQ, NX, NC, NU>::join(&q, &(v + dv)),
+                )
+            }
+        }
+    }
+
+    /// The contact forces `lambda` of the closed contacts at `(t, x)`.
+    fn contact_forces<I: InputLaw<NX, NU>>(
+        &self,
+        t: f64,
+        x: &SVector<f64, NX>,
+        mode: Mode,
+        input: &I,
+    ) -> Option<SVector<f64, NC>> {
+        self.model
+            .dynamics(mode, x, &input.input(t, x, mode))
+            .map(|d| d.contact_forces)
+    }
+
+    /// With complementary contacts: the earliest closed contact whose force
+    /// falls below zero inside the step, its time on the dense output, and
+    /// whether it pulled already at the start of the step (then it opens
+    /// there). A force that dips below zero and recovers inside one step is
+    /// not seen (only the step's ends are compared).
+    fn first_release<I: InputLaw<NX, NU>>(
+        &self,
+        dense: &DenseStep<NX>,
+        x0: &SVector<f64, NX>,
+        x1: &SVector<f64, NX>,
+        mode: Mode,
+        input: &I,
+    ) -> Option<(f64, usize, bool)> {
+        if mode == Mode::FREE {
+            return None;
+        }
+        let (t0, t1) = (dense.t0, dense.t1());
+        let f0 = self.contact_forces(t0, x0, mode, input)?;
+        let f1 = self.contact_forces(t1, x1, mode, input)?;
+        let mut first: Option<(f64, usize, bool)> = None;
+        for i in (0..NC).filter(|&i| mode.is_closed(i)) {
+            let found = if f0[i] <= 0.0 && f1[i] < 0.0 {
+                Some((t0, true))
+            } else if f1[i] < 0.0 {
+                let along = |t: f64| {
+                    self.contact_forces(t, &dense.eval(t), mode, input)
+                        .map_or(f64::NAN, |f| f[i])
+                };
+                Some((locate::bracketed_root(along, t0, t1, f0[i], f1[i]), false))
+            } else {
+                None
+            };
+            if let Some((t, at_start)) = found
+                && first.is_none_or(|b| t < b.0)
+            {
+                first = Some((t, i, at_start));
+            }
+        }
+        first
+    }
+
+    /// Land exactly on a release: the time at which the force of contact
+    /// `guard`, evaluated on the integrator's own solution re-stepped from
+    /// the start of the step, crosses zero (regula falsi over the step, to
+    /// the time accuracy of an impact), and the state there.
+    fn land_on_release<I: InputLaw<NX, NU>>(
+        &mut self,
+        dense: &DenseStep<NX>,
+        x0: &SVector<f64, NX>,
+        guard: usize,
+        mode: Mode,
+        input: &I,
+    ) -> (f64, SVector<f64, NX>) {
+        let ta = dense.t0;
+        let at = |sim: &mut Self, t: f64| {
+            let model = &sim.model;
+            let mut rhs = |t: f64, x: &SVector<f64, NX>| {
+                model.vector_field(mode, x, &input.input(t, x, mode))
+            };
+            let x = sim.solver.step_exact(&mut rhs, ta, x0, t - ta);
+            let f = sim
+                .contact_forces(t, &x, mode, input)
+                .map_or(f64::NAN, |f| f[guard]);
+            (x, f)
+        };
+        let f_start = self
+            .contact_forces(ta, x0, mode, input)
+            .map_or(f64::NAN, |f| f[guard]);
+        let (_, f_end) = at(self, dense.t1());
+        let t_r = locate::bracketed_root(|t| at(self, t).1, ta, dense.t1(), f_start, f_end);
+        let (x_r, _) = at(self, t_r);
+        (t_r, x_r)
     }
 
     /// The earliest guard crossing inside the step, the set of guards crossing
@@ -423,7 +625,7 @@ where
             let slot = &mut self.forces.min_by_mode[mode.0 as usize];
             *slot = slot.min(lo);
             self.forces.recent_min = self.forces.recent_min.min(lo);
-            if lo < 0.0 {
+            if lo < 0.0 && self.options.contacts == Contacts::Held {
                 self.forces.pulled = true;
                 // A held contact may pull during the short single-contact
                 // phase (ERRATA: the thesis's model holds it, Assumption 3.2);
@@ -442,4 +644,9 @@ where
         }
         Ok(())
     }
+}
+
+/// `mode` with guard `i` open.
+fn without(mode: Mode, i: usize) -> Mode {
+    Mode(mode.0 & !Mode::guard(i).0)
 }

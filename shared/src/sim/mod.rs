@@ -9,12 +9,14 @@ pub use dense::DenseTrajectory;
 pub use dopri::{
     Accepted, DenseStep, Dopri5, IntegrationError, MAX_STEPS, Ode, Tolerances, integrate,
 };
+pub mod complementarity;
 pub mod event;
 mod locate;
 pub mod moreau;
 
 pub use event::{
-    ContactForceLog, Event, EventSimulator, HybridState, InputLaw, Observer, SimError, SimOptions,
+    ContactForceLog, Contacts, Event, EventSimulator, HybridState, InputLaw, Observer, SimError,
+    SimOptions,
 };
 pub use moreau::MoreauJean;
 

@@ -12,11 +12,12 @@
 //!
 //! The contact problem is a linear complementarity problem with the
 //! Delassus matrix `G = W^T M^-1 W`; it is solved exactly by enumerating the
-//! subsets of the active contacts (at most `2^c`), instead of the thesis's
+//! subsets of the active contacts ([`impact_lcp`]), instead of the thesis's
 //! proximal-point fixed-point iteration (tolerance 1e-8), which converges to
-//! the same unique solution. Unlike the event-based model, contacts may open
-//! here (no Assumption 3.2).
+//! the same unique solution. Unlike the event-based model with held
+//! contacts, contacts may open here (no Assumption 3.2).
 
+use super::complementarity::impact_lcp;
 use super::event::InputLaw;
 use crate::hybrid::{HybridModel, Mode};
 use crate::math::SpdFactor;
@@ -58,45 +59,8 @@ where
         let active = (0..NC)
             .filter(|&i| gap[i] <= 0.0)
             .fold(Mode::FREE, |a, i| a.union(Mode::guard(i)));
-        let w = sys.contact_jacobian(&qm);
-        let mut v_next = v_free;
-        let mut pushing = Mode::FREE;
-        let mut impulses = SVector::<f64, NC>::zeros();
-        if active != Mode::FREE {
-            // Enumerate the subsets B of the active set: project onto
-            // {W_i^T v = 0, i in B} and accept the first complementary solution.
-            let mut found = false;
-            for bits in 0..(1u32 << NC) {
-                let b = Mode(bits);
-                if !b.is_subset_of(active) {
-                    continue;
-                }
-                let (dv, lambda) = self.model.impulse(b, &qm, &v_free);
-                let cand = v_free + dv;
-                let xi = w.transpose() * cand;
-                let tol = 1e-12 * (1.0 + v_free.amax());
-                let ok = (0..NC).all(|i| {
-                    if b.is_closed(i) {
-                        lambda[i] >= -tol
-                    } else if active.is_closed(i) {
-                        xi[i] >= -tol
-                    } else {
-                        true
-                    }
-                });
-                if ok {
-                    v_next = cand;
-                    pushing = b;
-                    impulses = lambda;
-                    found = true;
-                    break;
-                }
-            }
-            debug_assert!(
-                found,
-                "the LCP with a positive definite Delassus matrix has a solution"
-            );
-        }
+        let (pushing, dv, impulses) = impact_lcp(&self.model, active, &qm, &v_free);
+        let v_next = v_free + dv;
         let q_next = qm + v_next * (0.5 * self.h);
         (
             HybridModel::<S, NQ, NX, NC, NU>::join(&q_next, &v_next),

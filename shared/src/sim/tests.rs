@@ -166,8 +166,24 @@ fn open_loop_drop_f5_hits_one_corner_then_closes_both() {
 
 /// Event-based reference for (F.5), sampled on a grid.
 fn f5_event_based(t_end: f64, grid: &[f64]) -> Vec<SVector<f64, 8>> {
+    f5_event_based_with(t_end, grid, Contacts::Held, &mut ())
+}
+
+/// [`f5_event_based`] with a contact law, its events to `observer`.
+fn f5_event_based_with(
+    t_end: f64,
+    grid: &[f64],
+    contacts: Contacts,
+    observer: &mut impl Observer<8>,
+) -> Vec<SVector<f64, 8>> {
     let m = plank_block(500.0);
-    let mut sim = EventSimulator::new(m, tight());
+    let mut sim = EventSimulator::new(
+        m,
+        SimOptions {
+            contacts,
+            ..tight()
+        },
+    );
     let mut st = HybridState {
         t: 0.0,
         x: SVector::<f64, 8>::from([0.8, 2.0, 0.4, -0.2, 0.0, 0.0, 0.0, 0.0]),
@@ -175,7 +191,7 @@ fn f5_event_based(t_end: f64, grid: &[f64]) -> Vec<SVector<f64, 8>> {
     };
     let mut out = Vec::new();
     for &t in grid {
-        sim.advance(&mut st, t.min(t_end), &mut Vector3::zeros(), &mut ())
+        sim.advance(&mut st, t.min(t_end), &mut Vector3::zeros(), observer)
             .unwrap();
         out.push(st.x);
     }
@@ -429,4 +445,93 @@ fn a_guard_at_or_below_zero_but_separating_at_a_step_start_stays_open() {
 
 fn m_guard_below(sim: &EventSimulator<Ground, 3, 6, 2, 3>, x: &SVector<f64, 6>) -> bool {
     sim.model.guard_values(x).max() < 0.0
+}
+
+/// When Moreau-Jean with step `h` first has contact `guard` pushing
+/// (`closes`) or not pushing (`!closes`) after `after` on the (F.5) drop:
+/// the midpoint of that step, where the scheme evaluates its contacts.
+fn moreau_jean_contact_change(h: f64, guard: usize, closes: bool, after: f64) -> f64 {
+    let ts = MoreauJean {
+        model: plank_block(500.0),
+        h,
+    };
+    let mut x = SVector::<f64, 8>::from([0.8, 2.0, 0.4, -0.2, 0.0, 0.0, 0.0, 0.0]);
+    let mut mode = Mode::FREE;
+    for k in 0..(1.5 / h) as usize {
+        let t = k as f64 * h;
+        (x, mode, _) = ts.step(t, &x, mode, &Vector3::zeros());
+        if t + h > after && mode.is_closed(guard) == closes {
+            return t + 0.5 * h;
+        }
+    }
+    f64::INFINITY
+}
+
+#[test]
+fn with_complementary_contacts_the_f5_drop_releases_and_moreau_jean_converges_to_it() {
+    // (F.5): after C_L lands its held force pulls (about -2.5 N) until C_R
+    // lands. With complementary contacts C_L opens instead, C_R lands, then
+    // C_L again. Moreau-Jean releases by complementarity too: its contact
+    // changes converge to these event times, and its positions to this
+    // solution, to first order in dt.
+    let grid: Vec<f64> = (1..=150).map(|k| k as f64 * 0.01).collect();
+    let mut rec = Recorder::default();
+    let released = f5_event_based_with(1.5, &grid, Contacts::Complementary, &mut rec);
+    let kinds: Vec<(&str, String)> = rec
+        .events
+        .iter()
+        .map(|e| (e.kind(), e.after.label(2)))
+        .collect();
+    let expected = [
+        ("impact", "01"),
+        ("release", "00"),
+        ("impact", "10"),
+        ("impact", "11"),
+    ];
+    assert_eq!(
+        kinds,
+        expected.map(|(k, m)| (k, m.to_string())),
+        "{:?}",
+        rec.events.iter().map(|e| e.t).collect::<Vec<_>>()
+    );
+    let release = rec.events[1];
+    assert!(release.pre == release.post && release.guards == Mode::guard(0));
+    let (land, open, right) = (rec.events[0].t, release.t, rec.events[2].t);
+    assert!(
+        open - land > 5e-3 && right - open > 5e-3,
+        "{land} {open} {right}"
+    );
+    let hs = [1e-3, 5e-4, 2.5e-4, 1.25e-4];
+    for &h in &hs {
+        let mj = [
+            moreau_jean_contact_change(h, 0, true, 0.0),
+            moreau_jean_contact_change(h, 0, false, land + 2.0 * h),
+            moreau_jean_contact_change(h, 1, true, 0.0),
+        ];
+        for (got, want) in mj.iter().zip([land, open, right]) {
+            assert!(
+                (got - want).abs() <= 2.0 * h,
+                "h = {h}: Moreau-Jean's contact changes {mj:?} vs events {:?}",
+                [land, open, right]
+            );
+        }
+    }
+    let errs: Vec<f64> = hs
+        .iter()
+        .map(|&h| f5_time_stepping_error(h, &grid, &released))
+        .collect();
+    // Least-squares slope of log(error) over log(h).
+    let (lx, ly): (Vec<f64>, Vec<f64>) =
+        hs.iter().zip(&errs).map(|(h, e)| (h.ln(), e.ln())).unzip();
+    let (mx, my) = (lx.iter().sum::<f64>() / 4.0, ly.iter().sum::<f64>() / 4.0);
+    let slope = lx
+        .iter()
+        .zip(&ly)
+        .map(|(x, y)| (x - mx) * (y - my))
+        .sum::<f64>()
+        / lx.iter().map(|x| (x - mx).powi(2)).sum::<f64>();
+    assert!(
+        slope > 0.8 && errs[3] < errs[0] / 3.0,
+        "first order expected: slope {slope:.2}, errors {errs:?}"
+    );
 }
