@@ -2,12 +2,11 @@
 //! event-based simulator on the open-loop drop (F.5).
 
 use clap::Args;
-use nalgebra::{SVector, Vector3};
-use refspread::hybrid::Mode;
-use refspread::sim::{
-    Event, EventSimulator, HybridState, MoreauJean, Observer, SimOptions, Tolerances,
-};
+use nalgebra::SVector;
+use refspread::sim::{SimOptions, Tolerances};
 use serde_json::json;
+
+use crate::simulate::free::{self, ContactsArg};
 
 use crate::common::{ScenarioArg, load_scenario, prepare};
 use crate::error::{CliError, sim_error};
@@ -29,7 +28,7 @@ tolerance 1e-12: the largest position error over [0, 1.5] s on a 10 ms grid, for
 size. It also prints the event-based impact sequence: with (5.7) and theta_l = 0.4 > 0 the \
 left corner C_L (guard 1) hits first, then both close (mode 01, then 11), although the text \
 at (F.5) says the right corner hits first.",
-    after_help = "Examples:\n  refspread compare-timestep\n  refspread compare-timestep --dt 1e-2,1e-3,5e-4,1e-4 --json"
+    after_help = "Examples:\n  refspread compare-timestep\n  refspread compare-timestep --dt 1e-2,1e-3,5e-4,1e-4 --json\n  refspread compare-timestep --contacts complementary   # C_L releases before C_R lands, as in Moreau-Jean"
 )]
 pub struct CompareTimestepCmd {
     #[command(flatten)]
@@ -42,17 +41,21 @@ pub struct CompareTimestepCmd {
         default_value = "1e-2,1e-3,5e-4,1e-4"
     )]
     dt: Vec<f64>,
-    /// Print one JSON object: events (event-based) and errors [{h, max_position_error}].
+    /// Closed contacts of the event-based engine: held (Assumption 3.2) or
+    /// complementary (released when their force crosses zero, as Moreau-Jean does).
+    #[arg(
+        long,
+        value_enum,
+        default_value = "held",
+        value_name = "held|complementary"
+    )]
+    contacts: ContactsArg,
+    /// Print one JSON object: events (event-based, {t, guard, mode, kind}),
+    /// errors [{h, max_position_error}], and for both engines the events and
+    /// the state at the end of the horizon: event_based {events, end: {t,
+    /// mode, x}}, moreau_jean [{h, events, end}].
     #[arg(long)]
     json: bool,
-}
-
-#[derive(Default)]
-struct Events(Vec<Event<8>>);
-impl Observer<8> for Events {
-    fn on_event(&mut self, e: &Event<8>) {
-        self.0.push(*e);
-    }
 }
 
 impl CompareTimestepCmd {
@@ -80,61 +83,76 @@ impl CompareTimestepCmd {
                 rtol: 1e-12,
                 atol: 1e-12,
             },
+            contacts: self.contacts.law(),
             ..SimOptions::default()
         };
-        let mut sim = EventSimulator::new(setup.model.clone(), options);
-        let mut st = HybridState {
-            t: 0.0,
-            x: x0,
-            mode: Mode::FREE,
-        };
-        let mut events = Events::default();
-        let mut reference = Vec::with_capacity(grid.len());
-        for &t in &grid {
-            sim.advance(&mut st, t, &mut Vector3::zeros(), &mut events)
-                .map_err(|e| sim_error(&e))?;
-            reference.push(st.x);
+        let event_based = free::event_based(&setup.model, options, 0.0, &x0, &grid);
+        if let Some(e) = &event_based.stopped {
+            return Err(sim_error(e));
         }
-        let errors: Vec<(f64, f64)> = self
+        let runs: Vec<(f64, free::FreeRun)> = self
             .dt
             .iter()
             .map(|&h| {
-                let ts = MoreauJean {
-                    model: setup.model.clone(),
+                (
                     h,
-                };
-                let traj = ts.simulate(0.0, &x0, F5_T_END, &Vector3::zeros());
-                let err = grid
-                    .iter()
-                    .zip(&reference)
-                    .map(|(&t, xr)| {
-                        let k = ((t / h).round() as usize).min(traj.len() - 1);
-                        (traj[k].1.fixed_rows::<4>(0) - xr.fixed_rows::<4>(0)).amax()
-                    })
-                    .fold(0.0, f64::max);
-                (h, err)
+                    free::moreau_jean(&setup.model, h, 0.0, &x0, &grid, false),
+                )
             })
             .collect();
-        let rows = crate::simulate::event_rows(&events.0);
+        let errors: Vec<(f64, f64)> = runs
+            .iter()
+            .map(|(h, run)| {
+                let err = run
+                    .states
+                    .iter()
+                    .zip(&event_based.states)
+                    .map(|(mj, ev)| (mj.1.fixed_rows::<4>(0) - ev.1.fixed_rows::<4>(0)).amax())
+                    .fold(0.0, f64::max);
+                (*h, err)
+            })
+            .collect();
+        let events = &event_based.events;
+        let rows = crate::simulate::event_rows(events);
         if self.json {
             return print_json(&json!({
                 "scenario": scenario.name,
                 "x0": F5_X0,
                 "t_end": F5_T_END,
-                "events": rows.iter().map(|e| json!({"t": num(e.t), "guard": e.guard, "mode": e.mode})).collect::<Vec<_>>(),
+                "contacts": self.contacts.as_str(),
+                "events": free::events_json(events),
                 "errors": errors.iter().map(|&(h, e)| json!({"h": h, "max_position_error": num(e)})).collect::<Vec<_>>(),
+                "event_based": free::run_json(&event_based, F5_T_END),
+                "moreau_jean": runs.iter().map(|(h, run)| {
+                    let mut v = free::run_json(run, F5_T_END);
+                    v["h"] = json!(h);
+                    v
+                }).collect::<Vec<_>>(),
             }));
         }
         println!(
             "(F.5): open-loop drop from x0 = (0.8, 2, 0.4, -0.2, 0, 0, 0, 0), scenario `{}`",
             scenario.name
         );
-        println!("event-based (tolerance 1e-12) impacts:");
+        println!(
+            "event-based (tolerance 1e-12, {} contacts) events:",
+            self.contacts.as_str()
+        );
         let ev: Vec<Vec<String>> = rows
             .iter()
-            .map(|e| vec![format!("{:.6}", e.t), e.guard.to_string(), e.mode.clone()])
+            .map(|e| {
+                vec![
+                    format!("{:.6}", e.t),
+                    e.guard.to_string(),
+                    e.kind.into(),
+                    e.mode.clone(),
+                ]
+            })
             .collect();
-        print!("{}", table(&["t [s]", "guard", "mode entered"], &ev));
+        print!(
+            "{}",
+            table(&["t [s]", "guard", "kind", "mode entered"], &ev)
+        );
         if rows.first().is_some_and(|e| e.guard == 1) {
             println!(
                 "the left corner C_L (guard 1, h_l,1) hits first: theta_l > 0 lowers C_L in (5.7); the text at (F.5) says the right corner"

@@ -12,8 +12,8 @@ use refspread::hybrid::Mode;
 use refspread::model::{DomainViolation, MechanicalSystem};
 use refspread::reference::plank_block::PlankBlockModel;
 use refspread::sim::{
-    ContactForceLog, Event, EventSimulator, InputLaw, IntegrationError, MoreauJean, SimError,
-    SimOptions, Tolerances,
+    ContactForceLog, Contacts, Event, EventSimulator, InputLaw, IntegrationError, MoreauJean,
+    SimError, SimOptions, Tolerances,
 };
 use refspread::study::{Episode, PlankBlockSetup, Sample, run_episode};
 use refspread::thesis::{IMPACT_TIMES_CASE2, IMPACT_TIMES_CASE3};
@@ -26,7 +26,10 @@ use crate::common::{
 use crate::error::{CliError, sim_error};
 use crate::output::{Csv, ensure_dir, f, g, num, print_json, table, vec_json};
 
+pub mod free;
 pub mod sampled;
+
+use free::{ContactsArg, SimLoop};
 
 /// How the control law reaches the plant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -112,14 +115,31 @@ pub struct SimulateCmd {
         allow_negative_numbers = true
     )]
     dt: f64,
-    /// open: feedforward only; closed: RS feedback (3.15)-(3.19).
+    /// open: feedforward only; closed: RS feedback (3.15)-(3.19); none: no
+    /// input at all (a free drop: events and the state at tf).
     #[arg(
         long = "loop",
         value_enum,
         default_value = "open",
-        value_name = "open|closed"
+        value_name = "open|closed|none"
     )]
-    loop_: LoopArg,
+    loop_: SimLoop,
+    /// The whole initial state x(t0) = (x_l, y_l, theta_l, phi, xdot_l,
+    /// ydot_l, thetadot_l, phidot), comma separated, instead of alpha(t0) +
+    /// eps * direction. With --loop none only (the local model's prediction
+    /// needs the perturbation form).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "V,...",
+        allow_negative_numbers = true
+    )]
+    x0: Option<Vec<f64>>,
+    /// Closed contacts of the event-based engine: held (Assumption 3.2, the
+    /// thesis) or complementary (a contact opens when its force crosses zero,
+    /// a release event). Moreau-Jean always releases by complementarity.
+    #[arg(long, value_enum, value_name = "held|complementary")]
+    contacts: Option<ContactsArg>,
     /// continuous: the RS law in continuous time (the thesis); sampled: the
     /// plant/controller/analyzer components at --rate with a zero-order-hold
     /// feedback (event-based engine only).
@@ -206,8 +226,23 @@ impl SimulateCmd {
         let scenario = load_scenario(&self.scenario.scenario, self.case)?;
         let eps = self.eps.unwrap_or(scenario.perturbation.eps);
         check_eps("--eps", eps)?;
+        if self.x0.is_some() && self.loop_ != SimLoop::None {
+            return Err(CliError::bad(
+                "--x0 sets the whole initial state, but the local model's prediction needs x(t0) = alpha(t0) + eps * direction: add --loop none, or use --eps/--case",
+            ));
+        }
+        if self.contacts.is_some() && self.engine == EngineArg::Timestep {
+            return Err(CliError::bad(
+                "--contacts applies to --engine event; Moreau-Jean (--engine timestep) always releases by complementarity",
+            ));
+        }
+        if self.loop_ == SimLoop::None && self.control == ControlArg::Sampled {
+            return Err(CliError::bad(
+                "--loop none has no controller to sample; drop --control sampled",
+            ));
+        }
         if self.engine == EngineArg::Timestep {
-            if self.loop_ == LoopArg::Closed {
+            if self.loop_ == SimLoop::Closed {
                 return Err(CliError::bad(
                     "--engine timestep runs open loop only (the thesis's cross-check (F.5)); drop --loop closed or use --engine event",
                 ));
@@ -236,7 +271,7 @@ impl SimulateCmd {
             let rate = self.rate.unwrap_or(scenario.control.rate_hz);
             check_rate(rate, scenario.reference.tf - scenario.reference.t0)?;
             scenario.control.rate_hz = rate;
-            if self.loop_ == LoopArg::Open {
+            if self.loop_ == SimLoop::Open {
                 // Open loop: the controller's feedback is zero, the plant runs the feedforward.
                 scenario.control.free.kp = 0.0;
                 scenario.control.free.kd = 0.0;
@@ -254,7 +289,10 @@ impl SimulateCmd {
             Some(t) => check_times(t, t0, tf)?,
             None => default_times(t0, tf),
         };
-        let x0 = initial_state(&setup, eps)?;
+        let x0 = match &self.x0 {
+            Some(v) => free::parse_x0(v, &setup.model, !self.ignore_domain)?,
+            None => initial_state(&setup, eps)?,
+        };
         if let Some(dir) = &self.out {
             ensure_dir(dir)?;
         }
@@ -267,14 +305,18 @@ impl SimulateCmd {
         times.sort_by(f64::total_cmp);
         times.dedup();
 
-        let closed = self.loop_ == LoopArg::Closed;
         let options = SimOptions {
             tol: Tolerances {
                 rtol: self.tol,
                 atol: self.tol,
             },
+            contacts: self.contacts.map_or(Contacts::Held, ContactsArg::law),
             ..sim_options(!self.ignore_domain, self.simultaneity)
         };
+        let Some(loop_) = self.loop_.law() else {
+            return self.free_drop(&scenario.name, &setup, &x0, options, &samples_at);
+        };
+        let closed = loop_ == LoopArg::Closed;
         // The local model's cone at tau: which impact sequence it predicts and
         // when (tau + eps Delta, (4.36)-(4.41)).
         let cone = local_trajectory(&setup, closed)?.jumps.first().map(|j| j.2);
@@ -299,7 +341,7 @@ impl SimulateCmd {
             (ControlArg::Continuous, EngineArg::Event) => {
                 let traj = local_trajectory(&setup, closed)?;
                 let mut sim = EventSimulator::new(setup.model.clone(), options);
-                let mut law = law(&setup, self.loop_);
+                let mut law = law(&setup, loop_);
                 let episode = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
                 let ez = episode
                     .samples
@@ -533,6 +575,8 @@ pub struct EventRow {
     pub guard: usize,
     /// The mode entered.
     pub mode: String,
+    /// `"impact"` or `"release"`.
+    pub kind: &'static str,
 }
 
 /// One row per guard; simultaneous closings share `t` and the mode entered.
@@ -544,6 +588,7 @@ pub fn event_rows(events: &[Event<8>]) -> Vec<EventRow> {
                 t: e.t,
                 guard: i + 1,
                 mode: label(e.after),
+                kind: e.kind(),
             });
         }
     }
@@ -603,7 +648,7 @@ impl Report<'_> {
         let ep = &self.run.episode;
         let events: Vec<Value> = event_rows(&ep.events)
             .iter()
-            .map(|e| json!({"t": num(e.t), "guard": e.guard, "mode": e.mode}))
+            .map(|e| json!({"t": num(e.t), "guard": e.guard, "mode": e.mode, "kind": e.kind}))
             .collect();
         let samples: Vec<Value> = self
             .picked()
