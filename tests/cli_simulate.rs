@@ -91,20 +91,35 @@ fn closed_loop_case3_tracks_and_samples_carry_every_key() {
         assert_eq!(nums(&s["e_R"]).len(), 8);
         assert_eq!(nums(&s["eps_z"]).len(), 8);
         assert_eq!(nums(&s["u"]).len(), 3);
-        let (e_r, ez) = (nums(&s["e_R"]), nums(&s["eps_z"]));
-        let diff: f64 = e_r
-            .iter()
-            .zip(&ez)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        assert!((diff - s["pred_err"].as_f64().unwrap()).abs() < 1e-9);
-        assert!(s["e_euclid"].as_f64().unwrap() >= 0.0);
     }
+    // The local model is the first-order term of the perturbed motion
+    // (Section 4.2): halving eps halves e_R before the impacts and quarters
+    // the prediction error |e_R - eps z| after them. Independent of how the
+    // JSON derives pred_err from e_R and eps_z.
+    let half = refspread(&[
+        "simulate", "--case", "case3", "--eps", "0.5", "--loop", "closed", "--json",
+    ])
+    .ok()
+    .json();
+    let norm = |s: &Value| nums(&s["e_R"]).iter().map(|x| x * x).sum::<f64>().sqrt();
+    let ratio = norm(&samples[0]) / norm(&half["samples"][0]);
+    assert!((ratio - 2.0).abs() < 0.02, "e_R at 0.8 s: ratio {ratio}");
+    for k in 1..4 {
+        let pe = |v: &Value| v["pred_err"].as_f64().unwrap();
+        let ratio = pe(&samples[k]) / pe(&half["samples"][k]);
+        assert!(
+            (3.0..6.0).contains(&ratio),
+            "prediction error at {} s must be O(eps^2): ratio {ratio}",
+            times[k]
+        );
+    }
+    // |x - alpha| (3.2) from the nominal reference equals |e_R| where the
+    // plant is in the nominal mode (0.8 s: before the impacts).
+    let e_euclid = samples[0]["e_euclid"].as_f64().unwrap();
+    assert!((e_euclid - norm(&samples[0])).abs() < 1e-12, "{e_euclid}");
     // Before any impact the local model is exact to integration accuracy.
     assert!(samples[0]["pred_err"].as_f64().unwrap() < 1e-6);
     // Closed loop the error at tf is smaller than just after the impacts.
-    let norm = |s: &Value| nums(&s["e_R"]).iter().map(|x| x * x).sum::<f64>().sqrt();
     assert!(norm(&samples[3]) < norm(&samples[1]));
     assert_eq!(nums(&v["final"]["x"]).len(), 8);
     assert_eq!(v["final"]["mode"].as_str(), Some("11"));

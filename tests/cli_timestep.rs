@@ -2,6 +2,7 @@
 //! `compare-timestep` (the convergence study of (F.5)).
 
 use crate::util::{nums, refspread};
+use serde_json::Value;
 
 #[test]
 fn timestep_engine_sees_the_same_impact_order_as_the_event_based_one() {
@@ -37,19 +38,82 @@ fn timestep_engine_is_open_loop_only() {
     refspread(&["simulate", "--engine", "timestep", "--dt", "0"]).refused(&["--dt"]);
 }
 
+/// Least-squares slope of log(y) over log(x).
+fn loglog_slope(x: &[f64], y: &[f64]) -> f64 {
+    let (lx, ly): (Vec<f64>, Vec<f64>) = x.iter().zip(y).map(|(a, b)| (a.ln(), b.ln())).unzip();
+    let n = lx.len() as f64;
+    let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
+    lx.iter()
+        .zip(&ly)
+        .map(|(a, b)| (a - mx) * (b - my))
+        .sum::<f64>()
+        / lx.iter().map(|a| (a - mx).powi(2)).sum::<f64>()
+}
+
 #[test]
-fn compare_timestep_reproduces_the_f5_convergence_numbers() {
-    let v = refspread(&["compare-timestep", "--json"]).ok().json();
+fn compare_timestep_converges_to_the_event_based_drop_at_first_order() {
+    // The reference is the independent event-based solution of the same
+    // drop (F.5) at tolerance 1e-12, with complementary contacts so that
+    // both engines release C_L before C_R lands.
+    let hs = [1e-3, 5e-4, 2.5e-4, 1.25e-4];
+    let v = refspread(&[
+        "compare-timestep",
+        "--json",
+        "--contacts",
+        "complementary",
+        "--dt",
+        "1e-3,5e-4,2.5e-4,1.25e-4",
+    ])
+    .ok()
+    .json();
     let errs: Vec<f64> = v["errors"]
         .as_array()
         .unwrap()
         .iter()
         .map(|e| e["max_position_error"].as_f64().unwrap())
         .collect();
-    // shared/src/sim/tests.rs: 0.0994, 0.00908, 0.00564, 0.000609.
-    for (got, want) in errs.iter().zip([0.0994, 0.00908, 0.00564, 0.000609]) {
-        assert!((got - want).abs() < 0.02 * want, "{got} vs {want}");
+    let slope = loglog_slope(&hs, &errs);
+    assert!(
+        slope > 0.8,
+        "first order: slope {slope:.2}, errors {errs:?}"
+    );
+    // The events of both engines: C_L lands, C_L releases, C_R lands, C_L
+    // lands again; Moreau-Jean's within two steps of the event-based ones.
+    let key = |e: &Value| {
+        (
+            e["guard"].as_u64().unwrap(),
+            e["kind"].as_str().unwrap().to_owned(),
+        )
+    };
+    let ev = v["event_based"]["events"].as_array().unwrap();
+    let kinds: Vec<_> = ev.iter().map(key).collect();
+    let want: Vec<(u64, String)> = [(1, "impact"), (1, "release"), (2, "impact"), (1, "impact")]
+        .iter()
+        .map(|&(g, k)| (g, k.to_owned()))
+        .collect();
+    assert_eq!(kinds, want);
+    let mut end_errs = vec![];
+    for (run, h) in v["moreau_jean"].as_array().unwrap().iter().zip(hs) {
+        assert_eq!(run["h"].as_f64(), Some(h));
+        let mj = run["events"].as_array().unwrap();
+        // In order; at large h C_R and C_L's second landing share a step.
+        let mut from = 0;
+        for b in ev.iter().take(3) {
+            let Some(j) = (from..mj.len()).find(|&j| key(&mj[j]) == key(b)) else {
+                panic!("h = {h}: no {:?} in {mj:?}", key(b));
+            };
+            let dt = (mj[j]["t"].as_f64().unwrap() - b["t"].as_f64().unwrap()).abs();
+            assert!(dt <= 2.0 * h, "h = {h}: {} vs {b}", mj[j]);
+            from = j + 1;
+        }
+        assert_eq!(run["end"]["t"].as_f64(), Some(1.5));
+        let (xa, xb) = (nums(&run["end"]["x"]), nums(&v["event_based"]["end"]["x"]));
+        end_errs.push((0..4).map(|i| (xa[i] - xb[i]).abs()).fold(0.0, f64::max));
     }
+    assert!(
+        end_errs[3] < end_errs[0] / 3.0,
+        "the end states converge: {end_errs:?}"
+    );
     // (F.5) says the right corner hits first; with (5.7) and theta_l = 0.4 it is the left one.
     assert_eq!(v["events"][0]["guard"].as_u64(), Some(1));
     assert_eq!(v["events"][0]["mode"].as_str(), Some("01"));

@@ -84,7 +84,12 @@ fn rs_control_tracks_case3_and_case2_without_peaking() {
         eprintln!(
             "{case} K={gain}: |e_R| after impact {after:.4}, at tf {last:.4}, peak ratio {ratio:.2}"
         );
-        assert!(last < after, "{case}: |e_R(tf)| = {last} not below {after}");
+        // The feedback brings the error after the impacts down by more than
+        // a factor 3 by tf (0.15 for case3, 0.20 for case2 here).
+        assert!(
+            last < 0.3 * after,
+            "{case}: |e_R(tf)| = {last} not below 0.3 * {after}"
+        );
         assert!(
             ratio > 3.0,
             "{case}: the Euclidean error must peak between the impacts (ratio {ratio})"
@@ -166,7 +171,10 @@ fn both_unspecified_mode_strategies_give_near_identical_results() {
     let scale = ea.samples.iter().map(|p| p.x.norm()).fold(0.0, f64::max);
     eprintln!("(3.18) vs (3.19): max state difference {diff:.3e} (state norm up to {scale:.2})");
     assert!(diff < 0.01 * scale, "{diff}");
-    // The frozen feedback at the first impact, next to the thesis's (-0.1276, -0.1383, -0.0065).
+    // The frozen feedback at the first impact, next to the thesis's
+    // (-0.1276, -0.1383, -0.0065) (Figure 5.26): the same magnitudes, to
+    // 1e-3 (the third, small, component to 1e-3 absolute), with the opposite
+    // sign here (not resolved; ERRATA-worthy if it is not a sign convention).
     let mut sim = EventSimulator::new(b.model.clone(), SimOptions::default());
     let mut law = RsLaw::new(&b.reference, &b.gains, UnspecifiedStrategy::HoldFeedback);
     let first = b.reference.events[0].tau + 0.2;
@@ -182,27 +190,37 @@ fn both_unspecified_mode_strategies_give_near_identical_results() {
         "frozen feedback at the first impact: {:?}",
         frozen.as_slice()
     );
-    assert!(frozen.norm() > 0.0 && frozen.norm() < 1.0);
+    for (got, thesis) in frozen.iter().zip([-0.1276, -0.1383, -0.0065]) {
+        assert!(
+            (got.abs() - f64::abs(thesis)).abs() < 1e-3,
+            "frozen feedback {:?} vs the thesis's magnitudes",
+            frozen.as_slice()
+        );
+    }
 }
 
 #[test]
-fn case2_with_low_contact_gains_under_both_mappings() {
-    // ERRATA open question: with the corrected (F.22) inverse and K = 40 the
-    // block was found to slide off the plank at eps = 1 (and 0.3).
+fn case2_with_low_contact_gains_slides_off_the_plank_under_both_mappings() {
+    // ERRATA open question: with K = 40 the block slides off the plank at
+    // eps = 1 and 0.3, with the corrected (F.22) inverse and with the
+    // printed one: the run stops with the domain error, after the first impact.
     for mapping in [ContactMapping::Corrected, ContactMapping::Printed] {
         let s = setup(0.0, 40.0, mapping, UnspecifiedStrategy::Feedforward);
         for eps in [1.0, 0.3] {
             let ep = closed_loop(&s, Case::Case2, eps, SimOptions::default());
-            let status = ep.stopped.as_ref().map_or_else(
-                || {
-                    format!(
-                        "tracks, |e_R(tf)| = {:.4}",
-                        ep.samples.last().unwrap().e_r.norm()
-                    )
-                },
-                |e| e.to_string(),
-            );
-            eprintln!("case2 K=40 {mapping:?} eps={eps}: {status}");
+            let why = ep.stopped.as_ref().map(|e| e.to_string());
+            eprintln!("case2 K=40 {mapping:?} eps={eps}: {why:?}");
+            match &ep.stopped {
+                Some(crate::sim::SimError::Domain { t, violation }) => {
+                    assert!(violation.0.contains("not on the plank"), "{violation}");
+                    let first = ep.events.first().expect("an impact first").t;
+                    assert!(
+                        *t > first,
+                        "{mapping:?} eps={eps}: stopped at {t} before {first}"
+                    );
+                }
+                other => panic!("{mapping:?} eps={eps}: expected to slide off, got {other:?}"),
+            }
         }
     }
 }
