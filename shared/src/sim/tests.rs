@@ -535,3 +535,86 @@ fn with_complementary_contacts_the_f5_drop_releases_and_moreau_jean_converges_to
         "first order expected: slope {slope:.2}, errors {errs:?}"
     );
 }
+
+/// Checks every accepted step and event of a run (the property tests).
+#[derive(Default)]
+struct Audit {
+    events: Vec<Event<8>>,
+    /// Largest |h_s| of a closed contact at the end of a step.
+    worst_closed_gap: f64,
+}
+
+impl Observer<8> for Audit {
+    fn on_step(&mut self, dense: &DenseStep<8>, t_stop: f64, mode: Mode) {
+        let m = plank_block(500.0);
+        let g = m.guard_values(&dense.eval(t_stop));
+        for i in (0..2).filter(|&i| mode.is_closed(i)) {
+            self.worst_closed_gap = self.worst_closed_gap.max(g[i].abs());
+        }
+    }
+    fn on_event(&mut self, e: &Event<8>) {
+        self.events.push(*e);
+    }
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngSeed};
+
+    proptest! {
+        #![proptest_config(Config {
+            cases: 6,
+            rng_seed: RngSeed::Fixed(15),
+            failure_persistence: None,
+            ..Config::default()
+        })]
+        /// Drops near (F.5) with complementary contacts: Moreau-Jean at
+        /// dt = 1e-4 agrees with the event-based solution to first order
+        /// (its error is about 6 dt on (F.5)); closed contacts stay within
+        /// the Baumgarte tolerance; every impacting guard approaches, except
+        /// the partners of a simultaneous closing.
+        #[test]
+        fn drops_near_f5(
+            dq in proptest::array::uniform4(-0.05f64..0.05),
+            dv in proptest::array::uniform4(-0.2f64..0.2),
+        ) {
+            let mut x0 = SVector::<f64, 8>::from([0.8, 2.0, 0.4, -0.2, 0.0, 0.0, 0.0, 0.0]);
+            for i in 0..4 {
+                x0[i] += dq[i];
+                x0[4 + i] += dv[i];
+            }
+            let model = plank_block(500.0);
+            let grid: Vec<f64> = (1..=120).map(|k| k as f64 * 0.01).collect();
+            let mut sim = EventSimulator::new(
+                model.clone(),
+                SimOptions { contacts: Contacts::Complementary, check_domain: false, ..tight() },
+            );
+            let mut st = HybridState { t: 0.0, x: x0, mode: Mode::FREE };
+            let mut audit = Audit::default();
+            let mut reference = vec![];
+            for &t in &grid {
+                sim.advance(&mut st, t, &mut Vector3::zeros(), &mut audit).unwrap();
+                reference.push(st.x);
+            }
+            let h = 1e-4;
+            let mj = MoreauJean { model: model.clone(), h }
+                .simulate(0.0, &x0, 1.2, &Vector3::zeros());
+            let err = grid.iter().zip(&reference).map(|(&t, xr)| {
+                (mj[(t / h).round() as usize].1.fixed_rows::<4>(0) - xr.fixed_rows::<4>(0)).amax()
+            }).fold(0.0, f64::max);
+            prop_assert!(err < 30.0 * h, "Moreau-Jean error {err:.3e} at dt = {h}");
+            prop_assert!(!audit.events.is_empty());
+            prop_assert!(audit.worst_closed_gap < 1e-6, "closed gap {:.3e}", audit.worst_closed_gap);
+            for e in audit.events.iter().filter(|e| !e.is_release()) {
+                let rate = model.guard_rates(&e.pre);
+                for i in (0..2).filter(|&i| e.guards.is_closed(i)) {
+                    prop_assert!(
+                        rate[i] < 0.0 || e.guards.count() > 1,
+                        "guard {i} closes at {} with rate {}", e.t, rate[i]
+                    );
+                }
+            }
+        }
+    }
+}
