@@ -283,6 +283,12 @@ impl super::SimulateCmd {
         };
         if self.json {
             let mut v = run_json(&run, tf);
+            // `final`, as in the other loops' output.
+            if let Some(o) = v.as_object_mut()
+                && let Some(end) = o.remove("end")
+            {
+                o.insert("final".into(), end);
+            }
             v["scenario"] = json!(scenario);
             v["engine"] = json!(engine);
             v["contacts"] = json!(contacts);
