@@ -111,7 +111,7 @@ fn e_r_at(v: &Value, t: f64) -> f64 {
 }
 
 #[test]
-fn sampled_control_reports_the_continuous_keys_and_converges_to_it_at_1_khz() {
+fn sampled_control_reports_the_continuous_keys_and_stays_near_it_at_1_khz() {
     let args = [
         "simulate", "--loop", "closed", "--case", "case3", "--eps", "1", "--json",
     ];
@@ -178,6 +178,67 @@ fn sampled_control_reports_the_continuous_keys_and_converges_to_it_at_1_khz() {
     assert!(
         samp["min_contact_force"]["01"].as_f64().unwrap() < 0.0,
         "the held corner pulls"
+    );
+}
+
+/// The state at tf of `simulate --loop closed --case case3 --eps 1`, with `extra`.
+fn final_state(extra: &[&str]) -> Vec<f64> {
+    let mut args = vec![
+        "simulate", "--loop", "closed", "--case", "case3", "--eps", "1", "--json",
+    ];
+    args.extend_from_slice(extra);
+    crate::util::nums(&refspread(&args).ok().json()["final"]["x"])
+}
+
+#[test]
+fn sampled_control_converges_to_continuous_control_at_first_order_in_the_period() {
+    // The zero-order hold of the feedback errs by O(h) per tick; the impact
+    // falls at a different phase of the tick at every rate, so the constant
+    // varies from rate to rate, but the error must shrink with h over a
+    // factor of 64 and stay within twice what first order predicts from the
+    // coarsest rate.
+    let continuous = final_state(&[]);
+    let rates = [250u32, 500, 1000, 2000, 4000, 8000, 16000];
+    let errors: Vec<f64> = rates
+        .iter()
+        .map(|r| {
+            let r = r.to_string();
+            let x = final_state(&["--control", "sampled", "--rate", &r]);
+            x.iter()
+                .zip(&continuous)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let h: Vec<f64> = rates.iter().map(|r| 1.0 / f64::from(*r)).collect();
+    let c = errors[0] / h[0];
+    for (e, h) in errors.iter().zip(&h) {
+        assert!(
+            *e <= 2.0 * c * h,
+            "|x_s - x_c|(tf) = {e} at h = {h}: above 2 C h, C = {c}"
+        );
+    }
+    assert!(
+        errors[rates.len() - 1] < errors[0] / 20.0,
+        "from 250 Hz to 16 kHz the error fell only from {} to {}",
+        errors[0],
+        errors[rates.len() - 1]
+    );
+    // The least-squares order of log |x_s - x_c| against log h.
+    let (lx, ly): (Vec<f64>, Vec<f64>) =
+        h.iter().zip(&errors).map(|(h, e)| (h.ln(), e.ln())).unzip();
+    let n = lx.len() as f64;
+    let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
+    let order = lx
+        .iter()
+        .zip(&ly)
+        .map(|(x, y)| (x - mx) * (y - my))
+        .sum::<f64>()
+        / lx.iter().map(|x| (x - mx).powi(2)).sum::<f64>();
+    assert!(
+        (0.8..=1.3).contains(&order),
+        "order {order}, errors {errors:?}"
     );
 }
 

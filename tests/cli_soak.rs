@@ -6,6 +6,7 @@
 //! after Ctrl-C).
 
 use crate::pipeline_support::{Guard, Launched, assert_run_gone, plant_trace};
+use crate::util::{refspread, scenario_file};
 use serde_json::Value;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -115,7 +116,6 @@ fn assert_consistent_report(out: &Path, episodes: u64) -> Value {
     for e in list {
         let eps = e["eps"].as_f64().unwrap();
         assert!((0.05..=1.0).contains(&eps), "{e}");
-        assert!(e["e_R_final"].as_f64().unwrap().is_finite(), "{e}");
     }
 
     let tk = &j["ticks"];
@@ -281,6 +281,57 @@ fn a_short_soak_reports_every_tick_once_with_the_timer_baseline_next_to_it() {
         .flat_map(|e| (0..=3000).map(move |t| (e, t)))
         .collect();
     assert_eq!(ticks, want);
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_lockstep_soak_computes_what_the_in_process_run_of_each_episode_computes() {
+    let mut g = Guard::new("soak-lockstep");
+    let Launched { id, out, index } = g.start_launcher(
+        "soak",
+        "soak-lockstep",
+        &["--pacing", "lockstep", "--duration", "5s", "--seed", "11"],
+    );
+    g.wait(index, Duration::from_secs(120)).ok();
+    let j = assert_consistent_report(&out, 2);
+    assert_eq!(j["pacing"], "lockstep");
+    // Each episode's perturbation, as the plant drew it, becomes a scenario
+    // file; `simulate --control sampled --loop closed` runs it in process.
+    let plant = read_json(&out.join("plant.json"));
+    let perturbations = plant["perturbations"].as_array().expect("perturbations");
+    let list = j["episodes"]["list"].as_array().unwrap();
+    assert_eq!(perturbations.len(), list.len());
+    for (i, (p, e)) in perturbations.iter().zip(list).enumerate() {
+        assert_eq!(p["eps"], e["eps"], "episode {}", i + 1);
+        let direction = format!("direction = {}", p["direction"]);
+        let eps = format!("eps = {}", p["eps"]);
+        let file = scenario_file(
+            &g.dir,
+            &format!("episode-{}", i + 1),
+            &[("direction =", &direction), ("eps =", &eps)],
+        );
+        let sim = refspread(&[
+            "simulate",
+            "--scenario",
+            &file,
+            "--control",
+            "sampled",
+            "--loop",
+            "closed",
+            "--times",
+            "3.0",
+            "--json",
+        ])
+        .ok()
+        .json();
+        let in_process = sim["samples"][0]["e_R_norm"].as_f64().unwrap();
+        let soaked = e["e_R_final"].as_f64().unwrap();
+        assert!(
+            (soaked - in_process).abs() <= 1e-12 * in_process,
+            "episode {}: |e_R|(tf) soak {soaked}, in process {in_process}",
+            i + 1
+        );
+    }
     assert_run_gone(&id);
 }
 

@@ -4,7 +4,9 @@ use crate::pipeline_support::{
     Guard, assert_bit_identical, assert_latency_complete, assert_run_gone,
     scenario_with_contact_gains,
 };
-use std::path::PathBuf;
+use crate::util::{nums, refspread};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// `refspread run --json` with `extra` under a guard: the run id, the output
@@ -33,16 +35,121 @@ fn lockstep_run(tag: &str, extra: &[&str]) {
     assert_eq!(j["sample_gaps"], 0);
     assert_eq!(j["command_gaps"], 0);
     assert_latency_complete(&j);
-    for key in [
-        "e_R_final",
-        "pred_err_max_after_impact",
-        "peak_ratio_euclid_over_rs",
-    ] {
-        assert!(j[key].as_f64().is_some_and(f64::is_finite), "{key}: {j}");
-    }
     // Checked here too, independently of the launcher's own comparison.
     assert_bit_identical(&out, 1);
+    assert_science_is_the_in_process_one(&j, extra, &g.dir);
     assert_run_gone(&id);
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * b.abs().max(1e-300)
+}
+
+/// The run's science keys equal what `refspread simulate --control sampled
+/// --loop closed` computes in process for the same scenario and case: `e_R`
+/// and `|e_R - eps z|` at 1.2, 1.8, 3.0 s and at the last tick, the largest
+/// `|e_R - eps z|` over every tick after the last nominal event completed,
+/// the final impact's time, and `max |e_C| / max |e_R|` recomputed from the
+/// in-process 1 ms trace (the ticks at 1 kHz).
+fn assert_science_is_the_in_process_one(j: &Value, extra: &[&str], dir: &Path) {
+    let done = nums(&j["final_impact_times"])
+        .into_iter()
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(done.is_finite(), "the nominal event completed: {j}");
+    let first_tick = (done * 1e3).floor() as u32 + 1;
+    let mut times = vec!["1.2".to_owned(), "1.8".to_owned()];
+    times.extend((first_tick..=3000).map(|k| format!("{:.3}", f64::from(k) * 1e-3)));
+    let times = times.join(",");
+    let trace = dir.join("in-process");
+    let trace_s = trace.to_string_lossy().into_owned();
+    let mut args = vec![
+        "simulate",
+        "--control",
+        "sampled",
+        "--loop",
+        "closed",
+        "--times",
+        &times,
+        "--out",
+        &trace_s,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let sim = refspread(&args).ok().json();
+    let samples = sim["samples"].as_array().expect("samples");
+    let at = |t: f64, key: &str| -> f64 {
+        let s = samples
+            .iter()
+            .find(|s| (s["t"].as_f64().unwrap() - t).abs() < 1e-9)
+            .unwrap_or_else(|| panic!("no in-process sample at {t}"));
+        s[key].as_f64().unwrap()
+    };
+    for t in ["1.2", "1.8", "3.0"] {
+        let tt: f64 = t.parse().unwrap();
+        let (run_e, sim_e) = (j["e_R_at"][t].as_f64().unwrap(), at(tt, "e_R_norm"));
+        assert!(
+            close(run_e, sim_e),
+            "|e_R|({t}): run {run_e}, in process {sim_e}"
+        );
+        let (run_p, sim_p) = (j["pred_err_at"][t].as_f64().unwrap(), at(tt, "pred_err"));
+        assert!(
+            close(run_p, sim_p),
+            "|e_R - eps z|({t}): run {run_p}, in process {sim_p}"
+        );
+    }
+    let e_final = j["e_R_final"].as_f64().unwrap();
+    assert!(close(e_final, at(3.0, "e_R_norm")), "e_R_final {e_final}");
+    let after: Vec<f64> = samples
+        .iter()
+        .filter(|s| s["t"].as_f64().unwrap() > done)
+        .map(|s| s["pred_err"].as_f64().unwrap())
+        .collect();
+    assert_eq!(
+        after.len(),
+        (3001 - first_tick) as usize,
+        "every tick after {done}"
+    );
+    let max_after = after.into_iter().fold(f64::NAN, f64::max);
+    let run_max = j["pred_err_max_after_impact"].as_f64().unwrap();
+    assert!(
+        close(run_max, max_after),
+        "max after impact: run {run_max}, in process {max_after}"
+    );
+    let last_impact = sim["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["t"].as_f64().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        (last_impact - done).abs() < 1e-9,
+        "final impact {done} vs {last_impact}"
+    );
+    let ratio = peak_ratio_from_trace(&trace.join("trace.csv"));
+    let run_ratio = j["peak_ratio_euclid_over_rs"].as_f64().unwrap();
+    assert!(
+        close(run_ratio, ratio),
+        "peak ratio: run {run_ratio}, in process {ratio}"
+    );
+}
+
+/// `max |e_C| / max |e_R|` over a `simulate --out` trace, `e_R` over the
+/// rows in a specified mode only (the analyzer's definition, (3.2), (3.16)).
+fn peak_ratio_from_trace(path: &Path) -> f64 {
+    let text = std::fs::read_to_string(path).expect("trace.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (er, ec, un) = (col("abs_e_R"), col("abs_e_C"), col("unspecified"));
+    let (mut max_rs, mut max_c) = (0.0f64, 0.0f64);
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        max_c = max_c.max(f[ec].parse().unwrap());
+        if f[un] == "0" {
+            max_rs = max_rs.max(f[er].parse().unwrap());
+        }
+    }
+    max_c / max_rs
 }
 
 #[test]
