@@ -173,8 +173,11 @@ fn both_unspecified_mode_strategies_give_near_identical_results() {
     assert!(diff < 0.01 * scale, "{diff}");
     // The frozen feedback at the first impact, next to the thesis's
     // (-0.1276, -0.1383, -0.0065) (Figure 5.26): the same magnitudes, to
-    // 1e-3 (the third, small, component to 1e-3 absolute), with the opposite
-    // sign here (not resolved; ERRATA-worthy if it is not a sign convention).
+    // 1e-3 (the third, small, component to 1e-3 absolute). The sign is
+    // opposite: the thesis writes "-K(t1) e_R(t1) =" but its vector has the
+    // sign of K e_R, while `frozen_feedback` is the -K e_R that (3.19) adds to
+    // the feedforward, the sign with which every closed-loop test here tracks
+    // (README, Reproducing Chapter 5, row 5.26).
     let mut sim = EventSimulator::new(b.model.clone(), SimOptions::default());
     let mut law = RsLaw::new(&b.reference, &b.gains, UnspecifiedStrategy::HoldFeedback);
     let first = b.reference.events[0].tau + 0.2;
