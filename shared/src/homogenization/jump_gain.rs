@@ -133,11 +133,7 @@ impl<const NX: usize> EventGains<NX> {
         };
 
         let mut individual = Vec::new();
-        let lattice: Vec<Mode> = (0..(1u32 << NC))
-            .map(Mode)
-            .filter(|m| ev.before.is_subset_of(*m) && m.is_subset_of(ev.after) && *m != ev.after)
-            .collect();
-        for &from in &lattice {
+        for from in ev.before.lattice(ev.after).filter(|m| *m != ev.after) {
             let x_from = point(from);
             let f_from = field(from, &x_from);
             for guard in (0..NC).filter(|&i| ev.guards().is_closed(i) && !from.is_closed(i)) {
@@ -219,17 +215,12 @@ impl<const NX: usize> EventGains<NX> {
         if self.guards > 32
             || !self.before.is_subset_of(self.after)
             || self.before == self.after
-            || self.after.0 >> self.guards.min(31) > 1
+            || u64::from(self.after.0) >> self.guards != 0
         {
             return false;
         }
         let c = guards.count() as usize;
-        let lattice = (0..(1u64 << self.guards))
-            .map(|m| Mode(m as u32))
-            .filter(|m| {
-                self.before.is_subset_of(*m) && m.is_subset_of(self.after) && *m != self.after
-            });
-        for from in lattice {
+        for from in self.before.lattice(self.after).filter(|m| *m != self.after) {
             for guard in (0..self.guards).filter(|&i| guards.is_closed(i) && !from.is_closed(i)) {
                 let n = self
                     .individual

@@ -15,6 +15,9 @@ mod jump_gain;
 mod local_model;
 mod transition;
 
+#[cfg(test)]
+mod many_guards_tests;
+
 pub use jump_gain::{EventGains, HomogenizationError, IndividualGain, Selection, SequenceGain};
 pub use local_model::{LocalModel, LocalTrajectory};
 pub use transition::{MAX_SUBSTEP, TickTransition, grid_transitions, tick_transitions, transition};

@@ -51,6 +51,24 @@ impl Mode {
         (0..c).filter(move |&i| !self.is_closed(i))
     }
 
+    /// Every mode `m` with `self ⊆ m ⊆ upper`, in increasing bitmask order:
+    /// the Boolean lattice of one nominal event from its ante-event mode
+    /// `self` to its completed mode `upper` (Section 4.1.1). It has
+    /// `2^c` modes for an event closing `c` guards, whatever the system's
+    /// number of guards (up to 32), so nothing enumerates all `2^NC` masks.
+    /// Empty when `self` is not a subset of `upper`.
+    pub fn lattice(self, upper: Mode) -> impl Iterator<Item = Mode> {
+        let free = upper.0 & !self.0;
+        // Submasks of `free` in increasing order: the next one is
+        // ((s | !free) + 1) & free; the walk ends after `free` itself.
+        let mut next = self.is_subset_of(upper).then_some(0u32);
+        std::iter::from_fn(move || {
+            let s = next?;
+            next = (s != free).then(|| (s | !free).wrapping_add(1) & free);
+            Some(Mode(self.0 | s))
+        })
+    }
+
     /// The modes reachable by closing exactly one more guard (Assumption 4.1).
     pub fn successors(self, c: usize) -> impl Iterator<Item = Mode> {
         self.open_guards(c).map(move |i| self.union(Mode::guard(i)))
@@ -154,6 +172,21 @@ mod tests {
         let s: Vec<_> = Mode(0b0011).successors(4).collect();
         assert_eq!(s, vec![Mode(0b0111), Mode(0b1011)]);
         assert_eq!(Mode::full(3).successors(3).count(), 0);
+    }
+
+    #[test]
+    fn the_lattice_of_an_event_lists_the_modes_between_its_ends() {
+        let all: Vec<_> = Mode::FREE.lattice(Mode::full(3)).collect();
+        assert_eq!(all, (0..8).map(Mode).collect::<Vec<_>>());
+        let some: Vec<_> = Mode(0b0001).lattice(Mode(0b1011)).collect();
+        assert_eq!(some, vec![Mode(0b0001), Mode(0b0011), Mode(0b1001), Mode(0b1011)]);
+        assert_eq!(Mode(0b10).lattice(Mode(0b01)).count(), 0);
+        assert_eq!(Mode(5).lattice(Mode(5)).collect::<Vec<_>>(), vec![Mode(5)]);
+        // 32 guards: the two ends of a two-guard event among them, no overflow.
+        let top = Mode(1 << 31);
+        let wide: Vec<_> = Mode::FREE.lattice(top.union(Mode::guard(0))).collect();
+        assert_eq!(wide, vec![Mode(0), Mode(1), top, Mode(top.0 | 1)]);
+        assert_eq!(Mode::full(32).lattice(Mode::full(32)).count(), 1);
     }
 
     #[test]

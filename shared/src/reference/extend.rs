@@ -106,11 +106,10 @@ where
         (e.tau - UNSPECIFIED_WINDOW).max(reference.t0),
         (e.tau + UNSPECIFIED_WINDOW).min(reference.tf),
     );
-    let unspecified: Vec<Mode> = (0..(1u64 << NC))
-        .map(|m| Mode(m as u32))
-        .filter(|m| {
-            e.before.is_subset_of(*m) && m.is_subset_of(e.after) && *m != e.before && *m != e.after
-        })
+    let unspecified: Vec<Mode> = e
+        .before
+        .lattice(e.after)
+        .filter(|m| *m != e.before && *m != e.after)
         .collect();
     let extend = |mode: Mode| {
         let x_tau = model.jump_map(mode, &pre);
