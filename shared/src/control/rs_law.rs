@@ -88,4 +88,95 @@ impl<const NX: usize, const NU: usize> InputLaw<NX, NU> for RsLaw<'_, NX, NU> {
         }
         self.clock.observe(event.after);
     }
+
+    /// Completed when the hybrid time is measurable: the current nominal
+    /// event's completed mode (or before the first event).
+    fn event_completed(&self, _mode: Mode) -> Option<bool> {
+        Some(self.clock.measurable())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::PlankBlock;
+    use crate::reference::plank_block::PlankBlockModel;
+    use crate::reference::{NominalEvent, Segment};
+    use crate::scenario::Scenario;
+    use crate::sim::{EventSimulator, HybridState, Observer, SimOptions};
+    use nalgebra::Vector3;
+
+    /// A lift of 100 N (five times the block's weight) from `t = 0.08 s`,
+    /// after the tilted block's left corner has landed.
+    struct Lift;
+    impl Segment<8, 3> for Lift {
+        fn state(&self, _t: f64) -> SVector<f64, 8> {
+            SVector::zeros()
+        }
+        fn input(&self, t: f64) -> Vector3<f64> {
+            Vector3::new(0.0, if t >= 0.08 { 100.0 } else { 0.0 }, 0.0)
+        }
+    }
+
+    /// A reference whose one nominal event goes from free flight to `after`,
+    /// every segment lifting the block.
+    fn reference(after: Mode) -> ExtendedReference<8, 3> {
+        let mut r = ExtendedReference::new(
+            0.0,
+            1.0,
+            vec![NominalEvent {
+                tau: 0.1,
+                before: Mode::FREE,
+                after,
+            }],
+        );
+        for (macro_index, mode) in [(0, Mode::FREE), (1, Mode(1)), (1, after)] {
+            r.insert(SegmentKey { macro_index, mode }, Box::new(Lift));
+        }
+        r
+    }
+
+    #[derive(Default)]
+    struct Modes(Vec<Mode>);
+    impl Observer<8> for Modes {
+        fn on_event(&mut self, e: &Event<8>) {
+            self.0.push(e.after);
+        }
+    }
+
+    #[test]
+    fn a_pulling_contact_leaves_the_model_once_the_current_nominal_event_is_completed() {
+        let model = PlankBlockModel::new(PlankBlock::from_scenario(
+            &Scenario::builtin("thesis").unwrap(),
+        ));
+        // Tilted: the left corner C_L (guard 1) lands first, at 0.067 s (the right one
+        // would follow at 0.117 s without the lift).
+        let x0 = SVector::<f64, 8>::from([1.0, 0.2, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let run = |after: Mode| {
+            let r = reference(after);
+            let mut sim = EventSimulator::new(model.clone(), SimOptions::default());
+            let mut st = HybridState {
+                t: 0.0,
+                x: x0,
+                mode: Mode::FREE,
+            };
+            let mut modes = Modes::default();
+            let result = sim.advance(&mut st, 0.15, &mut RsLaw::open_loop(&r), &mut modes);
+            (result, modes.0, sim.forces.pulled)
+        };
+        // The nominal event 01<-00 is completed once C_L is closed: lifting
+        // the block then pulls on a contact the model holds, so the model is left.
+        let (result, modes, _) = run(Mode(1));
+        assert_eq!(modes, vec![Mode(1)]);
+        let err = result
+            .expect_err("a completed event with a pulling contact")
+            .to_string();
+        assert!(err.contains("pulls") && err.contains("t = 0.08"), "{err}");
+        // The same lift during the event 11<-00 (mode 01 unspecified) is
+        // reported, not refused (Assumption 3.2 holds the corner).
+        let (result, modes, pulled) = run(Mode(3));
+        assert!(result.is_ok(), "{result:?}");
+        assert_eq!(modes, vec![Mode(1)]);
+        assert!(pulled);
+    }
 }

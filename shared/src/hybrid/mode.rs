@@ -179,7 +179,10 @@ mod tests {
         let all: Vec<_> = Mode::FREE.lattice(Mode::full(3)).collect();
         assert_eq!(all, (0..8).map(Mode).collect::<Vec<_>>());
         let some: Vec<_> = Mode(0b0001).lattice(Mode(0b1011)).collect();
-        assert_eq!(some, vec![Mode(0b0001), Mode(0b0011), Mode(0b1001), Mode(0b1011)]);
+        assert_eq!(
+            some,
+            vec![Mode(0b0001), Mode(0b0011), Mode(0b1001), Mode(0b1011)]
+        );
         assert_eq!(Mode(0b10).lattice(Mode(0b01)).count(), 0);
         assert_eq!(Mode(5).lattice(Mode(5)).collect::<Vec<_>>(), vec![Mode(5)]);
         // 32 guards: the two ends of a two-guard event among them, no overflow.

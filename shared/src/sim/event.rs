@@ -72,6 +72,12 @@ pub trait InputLaw<const NX: usize, const NU: usize> {
     fn input(&self, t: f64, x: &SVector<f64, NX>, mode: Mode) -> SVector<f64, NU>;
     /// Told about every event, in time order (for event-dependent laws such as (3.19)).
     fn on_event(&mut self, _event: &Event<NX>) {}
+    /// Whether `mode` completes the current nominal event (Section 3.2.2), for
+    /// a law that tracks the nominal events; `None` (the default) lets the
+    /// simulator take "every guard closed" as completion.
+    fn event_completed(&self, _mode: Mode) -> Option<bool> {
+        None
+    }
 }
 
 /// A zero-order hold: the same input whatever the state.
@@ -629,10 +635,13 @@ where
                 self.forces.pulled = true;
                 // A held contact may pull during the short single-contact
                 // phase (ERRATA: the thesis's model holds it, Assumption 3.2);
-                // with every contact closed (the nominal event completed) a
-                // pulling contact means the block would lift off: the model
+                // once the current nominal event is completed a pulling
+                // contact means the block would lift off: the model
                 // no longer describes the motion.
-                if self.options.check_domain && mode == Mode::full(NC) {
+                let completed = input
+                    .event_completed(mode)
+                    .unwrap_or(mode == Mode::full(NC));
+                if self.options.check_domain && completed {
                     return Err(SimError::Domain {
                         t,
                         violation: DomainViolation(format!(
