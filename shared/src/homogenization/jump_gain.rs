@@ -67,6 +67,30 @@ pub struct Selection {
     pub first_shift: f64,
     /// `Delta_c`: the event completing the nominal event is predicted at `tau + eps Delta_c`.
     pub completion_shift: f64,
+    /// The gap between the second and the first `a^T z` of the first step
+    /// (4.41): how far `z` is from the nearest cone boundary, in predicted
+    /// event time per unit `eps` [s]; `+inf` for an event of one guard.
+    pub margin: f64,
+    /// The smallest such gap over every step with a choice (`c - 1` steps):
+    /// small when a later sub-event is nearly simultaneous.
+    pub min_margin: f64,
+}
+
+/// The jump shaping conditions (4.41)-(4.43) of one mode sequence, for any
+/// number of guards: the sequence is selected when `n^T z(tau-) <= 0` for
+/// every normal `n`. Step `k` of the sequence closes guard `s_k` before each
+/// other open guard `s'`, which (4.41) predicts when
+/// `(a^{sigma_{k-1}+s_k <- sigma_{k-1}} - a^{sigma_{k-1}+s' <- sigma_{k-1}})^T
+/// G_{k-1} ... G_1 z <= 0`, so the normal is that difference mapped back
+/// through the individual gains of the earlier steps. A sequence of `c`
+/// guards has `c (c - 1) / 2` normals; for two guards the one normal of
+/// `11<-01<-00` is (4.42)/(5.21).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShapingCone<const NX: usize> {
+    /// Index into [`EventGains::sequences`].
+    pub sequence: usize,
+    /// The normals, step by step, each step's in increasing order of `s'`.
+    pub normals: Vec<SVector<f64, NX>>,
 }
 
 /// All jump gains of one nominal event `i`.
@@ -254,6 +278,11 @@ impl<const NX: usize> EventGains<NX> {
             .expect("gain of the lattice")
     }
 
+    /// The guards that take part in the event, in index order.
+    fn event_guards(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.guards).filter(|&i| self.after.is_closed(i) && !self.before.is_closed(i))
+    }
+
     /// The cone of `z = z(tau-)`: iterate (4.41), taking at each step the open
     /// guard with the earliest predicted event `a^T z`, and propagating `z`
     /// through the individual gain of that step. Ties go to the lowest guard index.
@@ -262,26 +291,33 @@ impl<const NX: usize> EventGains<NX> {
         let mut zk = *z;
         let mut tie = false;
         let (mut first_shift, mut completion_shift) = (f64::NAN, f64::NAN);
+        let (mut margin, mut min_margin) = (f64::INFINITY, f64::INFINITY);
         let mut closed = [Mode::FREE; 33];
         let mut steps = 0;
         while mode != self.after {
+            // The earliest predicted event and the runner-up's a^T z.
             let mut best: Option<(usize, f64)> = None;
-            for guard in (0..self.guards).filter(|&i| self.after.is_closed(i) && !mode.is_closed(i))
-            {
+            let mut second = f64::INFINITY;
+            for guard in self.event_guards().filter(|&i| !mode.is_closed(i)) {
                 let delta = self.step(mode, guard).a.dot(&zk);
                 match best {
                     None => best = Some((guard, delta)),
-                    Some((_, d)) => {
-                        let scale = 1e-12 * (d.abs() + delta.abs()).max(1e-300);
-                        if (delta - d).abs() <= scale {
-                            tie = true;
-                        } else if delta < d {
-                            best = Some((guard, delta));
-                        }
+                    Some((_, d)) if delta < d && !tied(d, delta) => {
+                        second = d;
+                        best = Some((guard, delta));
                     }
+                    Some(_) => second = second.min(delta),
                 }
             }
             let (guard, delta) = best.expect("an open guard remains");
+            if second.is_finite() {
+                tie |= tied(delta, second);
+                let gap = (second - delta).abs();
+                if steps == 0 {
+                    margin = gap;
+                }
+                min_margin = min_margin.min(gap);
+            }
             if steps == 0 {
                 first_shift = delta;
             }
@@ -301,6 +337,8 @@ impl<const NX: usize> EventGains<NX> {
             tie,
             first_shift,
             completion_shift,
+            margin,
+            min_margin,
         }
     }
 
@@ -315,12 +353,42 @@ impl<const NX: usize> EventGains<NX> {
         self.step(self.before, guard).a
     }
 
-    /// For two guards: the jump shaping condition (4.42)/(5.21):
-    /// `(a^{01<-00} - a^{10<-00})^T z <= 0` selects `11<-01<-00`.
-    pub fn shaping(&self) -> Option<SVector<f64, NX>> {
-        let g: Vec<usize> = (0..self.guards)
-            .filter(|&i| self.after.is_closed(i) && !self.before.is_closed(i))
-            .collect();
-        (g.len() == 2).then(|| self.first_a(g[0]) - self.first_a(g[1]))
+    /// The jump shaping conditions of every sequence (4.41)-(4.43), in the
+    /// order of [`EventGains::sequences`]. Together the cones cover the
+    /// whole space of `z(tau-)`, and [`EventGains::select`] picks the
+    /// sequence whose cone holds `z` (up to ties on the boundaries).
+    pub fn shaping_cones(&self) -> Vec<ShapingCone<NX>> {
+        self.sequences
+            .iter()
+            .enumerate()
+            .map(|(index, s)| {
+                let mut back = SMatrix::<f64, NX, NX>::identity();
+                let mut normals = Vec::new();
+                for w in s.sequence.0.windows(2) {
+                    let (from, to) = (w[0], w[1]);
+                    let chosen = self.step(from, Mode(to.0 & !from.0).0.trailing_zeros() as usize);
+                    for other in self.event_guards().filter(|&i| !to.is_closed(i)) {
+                        normals.push(back.transpose() * (chosen.a - self.step(from, other).a));
+                    }
+                    back = chosen.gain * back;
+                }
+                ShapingCone {
+                    sequence: index,
+                    normals,
+                }
+            })
+            .collect()
     }
+
+    /// For two guards, the one shaping normal of (4.42)/(5.21):
+    /// `(a^{01<-00} - a^{10<-00})^T z <= 0` selects `11<-01<-00` (the first
+    /// of [`EventGains::shaping_cones`]; the other sequence's is its negative).
+    pub fn shaping(&self) -> Option<SVector<f64, NX>> {
+        (self.event_guards().count() == 2).then(|| self.shaping_cones()[0].normals[0])
+    }
+}
+
+/// Two predicted event times equal to 12 digits: a cone boundary.
+fn tied(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * (a.abs() + b.abs()).max(1e-300)
 }

@@ -18,7 +18,9 @@ mod transition;
 #[cfg(test)]
 mod many_guards_tests;
 
-pub use jump_gain::{EventGains, HomogenizationError, IndividualGain, Selection, SequenceGain};
+pub use jump_gain::{
+    EventGains, HomogenizationError, IndividualGain, Selection, SequenceGain, ShapingCone,
+};
 pub use local_model::{LocalModel, LocalTrajectory};
 pub use transition::{MAX_SUBSTEP, TickTransition, grid_transitions, tick_transitions, transition};
 
