@@ -105,18 +105,23 @@ pub fn spd_solve<T: Real, const N: usize, const K: usize>(
 }
 
 /// Solve a general square system `A x = b` by Gaussian elimination with
-/// partial pivoting on the real part. Returns `None` for a singular matrix.
-pub fn lu_solve<const N: usize>(
-    a: &SMatrix<f64, N, N>,
-    b: &SVector<f64, N>,
-) -> Option<SVector<f64, N>> {
+/// partial pivoting on the real part (for dual numbers the derivatives are
+/// carried along). Returns `None` for a singular matrix.
+pub fn lu_solve<T: Real, const N: usize>(
+    a: &SMatrix<T, N, N>,
+    b: &SVector<T, N>,
+) -> Option<SVector<T, N>> {
     let mut m = *a;
     let mut x = *b;
     for col in 0..N {
-        let (piv, val) = (col..N)
-            .map(|r| (r, m[(r, col)].abs()))
-            .fold((col, -1.0), |acc, e| if e.1 > acc.1 { e } else { acc });
-        if val.is_nan() || val <= 1e-300 {
+        let (piv, val) =
+            (col..N)
+                .map(|r| (r, m[(r, col)].abs()))
+                .fold(
+                    (col, T::from(-1.0)),
+                    |acc, e| if e.1 > acc.1 { e } else { acc },
+                );
+        if !val.is_finite() || val <= T::from(1e-300) {
             return None;
         }
         m.swap_rows(piv, col);
@@ -124,9 +129,11 @@ pub fn lu_solve<const N: usize>(
         for r in (col + 1)..N {
             let f = m[(r, col)] / m[(col, col)];
             for c in col..N {
-                m[(r, c)] -= f * m[(col, c)];
+                let d = f * m[(col, c)];
+                m[(r, c)] -= d;
             }
-            x[r] -= f * x[col];
+            let d = f * x[col];
+            x[r] -= d;
         }
     }
     for r in (0..N).rev() {
@@ -142,6 +149,21 @@ pub fn lu_solve<const N: usize>(
 /// True when every entry is finite.
 pub fn all_finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
     m.iter().all(|v| v.is_finite())
+}
+
+/// Deterministic pseudo-random numbers in [lo, hi) (xorshift), so tests
+/// need no extra dependency and are reproducible.
+#[cfg(test)]
+pub(crate) fn samples(seed: u64, n: usize, lo: f64, hi: f64) -> Vec<f64> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            lo + (hi - lo) * ((s >> 11) as f64 / (1u64 << 53) as f64)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -15,11 +15,13 @@ mod ground;
 mod plank_block;
 mod plank_block_global;
 mod superfluous;
+mod tripod;
 
 pub use ground::Ground;
 pub use plank_block::PlankBlock;
 pub use plank_block_global::GlobalPlankBlock;
 pub use superfluous::{SuperfluousCheck, superfluous_contact_angle};
+pub use tripod::{Tripod, TripodState, WorldTripod};
 
 use crate::hybrid::Mode;
 use crate::math::Real;
@@ -47,6 +49,29 @@ pub trait MechanicalSystem<const NQ: usize, const NC: usize, const NU: usize>:
     /// `(d/dt W^T) v`, the velocity-dependent part of the normal contact
     /// acceleration `xi_dot = W^T vdot + (d/dt W^T) v` (5.12).
     fn contact_curvature<T: Real>(&self, q: &SVector<T, NQ>, v: &SVector<T, NQ>) -> SVector<T, NC>;
+    /// `M(q) a` (what the linearization (4.32) differentiates in `q`); by
+    /// default through [`Self::mass_matrix`]. A system whose matrices are
+    /// sparse may compute the product directly: with dual numbers that is
+    /// several times cheaper.
+    fn mass_matrix_times<T: Real>(&self, q: &SVector<T, NQ>, a: &SVector<T, NQ>) -> SVector<T, NQ> {
+        self.mass_matrix(q) * a
+    }
+    /// `S(q) u`; by default through [`Self::input_matrix`].
+    fn input_times<T: Real>(&self, q: &SVector<T, NQ>, u: &SVector<T, NU>) -> SVector<T, NQ> {
+        self.input_matrix(q) * u
+    }
+    /// `(W(q) lambda, W(q)^T a, W(q)^T v)`; by default through
+    /// [`Self::contact_jacobian`].
+    fn contact_products<T: Real>(
+        &self,
+        q: &SVector<T, NQ>,
+        lambda: &SVector<T, NC>,
+        a: &SVector<T, NQ>,
+        v: &SVector<T, NQ>,
+    ) -> (SVector<T, NQ>, SVector<T, NC>, SVector<T, NC>) {
+        let w = self.contact_jacobian(q);
+        (w * lambda, w.transpose() * a, w.transpose() * v)
+    }
     /// Total mechanical energy (kinetic plus potential), for conservation checks.
     fn energy(&self, q: &SVector<f64, NQ>, v: &SVector<f64, NQ>) -> f64;
     /// Baumgarte parameter `eta` of (F.1), from the system's highest contact

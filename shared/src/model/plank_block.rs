@@ -222,25 +222,12 @@ impl MechanicalSystem<4, 2, 3> for PlankBlock {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::samples;
     use crate::model::GlobalPlankBlock;
     use crate::scenario::Scenario;
 
     fn thesis() -> PlankBlock {
         PlankBlock::from_scenario(&Scenario::builtin("thesis").unwrap())
-    }
-
-    /// Deterministic pseudo-random numbers in [lo, hi) (xorshift), so tests
-    /// need no extra dependency and are reproducible.
-    pub(crate) fn samples(seed: u64, n: usize, lo: f64, hi: f64) -> Vec<f64> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                lo + (hi - lo) * ((s >> 11) as f64 / (1u64 << 53) as f64)
-            })
-            .collect()
     }
 
     #[test]
