@@ -79,15 +79,17 @@ where
         // D_x F at the solution, by forward-mode AD with (u, vdot, lambda) fixed.
         let (qd, vd) = Self::split(&seeded(x));
         let ad = lift(&d.acceleration);
-        let mut f1 = self.system.mass_matrix(&qd) * ad
+        let mut f1 = self.system.mass_matrix_times(&qd, &ad)
             - self.system.bias_forces(&qd, &vd)
-            - self.system.input_matrix(&qd) * lift::<DualSVec64<NX>, NU>(u);
+            - self.system.input_times(&qd, &lift::<DualSVec64<NX>, NU>(u));
         // In free flight there are no contact terms (and `saddle` ignores W).
         let (mut f2x, mut w) = (SMatrix::<f64, NC, NX>::zeros(), SMatrix::zeros());
         if mode != Mode::FREE {
-            let wd = self.system.contact_jacobian(&qd);
-            f1 -= wd * lift(&d.contact_forces);
-            f2x = derivatives(&(wd.transpose() * ad + self.constraint_bias(&qd, &vd, &wd)));
+            let (w_lambda, w_a, xi) =
+                self.system
+                    .contact_products(&qd, &lift(&d.contact_forces), &ad, &vd);
+            f1 -= w_lambda;
+            f2x = derivatives(&(w_a + self.constraint_bias(&qd, &vd, &xi)));
             w = self.system.contact_jacobian(&q);
         }
         let f1x = derivatives(&f1);

@@ -10,6 +10,9 @@ mod linearize;
 mod mode;
 mod system;
 
+#[cfg(test)]
+mod three_guards_tests;
+
 pub use linearize::Linearization;
 pub use mode::{Mode, ModeSequence, mode_sequences};
 pub use system::{Baumgarte, ConstrainedDynamics, HybridModel};

@@ -97,8 +97,13 @@ where
             });
         }
         let w = self.system.contact_jacobian(&q);
-        let (acceleration, contact_forces) =
-            Self::saddle(mode, &m, &w, &rhs, &-self.constraint_bias(&q, &v, &w))?;
+        let (acceleration, contact_forces) = Self::saddle(
+            mode,
+            &m,
+            &w,
+            &rhs,
+            &-self.constraint_bias(&q, &v, &(w.transpose() * v)),
+        )?;
         Some(ConstrainedDynamics {
             acceleration,
             contact_forces,
@@ -106,16 +111,16 @@ where
     }
 
     /// The terms of the stabilized contact constraint (F.1) other than
-    /// `W^T vdot`: `(d/dt W^T) v + 2 eta beta xi + eta^2 h`, `xi = W^T v`.
+    /// `W^T vdot`: `(d/dt W^T) v + 2 eta beta xi + eta^2 h`, given `xi = W^T v`.
     pub(crate) fn constraint_bias<T: Real>(
         &self,
         q: &SVector<T, NQ>,
         v: &SVector<T, NQ>,
-        w: &SMatrix<T, NQ, NC>,
+        xi: &SVector<T, NC>,
     ) -> SVector<T, NC> {
         let (eta, beta) = (self.baumgarte.eta, self.baumgarte.beta);
         self.system.contact_curvature(q, v)
-            + (w.transpose() * v) * T::from(2.0 * eta * beta)
+            + xi * T::from(2.0 * eta * beta)
             + self.system.contact_distances(q) * T::from(eta * eta)
     }
 
