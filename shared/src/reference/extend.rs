@@ -13,10 +13,12 @@ use crate::sim::{DenseTrajectory, IntegrationError, Tolerances};
 use nalgebra::SVector;
 use std::sync::Arc;
 
-/// A segment obtained by integration, with the input it was integrated under.
+/// A segment obtained by integration, with the segment whose input it was
+/// integrated under (the ante-event segment: its extended feedforward and
+/// that feedforward's rate).
 pub struct NumericSegment<const NX: usize, const NU: usize> {
     trajectory: DenseTrajectory<NX>,
-    input: Arc<dyn Fn(f64) -> SVector<f64, NU> + Send + Sync>,
+    input: Arc<dyn Segment<NX, NU>>,
 }
 
 impl<const NX: usize, const NU: usize> Segment<NX, NU> for NumericSegment<NX, NU> {
@@ -31,12 +33,33 @@ impl<const NX: usize, const NU: usize> Segment<NX, NU> for NumericSegment<NX, NU
         }
     }
     fn input(&self, t: f64) -> SVector<f64, NU> {
-        (self.input)(t)
+        self.input.input(t)
+    }
+    fn input_rate(&self, t: f64) -> SVector<f64, NU> {
+        self.input.input_rate(t)
     }
 }
 
+/// How far an unspecified mode's extended segment reaches from `tau`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExtensionDomain {
+    /// The whole window `tau +- UNSPECIFIED_WINDOW`, wherever the flow goes
+    /// (the plank-block's segments: backward from `tau` they leave the
+    /// model's validity domain within a few milliseconds, `theta_l` reaches
+    /// -143 rad at `tau - 0.5`, and are kept as computed).
+    Window,
+    /// The window, ended where the flow leaves the model's validity domain in
+    /// that mode (the tripod: beyond it the flow soon reaches the Euler
+    /// angles' singularity, and integrating the explosion to the window's
+    /// end costs seconds).
+    ValidStates,
+}
+
 /// Integrate `mode`'s vector field from `(tau, x_tau)` backward to `t_lo` and
-/// forward to `t_hi` under the extended input `input`, ignoring guards. The
+/// forward to `t_hi` under the extended input of segment `input`, ignoring
+/// guards; where the flow fails (or, with [`ExtensionDomain::ValidStates`],
+/// leaves the validity domain) before the window's end, the segment ends
+/// short of it ([`TRUNCATION_KEEP`]) and is NaN beyond. The
 /// two halves are independent and run on two threads (the machines have two
 /// cores; they are most of a Bundle's design time).
 pub fn extend_by_integration<
@@ -51,15 +74,35 @@ pub fn extend_by_integration<
     tau: f64,
     x_tau: &SVector<f64, NX>,
     (t_lo, t_hi): (f64, f64),
-    input: Arc<dyn Fn(f64) -> SVector<f64, NU> + Send + Sync>,
+    input: Arc<dyn Segment<NX, NU>>,
     tol: Tolerances,
+    domain: ExtensionDomain,
 ) -> Result<NumericSegment<NX, NU>, IntegrationError>
 where
     S: MechanicalSystem<NQ, NC, NU> + Sync,
 {
     let half = |t_end: f64| {
-        let mut f = |t: f64, x: &SVector<f64, NX>| model.vector_field(mode, x, &input(t));
-        DenseTrajectory::integrate(&mut f, tau, x_tau, t_end, tol, 0.01)
+        let mut f = |t: f64, x: &SVector<f64, NX>| {
+            let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(x);
+            if domain == ExtensionDomain::ValidStates
+                && model.system.validity(&q, &v, mode).is_err()
+            {
+                SVector::from_element(f64::NAN)
+            } else {
+                model.vector_field(mode, x, &input.input(t))
+            }
+        };
+        let mut end = t_end;
+        loop {
+            match DenseTrajectory::integrate(&mut f, tau, x_tau, end, tol, 0.01) {
+                Err(e) if (failure_time(&e) - tau).abs() > TRUNCATION_MIN => {
+                    // The flow does not exist that far (it reaches a
+                    // singularity of the model): keep the part that does.
+                    end = tau + TRUNCATION_KEEP * (failure_time(&e) - tau);
+                }
+                result => return result,
+            }
+        }
     };
     let (back, fwd) = std::thread::scope(|s| {
         let back = s.spawn(|| half(t_lo));
@@ -72,6 +115,24 @@ where
     })
 }
 
+/// Where an integration gave up.
+fn failure_time(e: &IntegrationError) -> f64 {
+    match *e {
+        IntegrationError::NotFinite { t }
+        | IntegrationError::TooManySteps { t, .. }
+        | IntegrationError::StepUnderflow { t, .. } => t,
+    }
+}
+
+/// An extended segment whose flow fails (e.g. an unspecified mode's
+/// backward flow under the free-flight feedforward driving the body into
+/// the Euler angles' singularity) keeps this fraction of the way from
+/// `tau` to the failure, and is NaN beyond; one failing within
+/// `TRUNCATION_MIN` of `tau` is an error.
+const TRUNCATION_KEEP: f64 = 0.9;
+/// See [`TRUNCATION_KEEP`] [s].
+const TRUNCATION_MIN: f64 = 1e-3;
+
 /// Half-width of the window around `tau` on which the unspecified modes'
 /// extended segments are integrated [s]: perturbed events happen within a few
 /// tenths of a second of `tau` (0.84-0.90 s for case2 and 1.05-1.12 s for
@@ -82,7 +143,7 @@ pub const UNSPECIFIED_WINDOW: f64 = 0.5;
 /// `event` (1-based): each mode strictly between the event's ante- and
 /// post-event modes starts at `g^{sigma <- sigma_0}(alpha(tau-))` (unique by
 /// associativity, Assumption 4.1) and flows under the ante-event feedforward
-/// `ante` (B.28) on `tau +- UNSPECIFIED_WINDOW`. Works for any number of guards;
+/// of segment `ante` (B.28) on `tau +- UNSPECIFIED_WINDOW`. Works for any number of guards;
 /// the modes' integrations run on one thread each.
 pub fn insert_unspecified_segments<
     S,
@@ -94,8 +155,9 @@ pub fn insert_unspecified_segments<
     reference: &mut ExtendedReference<NX, NU>,
     model: &HybridModel<S, NQ, NX, NC, NU>,
     event: usize,
-    ante: Arc<dyn Fn(f64) -> SVector<f64, NU> + Send + Sync>,
+    ante: Arc<dyn Segment<NX, NU>>,
     tol: Tolerances,
+    domain: ExtensionDomain,
 ) -> Result<(), IntegrationError>
 where
     S: MechanicalSystem<NQ, NC, NU> + Sync,
@@ -113,7 +175,16 @@ where
         .collect();
     let extend = |mode: Mode| {
         let x_tau = model.jump_map(mode, &pre);
-        extend_by_integration(model, mode, e.tau, &x_tau, window, ante.clone(), tol)
+        extend_by_integration(
+            model,
+            mode,
+            e.tau,
+            &x_tau,
+            window,
+            ante.clone(),
+            tol,
+            domain,
+        )
     };
     let segments: Vec<_> = std::thread::scope(|s| {
         let threads: Vec<_> = unspecified

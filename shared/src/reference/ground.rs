@@ -6,8 +6,8 @@
 //! flat floor are all equal (E.13): a linear local model.
 
 use super::{
-    ExtendedReference, NominalEvent, Quintic, Segment, SegmentKey, constrained_inverse_dynamics,
-    insert_unspecified_segments,
+    ExtendedReference, ExtensionDomain, NominalEvent, Quintic, Segment, SegmentKey,
+    constrained_inverse_dynamics, insert_unspecified_segments,
 };
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::Ground;
@@ -99,10 +99,7 @@ pub fn design(
             after: Mode::full(2),
         }],
     );
-    let ante: Arc<dyn Fn(f64) -> Vector3<f64> + Send + Sync> = {
-        let free = free.clone();
-        Arc::new(move |t| free.input(t))
-    };
+    let ante: Arc<dyn Segment<6, 3>> = free.clone();
     r.insert(
         SegmentKey {
             macro_index: 0,
@@ -126,6 +123,7 @@ pub fn design(
             rtol: 1e-13,
             atol: 1e-13,
         },
+        ExtensionDomain::Window,
     )?;
     Ok(r)
 }

@@ -13,11 +13,13 @@ pub mod ground;
 mod inverse_dynamics;
 pub mod plank_block;
 mod quintic;
+pub mod tripod;
 
 pub use extend::{
-    NumericSegment, UNSPECIFIED_WINDOW, extend_by_integration, insert_unspecified_segments,
+    ExtensionDomain, NumericSegment, UNSPECIFIED_WINDOW, extend_by_integration,
+    insert_unspecified_segments,
 };
-pub use inverse_dynamics::constrained_inverse_dynamics;
+pub use inverse_dynamics::{constrained_inverse_dynamics, inverse_dynamics_along};
 pub use quintic::{Jet, Quintic};
 
 use crate::hybrid::Mode;

@@ -19,8 +19,8 @@
 //! `g^{sigma<-00}(alpha^{00}(tau))` under the ante-event feedforward.
 
 use super::{
-    ExtendedReference, NominalEvent, Quintic, Segment, SegmentKey, constrained_inverse_dynamics,
-    insert_unspecified_segments,
+    ExtendedReference, ExtensionDomain, NominalEvent, Quintic, Segment, SegmentKey,
+    constrained_inverse_dynamics, insert_unspecified_segments,
 };
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::{GlobalPlankBlock, PlankBlock, superfluous_contact_angle};
@@ -267,10 +267,7 @@ pub fn design(
             after: full,
         }],
     );
-    let ante: Arc<dyn Fn(f64) -> Input + Send + Sync> = {
-        let free = free.clone();
-        Arc::new(move |t| free.input(t))
-    };
+    let ante: Arc<dyn Segment<8, 3>> = free.clone();
     reference.insert(
         SegmentKey {
             macro_index: 0,
@@ -285,7 +282,7 @@ pub fn design(
         },
         Box::new(contact),
     );
-    insert_unspecified_segments(&mut reference, model, 1, ante, tol)?;
+    insert_unspecified_segments(&mut reference, model, 1, ante, tol, ExtensionDomain::Window)?;
     let mut psi_gradient = State::zeros();
     psi_gradient
         .fixed_rows_mut::<4>(0)
