@@ -26,3 +26,5 @@ pub use transition::{MAX_SUBSTEP, TickTransition, grid_transitions, tick_transit
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tripod_tests;

@@ -2,10 +2,10 @@
 //! numbers and, decisively, against the hybrid plant itself.
 
 use super::{EventGains, LocalModel, LocalTrajectory};
-use crate::control::RsLaw;
 use crate::scenario::{Case, Scenario};
 use crate::sim::{EventSimulator, SimOptions, Tolerances};
 use crate::study::{PlankBlockSetup, run_episode};
+use crate::system::{Setup, System};
 use crate::thesis::{Agreement, compare_jump_gains};
 use nalgebra::SVector;
 
@@ -13,7 +13,7 @@ fn setup() -> PlankBlockSetup {
     PlankBlockSetup::new(&Scenario::builtin("thesis").unwrap()).unwrap()
 }
 
-const TIGHT: Tolerances = Tolerances {
+pub(super) const TIGHT: Tolerances = Tolerances {
     rtol: 1e-12,
     atol: 1e-12,
 };
@@ -126,19 +126,25 @@ fn a_non_transversal_guard_is_a_clear_error() {
     );
 }
 
-/// `|(x_eps(t) - alphabar(t))/eps - z(t)|` at `times` for the open-loop plant.
+/// `|(x_eps(t) - alphabar(t))/eps - z(t)|` at `times` for the plant under
+/// the open-loop feedforward or the closed-loop RS law, from
+/// `x(t0) = alpha(t0) + eps direction`.
 ///
 /// The plant is simulated as a mathematical hybrid system: the plank is
 /// treated as long enough (no domain check), as in the thesis's own
 /// simulations, because for case2 `|z(3)|` is about 4000 and the block
 /// would slide past the plank's end for every eps >= 1e-4.
-fn first_order_residuals(
-    s: &PlankBlockSetup,
-    traj: &LocalTrajectory<8>,
-    case: Case,
+pub(super) fn first_order_residuals<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    s: &Setup<Y, NQ, NX, NC, NU>,
+    traj: &LocalTrajectory<NX>,
+    direction: &[f64; NX],
+    closed: bool,
     eps: f64,
     times: &[f64],
-) -> Vec<f64> {
+) -> Vec<f64>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     let options = SimOptions {
         tol: TIGHT,
         simultaneity: 1e-12,
@@ -146,12 +152,12 @@ fn first_order_residuals(
         ..SimOptions::default()
     };
     let mut sim = EventSimulator::new(s.model.clone(), options);
-    let mut law = RsLaw::open_loop(&s.reference);
+    let mut law = s.law(closed);
     let ep = run_episode(
         &mut sim,
         &s.reference,
         &mut law,
-        &s.initial_state(eps, &case.direction()),
+        &s.initial_state(eps, direction),
         times,
     );
     assert!(ep.stopped.is_none(), "{:?}", ep.stopped);
@@ -173,7 +179,7 @@ fn first_order_residuals(
 /// with tolerances 1e-12 (reference, plant and local model integrations).
 const FLOOR: f64 = 1e-9;
 
-fn assert_first_order(label: &str, eps: &[f64], errs: &[Vec<f64>], times: &[f64]) {
+pub(super) fn assert_first_order(label: &str, eps: &[f64], errs: &[Vec<f64>], times: &[f64]) {
     for (j, &t) in times.iter().enumerate() {
         let e: Vec<f64> = errs.iter().map(|v| v[j]).collect();
         let absolute: Vec<f64> = e.iter().zip(eps).map(|(e, eps)| e * eps).collect();
@@ -209,7 +215,7 @@ fn the_local_model_predicts_the_open_loop_plant_to_first_order() {
             .unwrap();
         let errs: Vec<Vec<f64>> = eps
             .iter()
-            .map(|&e| first_order_residuals(&s, &traj, case, e, &times))
+            .map(|&e| first_order_residuals(&s, &traj, &case.direction(), false, e, &times))
             .collect();
         assert_first_order(&format!("{case}"), &eps, &errs, &times);
     }
@@ -235,7 +241,7 @@ fn the_wrong_cone_does_not_predict_case1() {
     let times = [1.2, 1.8, 3.0];
     let errs: Vec<Vec<f64>> = [1e-2, 1e-3, 1e-4]
         .iter()
-        .map(|&e| first_order_residuals(&s, &traj, Case::Case1, e, &times))
+        .map(|&e| first_order_residuals(&s, &traj, &Case::Case1.direction(), false, e, &times))
         .collect();
     for j in 0..times.len() {
         // The error stays O(1) instead of shrinking with eps.
