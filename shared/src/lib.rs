@@ -12,6 +12,7 @@ pub mod say;
 pub mod scenario;
 pub mod sim;
 pub mod study;
+pub mod system;
 pub mod thesis;
 pub mod transport;
 pub mod wire;

@@ -61,12 +61,15 @@ impl fmt::Display for Case {
     }
 }
 
-/// An unknown case name given to [`Case::from_str`].
+/// An unknown case name given to [`Case::from_str`] (or
+/// `TripodCase::from_str`).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown case {given:?} (expected case1, case2 or case3)")]
+#[error("unknown case {given:?} (expected {expected})")]
 pub struct ParseCaseError {
     /// The text that was given.
     pub given: String,
+    /// The accepted names, e.g. `"case1, case2 or case3"`.
+    pub expected: &'static str,
 }
 
 impl FromStr for Case {
@@ -78,6 +81,7 @@ impl FromStr for Case {
             .find(|c| c.as_str() == s)
             .ok_or_else(|| ParseCaseError {
                 given: s.to_owned(),
+                expected: "case1, case2 or case3",
             })
     }
 }

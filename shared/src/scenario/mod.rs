@@ -44,6 +44,8 @@
 
 mod case;
 mod raw;
+mod system;
+mod tripod;
 mod validate;
 
 #[cfg(test)]
@@ -55,6 +57,12 @@ use std::path::Path;
 use serde::Serialize;
 
 pub use case::{Case, ParseCaseError};
+pub use system::SystemScenario;
+pub use tripod::{
+    Body as TripodBody, Control as TripodControl, End as TripodEnd, Impact as TripodImpact,
+    Perturbation as TripodPerturbation, Plank as TripodPlank, Reference as TripodReference,
+    Start as TripodStart, TRIPOD_SYSTEM, TRIPOD_TOML, TripodCase, TripodScenario,
+};
 
 /// The embedded TOML text of the built-in scenario `thesis` (exactly the
 /// file shown in `SCENARIO.md`).
@@ -352,7 +360,7 @@ impl ScenarioError {
 }
 
 /// FNV-1a, 64 bit.
-fn fnv1a64(bytes: &[u8]) -> u64 {
+pub(crate) fn fnv1a64(bytes: &[u8]) -> u64 {
     const OFFSET_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
     const PRIME: u64 = 0x0000_0100_0000_01b3;
     let mut hash = OFFSET_BASIS;
@@ -402,28 +410,10 @@ impl Scenario {
     /// A built-in scenario by name, or else a scenario file by path (a
     /// built-in name takes precedence over a file of the same name; write
     /// `./thesis` for the file). A missing file gives an error naming the
-    /// path and listing the built-in names.
+    /// path and listing the built-in names; a scenario of another system
+    /// (`system = "tripod"`) is refused naming the key `system`.
     pub fn load(name_or_path: &str) -> Result<Scenario, ScenarioError> {
-        if let Some(s) = Scenario::builtin(name_or_path) {
-            return Ok(s);
-        }
-        let builtins = BUILTIN_NAMES.join(", ");
-        match std::fs::read_to_string(name_or_path) {
-            Ok(text) => Scenario::from_toml_str(&text, name_or_path),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(ScenarioError::new(
-                name_or_path,
-                None,
-                format!(
-                    "no such file `{name_or_path}`, and no built-in scenario of that name \
-                     (built-in: {builtins})"
-                ),
-            )),
-            Err(e) => Err(ScenarioError::new(
-                name_or_path,
-                None,
-                format!("cannot read `{name_or_path}`: {e} (built-in scenarios: {builtins})"),
-            )),
-        }
+        SystemScenario::load(name_or_path)?.into_plank_block(name_or_path)
     }
 
     /// The same scenario with the perturbation direction of `case`

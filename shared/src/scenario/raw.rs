@@ -28,6 +28,7 @@ pub(super) fn parse(
         &table,
         &[
             "name",
+            "system",
             "gravity",
             "model",
             "block",
@@ -38,6 +39,8 @@ pub(super) fn parse(
         ],
     )?;
 
+    // `system` names the registered system; this parser reads the plank-block's.
+    top.choice("system", &[("plank-block", ())])?;
     let name = top.string("name")?.unwrap_or(default_name).to_owned();
     let gravity = top.number("gravity")?.unwrap_or(9.81);
     let model = top
@@ -141,15 +144,7 @@ pub(super) fn parse(
             rate_hz: c.number("rate_hz")?.unwrap_or(DEFAULT_CONTROL.rate_hz),
             free: c.gains("free", DEFAULT_CONTROL.free)?,
             contact: c.gains("contact", DEFAULT_CONTROL.contact)?,
-            unspecified: c
-                .choice(
-                    "unspecified",
-                    &[
-                        ("feedforward", UnspecifiedStrategy::Feedforward),
-                        ("hold-feedback", UnspecifiedStrategy::HoldFeedback),
-                    ],
-                )?
-                .unwrap_or(DEFAULT_CONTROL.unspecified),
+            unspecified: c.unspecified("unspecified", DEFAULT_CONTROL.unspecified)?,
             contact_mapping: c
                 .choice(
                     "contact_mapping",
@@ -203,7 +198,7 @@ fn default_perturbation() -> Perturbation {
 
 /// A one-line syntax error naming the line and column (1-based, in
 /// characters) of the offending text.
-fn syntax_error(text: &str, origin: &str, e: &toml::de::Error) -> ScenarioError {
+pub(super) fn syntax_error(text: &str, origin: &str, e: &toml::de::Error) -> ScenarioError {
     let detail = e.message().split_whitespace().collect::<Vec<_>>().join(" ");
     let message = match e.span() {
         Some(span) => {
@@ -271,7 +266,7 @@ fn as_number(v: &Value) -> Option<f64> {
 }
 
 /// A table being read, with its dotted path and its allowed keys.
-struct Reader<'a> {
+pub(super) struct Reader<'a> {
     origin: &'a str,
     path: String,
     table: &'a Table,
@@ -280,7 +275,7 @@ struct Reader<'a> {
 impl<'a> Reader<'a> {
     /// Refuses the first unknown key of `table` (document order if the
     /// table preserves it, else sorted).
-    fn new(
+    pub(super) fn new(
         origin: &'a str,
         path: String,
         table: &'a Table,
@@ -317,7 +312,7 @@ impl<'a> Reader<'a> {
         }
     }
 
-    fn error(&self, key: &str, message: String) -> ScenarioError {
+    pub(super) fn error(&self, key: &str, message: String) -> ScenarioError {
         ScenarioError::new(self.origin, Some(key), message)
     }
 
@@ -328,7 +323,7 @@ impl<'a> Reader<'a> {
         )
     }
 
-    fn number(&self, k: &str) -> Result<Option<f64>, ScenarioError> {
+    pub(super) fn number(&self, k: &str) -> Result<Option<f64>, ScenarioError> {
         match self.table.get(k) {
             None => Ok(None),
             Some(v) => as_number(v)
@@ -337,14 +332,14 @@ impl<'a> Reader<'a> {
         }
     }
 
-    fn required_number(&self, k: &str) -> Result<f64, ScenarioError> {
+    pub(super) fn required_number(&self, k: &str) -> Result<f64, ScenarioError> {
         self.number(k)?.ok_or_else(|| {
             let key = self.key(k);
             self.error(&key, format!("missing required key `{key}`"))
         })
     }
 
-    fn string(&self, k: &str) -> Result<Option<&'a str>, ScenarioError> {
+    pub(super) fn string(&self, k: &str) -> Result<Option<&'a str>, ScenarioError> {
         match self.table.get(k) {
             None => Ok(None),
             Some(Value::String(s)) => Ok(Some(s.as_str())),
@@ -353,7 +348,11 @@ impl<'a> Reader<'a> {
     }
 
     /// A string key restricted to `choices` (TOML spelling, value).
-    fn choice<T: Copy>(&self, k: &str, choices: &[(&str, T)]) -> Result<Option<T>, ScenarioError> {
+    pub(super) fn choice<T: Copy>(
+        &self,
+        k: &str,
+        choices: &[(&str, T)],
+    ) -> Result<Option<T>, ScenarioError> {
         let Some(s) = self.string(k)? else {
             return Ok(None);
         };
@@ -369,7 +368,11 @@ impl<'a> Reader<'a> {
         }
     }
 
-    fn table(&self, k: &str, allowed: &[&str]) -> Result<Option<Reader<'a>>, ScenarioError> {
+    pub(super) fn table(
+        &self,
+        k: &str,
+        allowed: &[&str],
+    ) -> Result<Option<Reader<'a>>, ScenarioError> {
         match self.table.get(k) {
             None => Ok(None),
             Some(Value::Table(t)) => Reader::new(self.origin, self.key(k), t, allowed).map(Some),
@@ -377,15 +380,36 @@ impl<'a> Reader<'a> {
         }
     }
 
-    fn required_table(&self, k: &str, allowed: &[&str]) -> Result<Reader<'a>, ScenarioError> {
+    pub(super) fn required_table(
+        &self,
+        k: &str,
+        allowed: &[&str],
+    ) -> Result<Reader<'a>, ScenarioError> {
         self.table(k, allowed)?.ok_or_else(|| {
             let key = self.key(k);
             self.error(&key, format!("missing required table `[{key}]`"))
         })
     }
 
+    /// `"feedforward"` (3.18) or `"hold-feedback"` (3.19), else `default`.
+    pub(super) fn unspecified(
+        &self,
+        k: &str,
+        default: UnspecifiedStrategy,
+    ) -> Result<UnspecifiedStrategy, ScenarioError> {
+        Ok(self
+            .choice(
+                k,
+                &[
+                    ("feedforward", UnspecifiedStrategy::Feedforward),
+                    ("hold-feedback", UnspecifiedStrategy::HoldFeedback),
+                ],
+            )?
+            .unwrap_or(default))
+    }
+
     /// `{ kp = ..., kd = ... }`, each key defaulting to `default`.
-    fn gains(&self, k: &str, default: Gains) -> Result<Gains, ScenarioError> {
+    pub(super) fn gains(&self, k: &str, default: Gains) -> Result<Gains, ScenarioError> {
         match self.table(k, &["kp", "kd"])? {
             None => Ok(default),
             Some(g) => Ok(Gains {
@@ -397,29 +421,85 @@ impl<'a> Reader<'a> {
 
     /// An array of exactly 8 numbers.
     fn direction(&self, k: &str) -> Result<Option<[f64; 8]>, ScenarioError> {
-        let items = match self.table.get(k) {
-            None => return Ok(None),
-            Some(Value::Array(items)) => items,
-            Some(v) => return Err(self.wrong_type(k, "an array of 8 numbers", v)),
-        };
-        if items.len() != 8 {
+        self.numbers(
+            k,
+            ", in the order (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot) of (5.19)",
+        )
+    }
+
+    /// An array of exactly `N` numbers; `order` (", in the order ...")
+    /// explains them in the length error.
+    pub(super) fn numbers<const N: usize>(
+        &self,
+        k: &str,
+        order: &str,
+    ) -> Result<Option<[f64; N]>, ScenarioError> {
+        match self.table.get(k) {
+            None => Ok(None),
+            Some(v) => self.numbers_of(&self.key(k), v, order).map(Some),
+        }
+    }
+
+    /// `v` (at dotted key `key`) as an array of exactly `N` numbers.
+    pub(super) fn numbers_of<const N: usize>(
+        &self,
+        key: &str,
+        v: &Value,
+        order: &str,
+    ) -> Result<[f64; N], ScenarioError> {
+        let Value::Array(items) = v else {
             return Err(self.error(
-                &self.key(k),
-                format!(
-                    "must have 8 entries, in the order (x_l, y_l, theta_l, phi, xdot_l, ydot_l, \
-                     thetadot_l, phidot) of (5.19) (got {})",
-                    items.len()
-                ),
+                key,
+                format!("must be an array of {N} numbers (got {})", type_name(v)),
+            ));
+        };
+        if items.len() != N {
+            return Err(self.error(
+                key,
+                format!("must have {N} entries{order} (got {})", items.len()),
             ));
         }
-        let mut out = [0.0; 8];
+        let mut out = [0.0; N];
         for (i, (slot, v)) in out.iter_mut().zip(items).enumerate() {
             *slot = as_number(v).ok_or_else(|| {
                 self.error(
-                    &format!("{}[{i}]", self.key(k)),
+                    &format!("{key}[{i}]"),
                     format!("must be a number (got {})", type_name(v)),
                 )
             })?;
+        }
+        Ok(out)
+    }
+
+    /// An array of exactly `N` arrays of `M` numbers each.
+    pub(super) fn number_rows<const N: usize, const M: usize>(
+        &self,
+        k: &str,
+        order: &str,
+    ) -> Result<Option<[[f64; M]; N]>, ScenarioError> {
+        let key = self.key(k);
+        let items = match self.table.get(k) {
+            None => return Ok(None),
+            Some(Value::Array(items)) if items.len() == N => items,
+            Some(Value::Array(items)) => {
+                return Err(self.error(
+                    &key,
+                    format!("must have {N} entries{order} (got {})", items.len()),
+                ));
+            }
+            Some(v) => {
+                return Err(self.error(
+                    &key,
+                    format!(
+                        "must be an array of {N} arrays of {M} numbers (got {})",
+                        type_name(v)
+                    ),
+                ));
+            }
+        };
+        let mut out = [[0.0; M]; N];
+        for (i, (row, v)) in out.iter_mut().zip(items).enumerate() {
+            *row = self.numbers_of(&format!("{key}[{i}]"), v, "")?;
         }
         Ok(Some(out))
     }

@@ -99,16 +99,7 @@ pub(super) fn validate(s: &Scenario, origin: &str) -> Result<(), ScenarioError> 
     c.finite("reference.end.phi_drop", r.end.phi_drop)?;
 
     let ctl = &s.control;
-    c.finite("control.rate_hz", ctl.rate_hz)?;
-    if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&ctl.rate_hz) {
-        return Err(c.fail(
-            "control.rate_hz",
-            format!(
-                "must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] (got {})",
-                ctl.rate_hz
-            ),
-        ));
-    }
+    c.rate_hz("control.rate_hz", ctl.rate_hz)?;
     c.gains("control.free", ctl.free)?;
     c.gains("control.contact", ctl.contact)?;
 
@@ -120,16 +111,16 @@ pub(super) fn validate(s: &Scenario, origin: &str) -> Result<(), ScenarioError> 
     Ok(())
 }
 
-struct Checker<'a> {
-    origin: &'a str,
+pub(super) struct Checker<'a> {
+    pub(super) origin: &'a str,
 }
 
 impl Checker<'_> {
-    fn fail(&self, key: &str, message: String) -> ScenarioError {
+    pub(super) fn fail(&self, key: &str, message: String) -> ScenarioError {
         ScenarioError::new(self.origin, Some(key), message)
     }
 
-    fn finite(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+    pub(super) fn finite(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
         if v.is_finite() {
             Ok(())
         } else {
@@ -137,7 +128,7 @@ impl Checker<'_> {
         }
     }
 
-    fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+    pub(super) fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
         self.finite(key, v)?;
         if v > 0.0 {
             Ok(())
@@ -146,7 +137,7 @@ impl Checker<'_> {
         }
     }
 
-    fn at_least_zero(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+    pub(super) fn at_least_zero(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
         self.finite(key, v)?;
         if v >= 0.0 {
             Ok(())
@@ -156,7 +147,7 @@ impl Checker<'_> {
     }
 
     /// `v` in the open interval (-bound, bound).
-    fn open_interval(&self, key: &str, v: f64, bound: f64) -> Result<(), ScenarioError> {
+    pub(super) fn open_interval(&self, key: &str, v: f64, bound: f64) -> Result<(), ScenarioError> {
         self.finite(key, v)?;
         if v.abs() < bound {
             Ok(())
@@ -184,7 +175,20 @@ impl Checker<'_> {
         }
     }
 
-    fn gains(&self, key: &str, g: Gains) -> Result<(), ScenarioError> {
+    /// A control rate in [`MIN_RATE_HZ`, `MAX_RATE_HZ`].
+    pub(super) fn rate_hz(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        self.finite(key, v)?;
+        if (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.fail(
+                key,
+                format!("must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] (got {v})"),
+            ))
+        }
+    }
+
+    pub(super) fn gains(&self, key: &str, g: Gains) -> Result<(), ScenarioError> {
         self.at_least_zero(&format!("{key}.kp"), g.kp)?;
         self.at_least_zero(&format!("{key}.kd"), g.kd)
     }

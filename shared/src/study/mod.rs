@@ -1,11 +1,13 @@
-//! In-process studies: the prepared plank-block scenario (model, reference,
-//! gains, jump gains) and episodes simulated with continuous control.
+//! In-process studies: episodes simulated with continuous control, on a
+//! prepared scenario of any registered system ([`crate::system::Setup`];
+//! the plank-block's is re-exported here as it always was).
 
 mod episode;
-mod setup;
 
+pub use crate::system::{PlankBlockSetup, SetupError, TripodSetup, perturbed_state};
 pub use episode::{Episode, Sample, run_episode};
-pub use setup::{PlankBlockSetup, SetupError, perturbed_state};
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tripod_tests;

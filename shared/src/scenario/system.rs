@@ -1,0 +1,128 @@
+//! A scenario of any registered system, chosen by its top-level `system`
+//! key (absent: `"plank-block"`, so every plank-block file stays valid).
+
+use super::{Scenario, ScenarioError, TripodScenario};
+use crate::system::SystemId;
+
+/// The built-in scenarios of every system.
+const ALL_BUILTIN_NAMES: &[&str] = &["thesis", "ground", "tripod"];
+
+/// A parsed and validated scenario, of whichever system it names.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SystemScenario {
+    /// `system = "plank-block"` (or absent): SCENARIO.md; `model` selects
+    /// the plank or the floor variant.
+    PlankBlock(Scenario),
+    /// `system = "tripod"`: TRIPOD.md.
+    Tripod(TripodScenario),
+}
+
+impl SystemScenario {
+    /// Parses `text`, dispatching on its `system` key.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        match Self::system_of(text, origin)? {
+            SystemId::PlankBlock => Scenario::from_toml_str(text, origin).map(Self::PlankBlock),
+            SystemId::Tripod => TripodScenario::from_toml_str(text, origin).map(Self::Tripod),
+        }
+    }
+
+    /// The registered system a scenario text names (syntax errors are
+    /// reported here, with their line and column).
+    fn system_of(text: &str, origin: &str) -> Result<SystemId, ScenarioError> {
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| super::raw::syntax_error(text, origin, &e))?;
+        let names: Vec<String> = SystemId::ALL
+            .iter()
+            .map(|id| format!("{:?}", id.name()))
+            .collect();
+        match table.get("system") {
+            None => Ok(SystemId::PlankBlock),
+            Some(toml::Value::String(s)) => SystemId::from_name(s).ok_or_else(|| {
+                ScenarioError::new(
+                    origin,
+                    Some("system"),
+                    format!(
+                        "must be one of {} (got {s:?}): the registered systems",
+                        names.join(", ")
+                    ),
+                )
+            }),
+            Some(_) => Err(ScenarioError::new(
+                origin,
+                Some("system"),
+                format!("must be a string, one of {}", names.join(", ")),
+            )),
+        }
+    }
+
+    /// The built-in scenario `name`: `thesis`, `ground` or `tripod`.
+    pub fn builtin(name: &str) -> Option<Self> {
+        match name {
+            "tripod" => Some(Self::Tripod(TripodScenario::builtin())),
+            _ => Scenario::builtin(name).map(Self::PlankBlock),
+        }
+    }
+
+    /// The names accepted by [`SystemScenario::builtin`].
+    pub fn builtin_names() -> &'static [&'static str] {
+        ALL_BUILTIN_NAMES
+    }
+
+    /// A built-in scenario by name, or else a scenario file by path (a
+    /// built-in name takes precedence; write `./tripod` for the file).
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        if let Some(s) = Self::builtin(name_or_path) {
+            return Ok(s);
+        }
+        let builtins = ALL_BUILTIN_NAMES.join(", ");
+        match std::fs::read_to_string(name_or_path) {
+            Ok(text) => Self::from_toml_str(&text, name_or_path),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(ScenarioError::new(
+                name_or_path,
+                None,
+                format!(
+                    "no such file `{name_or_path}`, and no built-in scenario of that name \
+                     (built-in: {builtins})"
+                ),
+            )),
+            Err(e) => Err(ScenarioError::new(
+                name_or_path,
+                None,
+                format!("cannot read `{name_or_path}`: {e} (built-in scenarios: {builtins})"),
+            )),
+        }
+    }
+
+    /// The registered system.
+    pub fn system(&self) -> SystemId {
+        match self {
+            Self::PlankBlock(_) => SystemId::PlankBlock,
+            Self::Tripod(_) => SystemId::Tripod,
+        }
+    }
+
+    /// The scenario's `name`.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::PlankBlock(s) => &s.name,
+            Self::Tripod(s) => &s.name,
+        }
+    }
+
+    /// The plank-block scenario, or a one-line refusal naming `system` for
+    /// a command that handles only the plank-block.
+    pub fn into_plank_block(self, origin: &str) -> Result<Scenario, ScenarioError> {
+        match self {
+            Self::PlankBlock(s) => Ok(s),
+            other => Err(ScenarioError::new(
+                origin,
+                Some("system"),
+                format!(
+                    "this command takes a plank-block scenario (system = \"plank-block\"), not system = {:?}",
+                    other.system().name()
+                ),
+            )),
+        }
+    }
+}

@@ -1,0 +1,60 @@
+//! The tripod's registry entry (TRIPOD.md).
+
+use super::{ControlSettings, SetupError, System, SystemId};
+use crate::model::Tripod;
+use crate::reference::ExtendedReference;
+use crate::reference::tripod::{TripodGains, TripodImpact, TripodModel, design};
+use crate::scenario::{SystemScenario, TripodScenario};
+
+/// The tripod on a plank (`system = "tripod"`).
+#[derive(Debug, Clone, Copy)]
+pub struct TripodSystem;
+
+impl System<7, 14, 3, 6> for TripodSystem {
+    const ID: SystemId = SystemId::Tripod;
+    type Mechanics = Tripod;
+    type Scenario = TripodScenario;
+    type Gains = TripodGains;
+    type Impact = TripodImpact;
+
+    fn scenario(s: &SystemScenario) -> Option<&TripodScenario> {
+        match s {
+            SystemScenario::Tripod(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    fn model(s: &TripodScenario) -> Result<TripodModel, SetupError> {
+        Ok(TripodModel::new(Tripod::from_scenario(s)))
+    }
+
+    fn design(
+        model: &TripodModel,
+        s: &TripodScenario,
+    ) -> Result<(ExtendedReference<14, 6>, TripodImpact), SetupError> {
+        Ok(design(model, s)?)
+    }
+
+    fn gains(model: &TripodModel, s: &TripodScenario) -> TripodGains {
+        TripodGains::new(&s.control, model.system)
+    }
+
+    fn control(s: &TripodScenario) -> ControlSettings {
+        ControlSettings {
+            rate_hz: s.control.rate_hz,
+            unspecified: s.control.unspecified,
+        }
+    }
+
+    fn perturbation(s: &TripodScenario) -> ([f64; 14], f64) {
+        (s.perturbation.direction, s.perturbation.eps)
+    }
+
+    fn canonical_json(s: &TripodScenario) -> String {
+        s.canonical_json()
+    }
+
+    fn hash64(s: &TripodScenario) -> u64 {
+        s.hash64()
+    }
+}
