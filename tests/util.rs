@@ -84,7 +84,16 @@ pub fn scratch(name: &str) -> PathBuf {
 /// replaces the first line that starts with `from` by `to`. Written to
 /// `dir/name.toml`; returns the path as a string.
 pub fn scenario_file(dir: &std::path::Path, name: &str, edits: &[(&str, &str)]) -> String {
-    let mut lines: Vec<String> = refspread::scenario::THESIS_TOML
+    edited_file(refspread::scenario::THESIS_TOML, dir, name, edits)
+}
+
+/// The built-in `tripod` scenario's TOML with lines replaced, as [`scenario_file`].
+pub fn tripod_file(dir: &std::path::Path, name: &str, edits: &[(&str, &str)]) -> String {
+    edited_file(refspread::scenario::TRIPOD_TOML, dir, name, edits)
+}
+
+fn edited_file(text: &str, dir: &std::path::Path, name: &str, edits: &[(&str, &str)]) -> String {
+    let mut lines: Vec<String> = text
         .lines()
         .map(str::to_owned)
         .collect();

@@ -11,6 +11,7 @@ use std::fmt;
 use refspread::homogenization::HomogenizationError;
 use refspread::plot::PlotError;
 use refspread::reference::plank_block::ReferenceError;
+use refspread::reference::tripod::TripodReferenceError;
 use refspread::scenario::ScenarioError;
 use refspread::sim::{IntegrationError, SimError};
 use refspread::study::SetupError;
@@ -101,6 +102,7 @@ impl From<SetupError> for CliError {
     fn from(e: SetupError) -> Self {
         match e {
             SetupError::Reference(r) => r.into(),
+            SetupError::TripodReference(r) => r.into(),
             SetupError::Homogenization(h) => h.into(),
             SetupError::WrongModel(_) => CliError::bad(e.to_string()),
         }
@@ -116,6 +118,17 @@ impl From<ReferenceError> for CliError {
             ReferenceError::Integration(_) => {
                 CliError::internal(format!("reference design failed: {e}"))
             }
+        }
+    }
+}
+
+impl From<TripodReferenceError> for CliError {
+    fn from(e: TripodReferenceError) -> Self {
+        match e {
+            TripodReferenceError::Integration(_) => {
+                CliError::internal(format!("reference design failed: {e}"))
+            }
+            _ => CliError::bad(format!("reference design refused: {e}")),
         }
     }
 }

@@ -3,10 +3,12 @@
 
 use clap::Args;
 use refspread::model::{PlankBlock, superfluous_contact_angle};
+use refspread::scenario::{Scenario, SystemScenario, TripodScenario};
+use refspread::study::TripodSetup;
 use refspread::thesis::{PSI_GRADIENT_PRINTED, PSI_PRINTED};
 use serde_json::json;
 
-use crate::common::{ScenarioArg, load_scenario, prepare};
+use crate::common::{ScenarioArg, prepare};
 use crate::error::CliError;
 use crate::output::{num, print_json, vec_json, vec_text};
 
@@ -22,13 +24,21 @@ the states alpha(tau-) and alpha(tau+) in the order of (5.19) \
 mu(tau+) = (F_1, F_2, tau_rot) (5.6), and the angle psi of (2.19)/(E.1) between the contact \
 normals in the mass-matrix metric, with its gradient (E.3). psi >= pi/2 means no superfluous \
 contacts. It is computed with the model's own mass matrix (5.3) (about 1.941 rad); the thesis \
-prints 1.9843, which is reproduced by counting the plank's hinge inertia twice (ERRATA).",
-    after_help = "Examples:\n  refspread reference\n  refspread reference --json\n  refspread reference --scenario my.toml --json"
+prints 1.9843, which is reproduced by counting the plank's hinge inertia twice (ERRATA).\n\n\
+With --scenario tripod (TRIPOD.md): the tripod's reference (body quintics in local coordinates, \
+the simultaneous impact 111<-000 of the three feet, reduced-coordinate quintics in contact \
+without tilting torque) and what happens at tau: alpha(tau-/+) in the state order (x_l, y_l, \
+z_l, alpha, beta, gamma, phi) and their rates, mu(tau-/+) = (F_x, F_y, F_z, tau_x, tau_y, \
+tau_z) in world axes, the three feet's impulses [N s] and the smallest contact force along the \
+contact reference [N] (a reference whose contact force turns negative is refused, naming the \
+time).",
+    after_help = "Examples:\n  refspread reference\n  refspread reference --json\n  refspread reference --scenario my.toml --json\n  refspread reference --scenario tripod --json"
 )]
 pub struct ReferenceCmd {
     #[command(flatten)]
     scenario: ScenarioArg,
-    /// Print one JSON object: tau, pre, post, mu_pre, mu_post, psi, psi_gradient, phi_tau, phidot_tau.
+    /// Print one JSON object: tau, pre, post, mu_pre, mu_post, psi, psi_gradient, phi_tau,
+    /// phidot_tau (the tripod: impulses and min_contact_force instead of psi).
     #[arg(long)]
     json: bool,
 }
@@ -36,8 +46,60 @@ pub struct ReferenceCmd {
 impl ReferenceCmd {
     /// Run the command.
     pub fn run(&self) -> Result<(), CliError> {
-        let scenario = load_scenario(&self.scenario.scenario, None)?;
-        let setup = prepare(&scenario)?;
+        match SystemScenario::load(&self.scenario.scenario)? {
+            SystemScenario::PlankBlock(s) => self.plank_block(&s),
+            SystemScenario::Tripod(s) => self.tripod(&s),
+        }
+    }
+
+    /// The tripod's nominal impact (TRIPOD.md "Numbers to report").
+    fn tripod(&self, scenario: &TripodScenario) -> Result<(), CliError> {
+        let setup = TripodSetup::new(scenario)?;
+        let imp = setup.impact;
+        if self.json {
+            return print_json(&json!({
+                "scenario": scenario.name,
+                "system": "tripod",
+                "tau": num(imp.tau),
+                "pre": vec_json(&imp.pre),
+                "post": vec_json(&imp.post),
+                "mu_pre": vec_json(&imp.mu_pre),
+                "mu_post": vec_json(&imp.mu_post),
+                "impulses": vec_json(&imp.impulses),
+                "min_contact_force": num(imp.min_contact_force),
+                "min_contact_force_time": num(imp.min_contact_force_time),
+                "min_contact_force_foot": imp.min_contact_force_foot,
+                "phi_tau": num(imp.pre[6]),
+                "phidot_tau": num(imp.pre[13]),
+            }));
+        }
+        println!("Reference of scenario `{}` (TRIPOD.md)", scenario.name);
+        println!("state order: (x_l, y_l, z_l, alpha, beta, gamma, phi) and their rates");
+        println!();
+        println!("tau                 = {:.6} s", imp.tau);
+        println!("alpha(tau-)         = {}", vec_text(&imp.pre, 4));
+        println!("alpha(tau+)         = {}", vec_text(&imp.post, 4));
+        println!("mu(tau-)  (F, tau)  = {}", vec_text(&imp.mu_pre, 4));
+        println!("mu(tau+)  (F, tau)  = {}", vec_text(&imp.mu_post, 4));
+        println!(
+            "plank at tau-       : phi = {:.4} rad, phidot = {:.4} rad/s",
+            imp.pre[6], imp.pre[13]
+        );
+        println!();
+        println!(
+            "impulses 111<-000   = {} N s (feet 1, 2, 3; all positive)",
+            vec_text(&imp.impulses, 4)
+        );
+        println!(
+            "min contact force   = {:.4} N (foot {} at t = {:.4} s, along the contact reference)",
+            imp.min_contact_force, imp.min_contact_force_foot, imp.min_contact_force_time
+        );
+        Ok(())
+    }
+
+    /// The plank-block's nominal impact and psi.
+    fn plank_block(&self, scenario: &Scenario) -> Result<(), CliError> {
+        let setup = prepare(scenario)?;
         let imp = setup.impact;
         // ERRATA: the thesis's psi uses m_P L_P^2/2 + J_P as the hinge inertia.
         let mut doubled: PlankBlock = setup.model.system;
