@@ -120,7 +120,8 @@ fn failure_time(e: &IntegrationError) -> f64 {
     match *e {
         IntegrationError::NotFinite { t }
         | IntegrationError::TooManySteps { t, .. }
-        | IntegrationError::StepUnderflow { t, .. } => t,
+        | IntegrationError::StepUnderflow { t, .. }
+        | IntegrationError::EventNotLocated { t, .. } => t,
     }
 }
 

@@ -1,5 +1,4 @@
 use super::*;
-use crate::model::MechanicalSystem;
 use crate::scenario::TripodScenario;
 use crate::sim::{Event, EventSimulator, HybridState, InputLaw, Observer, SimOptions};
 
