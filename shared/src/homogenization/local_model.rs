@@ -8,7 +8,9 @@ use super::EventGains;
 use crate::control::GainSchedule;
 use crate::hybrid::HybridModel;
 use crate::model::MechanicalSystem;
-use crate::reference::{ExtendedReference, SegmentKey};
+use crate::reference::{
+    ExtendedReference, SegmentKey, TRUNCATION_KEEP, TRUNCATION_MIN, failure_time,
+};
 use crate::sim::{DenseTrajectory, IntegrationError, Tolerances};
 use nalgebra::SVector;
 
@@ -31,6 +33,10 @@ pub struct LocalTrajectory<const NX: usize> {
     /// `tau_0 = t0`) and is extended forward to `tf`, so `z̄^{sigma}` can be
     /// compared with a plant that has not jumped yet. (Not backward: the
     /// contact flow is strongly damped, so backward integration is ill-conditioned.)
+    /// An extension whose linearization fails past its event (the tripod's
+    /// free-flight quintic continued past `tau` reaches the Euler angles'
+    /// singularity `beta = -pi/2` near `t = 1.62 s`) ends short of the
+    /// failure, as the reference's extended segments do ([`TRUNCATION_KEEP`]).
     pub pieces: Vec<(SegmentKey, DenseTrajectory<NX>)>,
     /// `z(tau_i-)` and `z(tau_i+)`, with the selected sequence.
     pub jumps: Vec<(SVector<f64, NX>, SVector<f64, NX>, super::Selection)>,
@@ -49,7 +55,7 @@ impl<const NX: usize> LocalTrajectory<NX> {
     pub fn extended(&self, key: SegmentKey, t: f64) -> Option<SVector<f64, NX>> {
         self.pieces
             .iter()
-            .find(|(k, p)| *k == key && p.interval().0 <= t)
+            .find(|(k, p)| *k == key && p.interval().0 <= t && t <= p.interval().1)
             .map(|(_, p)| p.eval(t))
     }
 }
@@ -93,7 +99,13 @@ where
         let (mut t_start, mut z_start) = (t0, *z0);
         for (i, gains) in self.gains.iter().enumerate() {
             let mut f = |t: f64, z: &SVector<f64, NX>| self.rate(key, t, z);
-            let piece = DenseTrajectory::integrate(&mut f, t_start, &z_start, tf, tol, 0.01)?;
+            let piece = match DenseTrajectory::integrate(&mut f, t_start, &z_start, tf, tol, 0.01) {
+                Err(e) if failure_time(&e) - gains.tau > TRUNCATION_MIN => {
+                    let end = gains.tau + TRUNCATION_KEEP * (failure_time(&e) - gains.tau);
+                    DenseTrajectory::integrate(&mut f, t_start, &z_start, end, tol, 0.01)?
+                }
+                result => result?,
+            };
             let z_pre = piece.eval(gains.tau);
             let (z_post, sel) = gains.jump(&z_pre);
             pieces.push((key, piece));

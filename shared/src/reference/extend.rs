@@ -116,7 +116,7 @@ where
 }
 
 /// Where an integration gave up.
-fn failure_time(e: &IntegrationError) -> f64 {
+pub fn failure_time(e: &IntegrationError) -> f64 {
     match *e {
         IntegrationError::NotFinite { t }
         | IntegrationError::TooManySteps { t, .. }
@@ -130,9 +130,9 @@ fn failure_time(e: &IntegrationError) -> f64 {
 /// the Euler angles' singularity) keeps this fraction of the way from
 /// `tau` to the failure, and is NaN beyond; one failing within
 /// `TRUNCATION_MIN` of `tau` is an error.
-const TRUNCATION_KEEP: f64 = 0.9;
+pub const TRUNCATION_KEEP: f64 = 0.9;
 /// See [`TRUNCATION_KEEP`] [s].
-const TRUNCATION_MIN: f64 = 1e-3;
+pub const TRUNCATION_MIN: f64 = 1e-3;
 
 /// Half-width of the window around `tau` on which the unspecified modes'
 /// extended segments are integrated [s]: perturbed events happen within a few

@@ -16,8 +16,8 @@ mod quintic;
 pub mod tripod;
 
 pub use extend::{
-    ExtensionDomain, NumericSegment, UNSPECIFIED_WINDOW, extend_by_integration,
-    insert_unspecified_segments,
+    ExtensionDomain, NumericSegment, TRUNCATION_KEEP, TRUNCATION_MIN, UNSPECIFIED_WINDOW,
+    extend_by_integration, failure_time, insert_unspecified_segments,
 };
 pub use inverse_dynamics::{constrained_inverse_dynamics, inverse_dynamics_along};
 pub use quintic::{Jet, Quintic};
