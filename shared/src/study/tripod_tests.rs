@@ -33,13 +33,12 @@ fn rs_control_tracks_the_tripod_through_its_impacts() {
         assert_eq!(closed.samples.last().unwrap().mode, Mode(7), "{case}: all feet closed");
         assert!(closed.events.len() >= 2, "{case}: a sequence of impacts");
         let done = closed.events.last().unwrap().t;
-        let after = closed
+        let after_sample = closed
             .samples
             .iter()
             .find(|p| p.t > done + 0.01)
-            .expect("a sample after the impacts")
-            .e_r
-            .norm();
+            .expect("a sample after the impacts");
+        let (t_after, after) = (after_sample.t, after_sample.e_r.norm());
         let last = closed.samples.last().unwrap().e_r.norm();
         let open_last = open.samples.last().map_or(f64::NAN, |p| p.e_r.norm());
         let max_rs = closed
@@ -54,7 +53,18 @@ fn rs_control_tracks_the_tripod_through_its_impacts() {
             closed.events.iter().map(|e| (e.t, e.after.label(3))).collect::<Vec<_>>(),
             max_c / max_rs
         );
-        assert!(last < 0.05 * after, "{case}: |e_R(tf)| = {last} vs {after} after the impacts");
+        // In contact the error obeys M_R e'' + K_d e' + K_p e = 0 near the
+        // reference with K_p = K_d (the contact gains and the hinge's
+        // k_P = b_P are equal): every mode's slow root lies beyond
+        // -kp/kd (roots r1 r2 = kp/m, |r2| < kd/m), so the error decays at
+        // least like exp(-(kp/kd) t) once the impacts are done.
+        let g = &s.scenario.control.contact;
+        let tf = closed.samples.last().unwrap().t;
+        let decay = (-(g.kp / g.kd) * (tf - t_after)).exp();
+        assert!(
+            last < decay * after,
+            "{case}: |e_R(tf)| = {last} vs {after} after the impacts (decay bound {decay:.3})"
+        );
         assert!(last < 0.05 * open_last, "{case}: closed {last} vs open {open_last}");
         assert!(max_c > 3.0 * max_rs, "{case}: the Euclidean error peaks between the impacts");
     }
