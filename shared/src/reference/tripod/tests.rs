@@ -75,20 +75,26 @@ fn boundary_conditions_of_tripod_md_hold() {
 }
 
 #[test]
-fn the_free_feedforward_is_consistent_in_all_seven_rows() {
-    // The feedforward solves the six body rows; the plank row then holds by
-    // itself: the free vector field under it moves the plank exactly as (D.3).
+fn the_free_plank_row_holds_by_itself_whatever_the_body_input() {
+    // The feedforward solves only the six body rows (TRIPOD.md step 2); the
+    // plank row then holds by itself because the actuator is grounded: in
+    // free flight nothing acts on the plank, so under the feedforward, or
+    // any other input, the plank moves exactly as (D.3). (That the body rows
+    // hold is design_segments_satisfy_their_mode_vector_fields_....)
     let (m, r, _) = setup();
+    let other = Input::from([3.0, -2.0, 5.0, 0.4, -0.3, 0.2]);
     for k in 0..=30 {
         let t = 0.1 * k as f64;
         let x = r.state(FREE, t);
-        let f = m.vector_field(Mode::FREE, &x, &r.input(FREE, t));
         let d3 = segments::plank_rate(&m.system, &nalgebra::Vector2::new(x[6], x[13]))[1];
-        assert!(
-            (f[13] - d3).abs() < 1e-10 * (1.0 + d3.abs()),
-            "t = {t}: {} vs {d3}",
-            f[13]
-        );
+        for u in [r.input(FREE, t), r.input(FREE, t) + other] {
+            let f = m.vector_field(Mode::FREE, &x, &u);
+            assert!(
+                (f[13] - d3).abs() < 1e-10 * (1.0 + d3.abs()),
+                "t = {t}, u = {u}: {} vs {d3}",
+                f[13]
+            );
+        }
     }
 }
 
