@@ -63,11 +63,16 @@ fn compare_thesis_prints_all_128_entries_with_verdicts() {
 
 #[test]
 fn jump_gains_of_the_tripod_has_six_sequences_twelve_a_vectors_and_the_shaping_cones() {
-    let v = refspread(&["jump-gains", "--scenario", "tripod", "--json"]).ok().json();
+    let v = refspread(&["jump-gains", "--scenario", "tripod", "--json"])
+        .ok()
+        .json();
     assert_eq!(v["system"], "tripod");
     let seq = v["sequences"].as_array().unwrap();
     assert_eq!(seq.len(), 6);
-    assert_eq!(seq[0]["modes"], serde_json::json!(["000", "001", "011", "111"]));
+    assert_eq!(
+        seq[0]["modes"],
+        serde_json::json!(["000", "001", "011", "111"])
+    );
     for s in seq {
         let g = s["G"].as_array().unwrap();
         assert_eq!(g.len(), 14);
@@ -75,12 +80,18 @@ fn jump_gains_of_the_tripod_has_six_sequences_twelve_a_vectors_and_the_shaping_c
     }
     let a = v["a"].as_object().unwrap();
     assert_eq!(a.len(), 12);
-    for key in ["001<-000", "010<-000", "100<-000", "011<-001", "111<-011", "111<-110"] {
+    for key in [
+        "001<-000", "010<-000", "100<-000", "011<-001", "111<-011", "111<-110",
+    ] {
         assert_eq!(nums(&v["a"][key]).len(), 14, "{key}");
     }
     let cones = v["shaping"].as_array().unwrap();
     assert_eq!(cones.len(), 6);
-    assert!(cones.iter().all(|c| c["normals"].as_array().unwrap().len() == 3));
+    assert!(
+        cones
+            .iter()
+            .all(|c| c["normals"].as_array().unwrap().len() == 3)
+    );
     // The first normal of each cone compares its first foot with another:
     // a^{first} - a^{other}, from the a-vectors of the first step.
     let n0 = nums(&cones[0]["normals"][0]);

@@ -40,15 +40,31 @@ fn reference_text_explains_the_thesis_psi() {
 
 #[test]
 fn reference_of_the_tripod_reports_the_three_impulses_and_the_smallest_contact_force() {
-    let v = refspread(&["reference", "--scenario", "tripod", "--json"]).ok().json();
+    let v = refspread(&["reference", "--scenario", "tripod", "--json"])
+        .ok()
+        .json();
     assert_eq!(v["tau"].as_f64(), Some(1.0));
     assert_eq!(v["system"], "tripod");
-    for (key, n) in [("pre", 14), ("post", 14), ("mu_pre", 6), ("mu_post", 6), ("impulses", 3)] {
+    for (key, n) in [
+        ("pre", 14),
+        ("post", 14),
+        ("mu_pre", 6),
+        ("mu_post", 6),
+        ("impulses", 3),
+    ] {
         assert_eq!(nums(&v[key]).len(), n, "{key}");
     }
     let pre = nums(&v["pre"]);
     // Landing flat at (x, y, alpha) = (0.8, 0.15, 0.1), z_l = (l_P + l_B)/2, zdot = -3.
-    for (k, want) in [(0, 0.8), (1, 0.15), (2, 0.15), (3, 0.1), (4, 0.0), (5, 0.0), (9, -3.0)] {
+    for (k, want) in [
+        (0, 0.8),
+        (1, 0.15),
+        (2, 0.15),
+        (3, 0.1),
+        (4, 0.0),
+        (5, 0.0),
+        (9, -3.0),
+    ] {
         assert!((pre[k] - want).abs() < 1e-9, "pre[{k}] = {}", pre[k]);
     }
     let post = nums(&v["post"]);
@@ -65,27 +81,72 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
     let collinear = tripod_file(
         &dir,
         "collinear",
-        &[("# feet", "feet = [[-0.3, 0.0, -0.1], [0.0, 0.0, -0.1], [0.3, 0.0, -0.1]]")],
+        &[(
+            "# feet",
+            "feet = [[-0.3, 0.0, -0.1], [0.0, 0.0, -0.1], [0.3, 0.0, -0.1]]",
+        )],
     );
     refspread(&["reference", "--scenario", &collinear]).refused(&["key body.feet:", "collinear"]);
     let floating = tripod_file(
         &dir,
         "floating",
-        &[("# feet", "feet = [[-0.3, -0.2, -0.1], [-0.3, 0.2, -0.05], [0.3, 0.0, -0.1]]")],
+        &[(
+            "# feet",
+            "feet = [[-0.3, -0.2, -0.1], [-0.3, 0.2, -0.05], [0.3, 0.0, -0.1]]",
+        )],
     );
-    refspread(&["reference", "--scenario", &floating]).refused(&["key body.feet[1]:", "bottom face"]);
+    refspread(&["reference", "--scenario", &floating])
+        .refused(&["key body.feet[1]:", "bottom face"]);
     let off = tripod_file(
         &dir,
         "off",
-        &[("impact", "impact = { x = 2.8, y = 0.15, alpha = 0.1, xdot = 0.0, ydot = 0.0, zdot = -3.0, alphadot = 0.0, betadot = 0.0, gammadot = 0.0 }")],
+        &[(
+            "impact",
+            "impact = { x = 2.8, y = 0.15, alpha = 0.1, xdot = 0.0, ydot = 0.0, zdot = -3.0, alphadot = 0.0, betadot = 0.0, gammadot = 0.0 }",
+        )],
     );
-    refspread(&["reference", "--scenario", &off]).refused(&["key reference.impact.x:", "foot 3 is off the plank"]);
+    refspread(&["reference", "--scenario", &off])
+        .refused(&["key reference.impact.x:", "foot 3 is off the plank"]);
     let pulling = tripod_file(
         &dir,
         "pulling",
-        &[("tf =", "tf = 1.4"), ("end", "end    = { x = 2.4, y = -0.1, alpha = 0.3, phi_drop = -0.3 }")],
+        &[
+            ("tf =", "tf = 1.4"),
+            (
+                "end",
+                "end    = { x = 2.4, y = -0.1, alpha = 0.3, phi_drop = -0.3 }",
+            ),
+        ],
     );
-    refspread(&["reference", "--scenario", &pulling]).refused(&["turns negative at t = 1.065", "reference.end"]);
-    // A plank-block command given the tripod names `system`.
-    refspread(&["simulate", "--scenario", "tripod"]).refused(&["key system:", "plank-block"]);
+    refspread(&["reference", "--scenario", &pulling])
+        .refused(&["turns negative at t = 1.065", "reference.end"]);
+    // A command the tripod has not got yet names `system` and what exists.
+    let out = dir.join("out");
+    let out = out.to_str().unwrap();
+    for args in [
+        &["simulate", "--scenario", "tripod"][..],
+        &["compare-timestep", "--scenario", "tripod"],
+        &["reproduce", "--scenario", "tripod", "--out", out],
+        &[
+            "sweep",
+            "--scenario",
+            "tripod",
+            "--case",
+            "case1",
+            "--eps-range",
+            "0.01:0.1:2",
+            "--out",
+            out,
+        ],
+        &["run", "--scenario", "tripod"],
+        &["latency", "--scenario", "tripod"],
+        &["soak", "--scenario", "tripod"],
+    ] {
+        refspread(args).refused(&[
+            "key system:",
+            "plank-block",
+            "only `reference` and `jump-gains`",
+            "phase B",
+        ]);
+    }
 }

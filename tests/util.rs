@@ -93,10 +93,7 @@ pub fn tripod_file(dir: &std::path::Path, name: &str, edits: &[(&str, &str)]) ->
 }
 
 fn edited_file(text: &str, dir: &std::path::Path, name: &str, edits: &[(&str, &str)]) -> String {
-    let mut lines: Vec<String> = text
-        .lines()
-        .map(str::to_owned)
-        .collect();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
     for (from, to) in edits {
         let i = lines
             .iter()

@@ -183,10 +183,7 @@ where
         jg.tau,
     );
     let names = setup.model.system.coordinate_names();
-    println!(
-        "state order: ({}) and their rates",
-        names.join(", ")
-    );
+    println!("state order: ({}) and their rates", names.join(", "));
     for s in &jg.sequences {
         println!();
         println!("G of {} (4.49):", s.sequence.notation(NC));
@@ -218,7 +215,9 @@ where
             println!("  the thesis's (5.26): (0, 0, -0.2, 0, 0, 0, 0, 0), i.e. -0.2 z_theta <= 0");
         }
         None => {
-            println!("jump shaping (4.41), sequence by sequence: selected when n^T z(tau-) <= 0 for every n");
+            println!(
+                "jump shaping (4.41), sequence by sequence: selected when n^T z(tau-) <= 0 for every n"
+            );
             for c in jg.shaping_cones() {
                 println!("  {}:", jg.sequences[c.sequence].sequence.notation(NC));
                 for n in &c.normals {

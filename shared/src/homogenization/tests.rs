@@ -134,7 +134,13 @@ fn a_non_transversal_guard_is_a_clear_error() {
 /// treated as long enough (no domain check), as in the thesis's own
 /// simulations, because for case2 `|z(3)|` is about 4000 and the block
 /// would slide past the plank's end for every eps >= 1e-4.
-pub(super) fn first_order_residuals<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+pub(super) fn first_order_residuals<
+    Y,
+    const NQ: usize,
+    const NX: usize,
+    const NC: usize,
+    const NU: usize,
+>(
     s: &Setup<Y, NQ, NX, NC, NU>,
     traj: &LocalTrajectory<NX>,
     direction: &[f64; NX],

@@ -34,17 +34,28 @@ fn there_are_six_sequence_gains_each_the_product_of_its_steps() {
     for (s, want) in g.sequences.iter().zip(&expected) {
         assert_eq!(&s.sequence.0, want);
         // (4.49): G = G_3 G_2 G_1, each an individual gain (4.46).
-        let product = s.sequence.0.windows(2).fold(SMatrix::<f64, 14, 14>::identity(), |acc, w| {
-            let step = g.individual.iter().find(|i| i.from == w[0] && i.to == w[1]).unwrap();
-            step.gain * acc
-        });
+        let product = s
+            .sequence
+            .0
+            .windows(2)
+            .fold(SMatrix::<f64, 14, 14>::identity(), |acc, w| {
+                let step = g
+                    .individual
+                    .iter()
+                    .find(|i| i.from == w[0] && i.to == w[1])
+                    .unwrap();
+                step.gain * acc
+            });
         assert_eq!(product, s.gain);
     }
     // a = -D1 gamma / gamma_dot: a^T f = -1 along the step's own flow
     // direction, so a flow shifted by eps dt reaches the guard eps dt earlier.
     for ig in &g.individual {
         assert!(ig.gamma_dot < 0.0, "{:?}: the foot approaches", ig.to);
-        assert!(ig.a.fixed_rows::<7>(7).amax() == 0.0, "guards depend on positions only");
+        assert!(
+            ig.a.fixed_rows::<7>(7).amax() == 0.0,
+            "guards depend on positions only"
+        );
     }
     // The sequences differ: the order of the feet matters.
     assert!((g.sequences[0].gain - g.sequences[5].gain).amax() > 1e-2);
@@ -55,7 +66,10 @@ fn the_shaping_cones_hold_exactly_the_states_the_selection_sends_there() {
     let g = &setup().jump_gains;
     let cones = g.shaping_cones();
     assert_eq!(cones.len(), 6);
-    assert!(cones.iter().all(|c| c.normals.len() == 3), "c (c - 1) / 2 normals each");
+    assert!(
+        cones.iter().all(|c| c.normals.len() == 3),
+        "c (c - 1) / 2 normals each"
+    );
     for z in random_z(5, 300) {
         let inside: Vec<usize> = cones
             .iter()
@@ -65,7 +79,10 @@ fn the_shaping_cones_hold_exactly_the_states_the_selection_sends_there() {
         assert_eq!(inside, vec![g.select(&z).sequence], "{z}");
     }
     // Two guards: the one normal is (4.42)'s, sequence 1's is its negative.
-    assert!(g.shaping().is_none(), "no single shaping vector for three guards");
+    assert!(
+        g.shaping().is_none(),
+        "no single shaping vector for three guards"
+    );
 }
 
 /// Pairs of sequences that differ by swapping two consecutive closings, and
@@ -74,7 +91,9 @@ fn adjacent_pairs(g: &EventGains<14>) -> Vec<(usize, usize, usize)> {
     let mut out = Vec::new();
     for (i, a) in g.sequences.iter().enumerate() {
         for (j, b) in g.sequences.iter().enumerate().skip(i + 1) {
-            let differ: Vec<usize> = (1..3).filter(|&k| a.sequence.0[k] != b.sequence.0[k]).collect();
+            let differ: Vec<usize> = (1..3)
+                .filter(|&k| a.sequence.0[k] != b.sequence.0[k])
+                .collect();
             if differ.len() == 1 {
                 out.push((i, j, differ[0]));
             }
@@ -98,10 +117,22 @@ fn the_conewise_gain_is_continuous_across_cone_boundaries() {
             Mode(sb[k].0 & !from.0).0.trailing_zeros() as usize,
         );
         // z_{k-1} = G_{k-1} ... G_1 z: the state when the two guards compete.
-        let back = sa[..k].windows(2).fold(SMatrix::<f64, 14, 14>::identity(), |acc, w| {
-            g.individual.iter().find(|i| i.from == w[0] && i.to == w[1]).unwrap().gain * acc
-        });
-        let step = |guard: usize| g.individual.iter().find(|i| i.from == from && i.guard == guard).unwrap();
+        let back = sa[..k]
+            .windows(2)
+            .fold(SMatrix::<f64, 14, 14>::identity(), |acc, w| {
+                g.individual
+                    .iter()
+                    .find(|i| i.from == w[0] && i.to == w[1])
+                    .unwrap()
+                    .gain
+                    * acc
+            });
+        let step = |guard: usize| {
+            g.individual
+                .iter()
+                .find(|i| i.from == from && i.guard == guard)
+                .unwrap()
+        };
         let n = back.transpose() * (step(ga).a - step(gb).a);
         for z in random_z(11 + k as u64, 20) {
             let on = z - n * (n.dot(&z) / n.dot(&n));
@@ -129,7 +160,9 @@ fn first_order(closed: bool) {
         ..s.local_model(false)
     };
     for case in TripodCase::ALL {
-        let traj = lm.simulate(&SVector::from(case.direction()), TIGHT).unwrap();
+        let traj = lm
+            .simulate(&SVector::from(case.direction()), TIGHT)
+            .unwrap();
         let errs: Vec<Vec<f64>> = EPS
             .iter()
             .map(|&e| first_order_residuals(s, &traj, &case.direction(), closed, e, &TIMES))
@@ -166,7 +199,10 @@ fn tcase2_closes_foot_3_first_and_feet_1_and_2_in_a_near_tie() {
         .unwrap();
     let (z_pre, _, sel) = z.jumps[0];
     let modes = s.jump_gains.sequences[sel.sequence].sequence.labels(3);
-    eprintln!("tcase2: {modes:?}, margin {:.3e} s, tightest {:.3e} s", sel.margin, sel.min_margin);
+    eprintln!(
+        "tcase2: {modes:?}, margin {:.3e} s, tightest {:.3e} s",
+        sel.margin, sel.min_margin
+    );
     assert_eq!(modes[1], "100", "foot 3 first");
     assert_eq!(s.jump_gains.select(&z_pre).sequence, sel.sequence);
     // Feet 1 and 2 are much closer to each other than foot 3 is to them.
@@ -188,14 +224,20 @@ fn tcase2_closes_foot_3_first_and_feet_1_and_2_in_a_near_tie() {
             mode: Mode::FREE,
         };
         let mut ev = Events::default();
-        sim.advance(&mut st, 1.5, &mut s.law(false), &mut ev).unwrap();
+        sim.advance(&mut st, 1.5, &mut s.law(false), &mut ev)
+            .unwrap();
         let labels: Vec<String> = ev.0.iter().map(|e| e.after.label(3)).collect();
         assert_eq!(labels[0], "100");
         assert_eq!(labels.last().unwrap(), "111");
         let first = ev.0[0].t - s.reference.events[0].tau;
-        assert!((first / eps - sel.first_shift).abs() < 0.05 * sel.first_shift.abs(), "{first}");
+        assert!(
+            (first / eps - sel.first_shift).abs() < 0.05 * sel.first_shift.abs(),
+            "{first}"
+        );
         let gap = ev.0.last().unwrap().t - ev.0[ev.0.len() - 2].t;
-        eprintln!("tcase2 eps {eps}, simultaneity {simultaneity:e}: {labels:?}, feet 1-2 gap {gap:.3e} s");
+        eprintln!(
+            "tcase2 eps {eps}, simultaneity {simultaneity:e}: {labels:?}, feet 1-2 gap {gap:.3e} s"
+        );
         assert!(ev.0.len() == 3 || ev.0.len() == 2, "{labels:?}");
     }
 }

@@ -59,7 +59,10 @@ fn pre_impact_states() -> Vec<SVector<f64, 14>> {
 fn there_are_thirteen_ways_for_three_feet_to_close() {
     let all = orderings();
     assert_eq!(all.len(), 13);
-    assert!(all.iter().all(|o| o.iter().fold(0, |acc, g| acc | g.0) == 0b111));
+    assert!(
+        all.iter()
+            .all(|o| o.iter().fold(0, |acc, g| acc | g.0) == 0b111)
+    );
 }
 
 #[test]
@@ -108,7 +111,11 @@ fn tilt(feet: &[[f64; 3]; 3], subset: Mode) -> Rotation3<f64> {
         [i, j] => {
             let a = f(*j) - f(*i);
             let k = 3 - i - j;
-            if a.cross(&(f(k) - f(*i))).z >= 0.0 { a } else { -a }
+            if a.cross(&(f(k) - f(*i))).z >= 0.0 {
+                a
+            } else {
+                -a
+            }
         }
         _ => return Rotation3::identity(),
     };
@@ -131,7 +138,11 @@ fn any_subset_of_feet_landing_together_closes_in_one_simultaneous_event() {
     };
     for subset in (1..8).map(Mode) {
         let r = tilt(&sys.feet, subset);
-        let (alpha, beta, gamma) = (r[(1, 0)].atan2(r[(0, 0)]), -r[(2, 0)].asin(), r[(2, 1)].atan2(r[(2, 2)]));
+        let (alpha, beta, gamma) = (
+            r[(1, 0)].atan2(r[(0, 0)]),
+            -r[(2, 0)].asin(),
+            r[(2, 1)].atan2(r[(2, 2)]),
+        );
         let mut q = SVector::<f64, 7>::from([1.5, 0.0, 0.0, alpha, beta, gamma, 0.0]);
         let gap = 0.02;
         let lowest = m.system.contact_distances(&q).min();
@@ -157,7 +168,12 @@ fn any_subset_of_feet_landing_together_closes_in_one_simultaneous_event() {
         assert!((e.t - gap).abs() < 1e-12, "{subset:?} at {}", e.t);
         let xi = m.guard_rates(&e.post);
         for i in (0..3).filter(|&i| subset.is_closed(i)) {
-            assert!(xi[i].abs() < 1e-12, "{subset:?}: foot {} still moves {}", i + 1, xi[i]);
+            assert!(
+                xi[i].abs() < 1e-12,
+                "{subset:?}: foot {} still moves {}",
+                i + 1,
+                xi[i]
+            );
         }
     }
 }

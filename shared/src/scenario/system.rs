@@ -119,7 +119,9 @@ impl SystemScenario {
                 origin,
                 Some("system"),
                 format!(
-                    "this command takes a plank-block scenario (system = \"plank-block\"), not system = {:?}",
+                    "this command takes a plank-block scenario (system = \"plank-block\"), not system = {:?}: \
+                     for it only `reference` and `jump-gains` exist yet (simulate, compare-timestep, \
+                     reproduce, sweep, run, latency and soak are issue 14's phase B)",
                     other.system().name()
                 ),
             )),

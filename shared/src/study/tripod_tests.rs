@@ -30,7 +30,11 @@ fn rs_control_tracks_the_tripod_through_its_impacts() {
         let closed = episode(&s, case, eps, true);
         let open = episode(&s, case, eps, false);
         assert!(closed.stopped.is_none(), "{case}: {:?}", closed.stopped);
-        assert_eq!(closed.samples.last().unwrap().mode, Mode(7), "{case}: all feet closed");
+        assert_eq!(
+            closed.samples.last().unwrap().mode,
+            Mode(7),
+            "{case}: all feet closed"
+        );
         assert!(closed.events.len() >= 2, "{case}: a sequence of impacts");
         let done = closed.events.last().unwrap().t;
         let after_sample = closed
@@ -47,10 +51,18 @@ fn rs_control_tracks_the_tripod_through_its_impacts() {
             .filter(|p| !p.unspecified)
             .map(|p| p.e_r.norm())
             .fold(0.0, f64::max);
-        let max_c = closed.samples.iter().map(|p| p.e_euclid.norm()).fold(0.0, f64::max);
+        let max_c = closed
+            .samples
+            .iter()
+            .map(|p| p.e_euclid.norm())
+            .fold(0.0, f64::max);
         eprintln!(
             "{case} eps {eps}: events {:?}, |e_R| after impacts {after:.4}, at tf {last:.2e} (open loop {open_last:.3}), peak ratio {:.1}",
-            closed.events.iter().map(|e| (e.t, e.after.label(3))).collect::<Vec<_>>(),
+            closed
+                .events
+                .iter()
+                .map(|e| (e.t, e.after.label(3)))
+                .collect::<Vec<_>>(),
             max_c / max_rs
         );
         // In contact the error obeys M_R e'' + K_d e' + K_p e = 0 near the
@@ -65,7 +77,13 @@ fn rs_control_tracks_the_tripod_through_its_impacts() {
             last < decay * after,
             "{case}: |e_R(tf)| = {last} vs {after} after the impacts (decay bound {decay:.3})"
         );
-        assert!(last < 0.05 * open_last, "{case}: closed {last} vs open {open_last}");
-        assert!(max_c > 3.0 * max_rs, "{case}: the Euclidean error peaks between the impacts");
+        assert!(
+            last < 0.05 * open_last,
+            "{case}: closed {last} vs open {open_last}"
+        );
+        assert!(
+            max_c > 3.0 * max_rs,
+            "{case}: the Euclidean error peaks between the impacts"
+        );
     }
 }
