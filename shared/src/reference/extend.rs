@@ -71,8 +71,7 @@ pub fn extend_by_integration<
 >(
     model: &HybridModel<S, NQ, NX, NC, NU>,
     mode: Mode,
-    tau: f64,
-    x_tau: &SVector<f64, NX>,
+    (tau, x_tau): (f64, &SVector<f64, NX>),
     (t_lo, t_hi): (f64, f64),
     input: Arc<dyn Segment<NX, NU>>,
     tol: Tolerances,
@@ -179,8 +178,7 @@ where
         extend_by_integration(
             model,
             mode,
-            e.tau,
-            &x_tau,
+            (e.tau, &x_tau),
             window,
             ante.clone(),
             tol,

@@ -12,17 +12,21 @@ const ALL_BUILTIN_NAMES: &[&str] = &["thesis", "ground", "tripod"];
 pub enum SystemScenario {
     /// `system = "plank-block"` (or absent): SCENARIO.md; `model` selects
     /// the plank or the floor variant.
-    PlankBlock(Scenario),
+    PlankBlock(Box<Scenario>),
     /// `system = "tripod"`: TRIPOD.md.
-    Tripod(TripodScenario),
+    Tripod(Box<TripodScenario>),
 }
 
 impl SystemScenario {
     /// Parses `text`, dispatching on its `system` key.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         match Self::system_of(text, origin)? {
-            SystemId::PlankBlock => Scenario::from_toml_str(text, origin).map(Self::PlankBlock),
-            SystemId::Tripod => TripodScenario::from_toml_str(text, origin).map(Self::Tripod),
+            SystemId::PlankBlock => {
+                Scenario::from_toml_str(text, origin).map(|s| Self::PlankBlock(Box::new(s)))
+            }
+            SystemId::Tripod => {
+                TripodScenario::from_toml_str(text, origin).map(|s| Self::Tripod(Box::new(s)))
+            }
         }
     }
 
@@ -59,8 +63,8 @@ impl SystemScenario {
     /// The built-in scenario `name`: `thesis`, `ground` or `tripod`.
     pub fn builtin(name: &str) -> Option<Self> {
         match name {
-            "tripod" => Some(Self::Tripod(TripodScenario::builtin())),
-            _ => Scenario::builtin(name).map(Self::PlankBlock),
+            "tripod" => Some(Self::Tripod(Box::new(TripodScenario::builtin()))),
+            _ => Scenario::builtin(name).map(|s| Self::PlankBlock(Box::new(s))),
         }
     }
 
@@ -114,7 +118,7 @@ impl SystemScenario {
     /// a command that handles only the plank-block.
     pub fn into_plank_block(self, origin: &str) -> Result<Scenario, ScenarioError> {
         match self {
-            Self::PlankBlock(s) => Ok(s),
+            Self::PlankBlock(s) => Ok(*s),
             other => Err(ScenarioError::new(
                 origin,
                 Some("system"),

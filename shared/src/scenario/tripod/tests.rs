@@ -34,8 +34,8 @@ fn builtin_tripod_is_the_file_of_tripod_md() {
     assert_eq!((b.length, b.width, b.height, b.mass), (0.6, 0.4, 0.2, 2.0));
     // Box inertia m/12 (W^2 + l^2, L^2 + l^2, L^2 + W^2) and TRIPOD.md's feet.
     let want = [2.0 / 12.0 * 0.2, 2.0 / 12.0 * 0.4, 2.0 / 12.0 * 0.52];
-    for k in 0..3 {
-        assert!((b.inertia[k] - want[k]).abs() < 1e-15, "{:?}", b.inertia);
+    for (got, want) in b.inertia.iter().zip(want) {
+        assert!((got - want).abs() < 1e-15, "{:?}", b.inertia);
     }
     assert_eq!(
         b.feet,
@@ -99,7 +99,7 @@ fn canonical_json_parses_back_to_the_same_scenario() {
     let text = toml::to_string(&toml::Value::try_from(&json).unwrap()).unwrap();
     match SystemScenario::from_toml_str(&text, "round-trip").unwrap() {
         SystemScenario::Tripod(back) => {
-            assert_eq!(back, s);
+            assert_eq!(*back, s);
             assert_eq!(back.hash64(), s.hash64());
         }
         other => panic!("{other:?}"),
@@ -116,7 +116,7 @@ fn the_system_key_selects_the_parser_and_plank_block_files_stay_valid() {
     let thesis = Scenario::builtin("thesis").unwrap();
     assert!(matches!(
         SystemScenario::load("thesis").unwrap(),
-        SystemScenario::PlankBlock(ref s) if *s == thesis
+        SystemScenario::PlankBlock(ref s) if **s == thesis
     ));
     // `system = "plank-block"` is the default, spelt out.
     let explicit = format!("system = \"plank-block\"\n{}", crate::scenario::THESIS_TOML);
