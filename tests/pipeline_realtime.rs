@@ -1,6 +1,8 @@
 //! A realtime run keeps every tick and measures every hop.
 
-use crate::pipeline_support::{Guard, assert_latency_complete, assert_run_gone, plant_trace};
+use crate::pipeline_support::{
+    Guard, assert_latency_complete, assert_run_gone, plant_trace, processes_of_run,
+};
 use std::time::Duration;
 
 #[test]
@@ -60,8 +62,12 @@ fn overwriting_and_truncating_the_bundle_of_a_running_realtime_run_never_kills_a
         "rt-cp",
         &["--bundle", &p.bundle, "--pacing", "realtime", "--json"],
     );
-    // The processes open the Bundle before the handshake; the episode lasts 3 s.
-    std::thread::sleep(Duration::from_millis(1500));
+    // Overwrite only once the plant, the controller and the analyzer each
+    // map the Bundle (their sealed copy, `/memfd:bundle:<path>`, or the file
+    // itself, as the old open did): before that a process would read the
+    // overwritten file and refuse it, which tests the Bundle check, not a
+    // Bundle that changes under its readers.
+    wait_until_every_role_maps(&run.id, &p.bundle);
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .truncate(true)
@@ -79,19 +85,40 @@ fn overwriting_and_truncating_the_bundle_of_a_running_realtime_run_never_kills_a
             done.stderr
         );
     }
-    match done.code {
-        0 => {
-            let j = done.json();
-            assert_eq!(j["ticks"], 3001, "{j}");
-            assert_eq!(j["analyzer_samples"], 3001, "{j}");
-        }
-        2 => assert_eq!(
-            done.stderr.trim().lines().count(),
-            1,
-            "one line: {}",
-            done.stderr
-        ),
-        code => panic!("exit code {code}:\n{}", done.stderr),
-    }
+    // Every reader holds its own immutable copy: the run carries on unaffected.
+    assert_eq!(done.code, 0, "exit code {}:\n{}", done.code, done.stderr);
+    let j = done.json();
+    assert_eq!(j["ticks"], 3001, "{j}");
+    assert_eq!(j["analyzer_samples"], 3001, "{j}");
     assert_run_gone(&run.id);
+}
+
+/// Wait (at most 60 s) until the plant, controller and analyzer of run `id`
+/// each have a mapping whose name holds `bundle`.
+fn wait_until_every_role_maps(id: &str, bundle: &str) {
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let mapped = || -> Vec<String> {
+        let mut roles: Vec<String> = processes_of_run(id)
+            .into_iter()
+            .filter_map(|pid| {
+                // `refspread <role> --run-id ...`; the launcher is `refspread run`.
+                let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+                let role = String::from_utf8_lossy(cmdline.split(|b| *b == 0).nth(1)?).into_owned();
+                let maps = std::fs::read_to_string(format!("/proc/{pid}/maps")).ok()?;
+                maps.contains(bundle).then_some(role)
+            })
+            .filter(|role| role != "run")
+            .collect();
+        roles.sort();
+        roles
+    };
+    let want = ["analyzer", "controller", "plant"];
+    while mapped() != want {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "after 60 s only {:?} map the Bundle",
+            mapped()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
