@@ -22,8 +22,10 @@
 //! allocated per tick.
 
 mod drive;
+mod perturbation;
 mod plant;
 pub mod shell;
 
 pub use drive::Drive;
+pub use perturbation::Perturbation;
 pub use plant::{PlankBlockPlant, Plant, PlantError};

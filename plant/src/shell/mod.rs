@@ -1,0 +1,331 @@
+//! The plant process: the [`PlankBlockPlant`] component behind iceoryx2.
+//!
+//! How it works:
+//! 1. Load the Bundle (`--bundle`), recover its scenario, build the model
+//!    (not its reference: `alpha(t0)` is the Bundle's) and the initial state
+//!    `alpha(t0) + eps * direction`, bit for bit the in-process runner's.
+//! 2. Open the run's data ports, announce the Hello (pacing, episodes) and
+//!    wait, bounded by `--connect-timeout`, until the controller and the
+//!    analyzer are READY and every port is connected.
+//! 3. Per tick: publish sample k (zero-copy) and wake the controller (and,
+//!    every few ticks, the analyzer); wait for command k; integrate tick k.
+//!    - `lockstep`: wait as long as the controller is alive: deterministic,
+//!      bit-identical to `InProcess::run_direct`.
+//!    - `realtime`: sample k is published on the absolute deadline
+//!      `D_k = D_0 + k h` (sleep to ~`--spin-us` before it, then spin);
+//!      command k counts as late after 0.2 h and as missed after h from the
+//!      publication; a missed tick holds the last command's feedback
+//!      ([`PlankBlockPlant::step_holding`]). A plant more than one period
+//!      behind (a VM stall) re-anchors its schedule and counts an overrun:
+//!      ticks are never skipped, the plant's trace has every tick once.
+//!    - A dead controller (its pid gone when a wait times out, or the
+//!      `state` event reaching no listener) is noticed within about a
+//!      period: the plant runs on the extended feedforward (flag
+//!      `FALLBACK`, event `controller_died` in `faults`), waiting one period
+//!      per tick for a restarted controller, whose first command resumes
+//!      closed-loop control (`controller_rejoined`, `closed_loop_resumed`).
+//!      A dead analyzer is left behind (`analyzer_died`); a restarted one is
+//!      taken back. Commands are validated on receipt: malformed, duplicate
+//!      and out-of-order ones are refused and counted (`rejected_by_reason`).
+//!      See docs/reliability.md.
+//! 4. Write `plant-trace.csv` (every sample: the record of truth, with its
+//!    science digest) and `plant.json` into `--out`, also after a failure or
+//!    SIGINT/SIGTERM.
+//!
+//! Layout, one concern per module: `tick` (the loop of one episode),
+//! `pacing` (realtime deadlines, waiting for a command), `peers` (dead and
+//! restarted peers), `publish` (flow control, the digest and the trace
+//! record), `report` (`plant.json` and the trace rows).
+
+mod pacing;
+mod peers;
+mod publish;
+mod report;
+mod tick;
+
+pub use crate::Perturbation;
+pub use report::{Fault, Micros, PlantReport, TRACE_HEADER};
+
+use crate::PlankBlockPlant;
+use refspread::sim::SimOptions;
+use refspread::study::{PlankBlockSetup, perturbed_state};
+use refspread::transport::{
+    Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run, TickAllocations,
+    TransportError, default_out_dir, open_bundle, pin_or_say, process_usage, set_timer_slack_ns,
+};
+use refspread::wire::Rejects;
+use refspread::wire::inject::InjectPlan;
+use report::{hist, trace_row};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tick::{Counters, Loop};
+
+/// `refspread plant`: the plant process of a run.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlantArgs {
+    /// Run id shared by the three processes; services are `refspread/<run-id>/...`
+    /// and iceoryx2 files live under /tmp/refspread/<run-id> and /dev/shm/rs.<run-id>.*
+    #[arg(long)]
+    pub run_id: String,
+    /// The Bundle written by `refspread prepare` (the same file for all three processes).
+    #[arg(long)]
+    pub bundle: PathBuf,
+    /// `lockstep` (wait for each command; deterministic) or `realtime` (ticks at control.rate_hz).
+    #[arg(long, default_value = "lockstep")]
+    pub pacing: Pacing,
+    /// Episodes to run back to back.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub episodes: u32,
+    /// Where to write plant-trace.csv and plant.json [default: refspread-out/<run-id>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seconds to wait for the controller and the analyzer before tick 0.
+    #[arg(long, default_value_t = 60.0)]
+    pub connect_timeout: f64,
+    /// Lockstep: give up when the controller is alive but has not answered for this many seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub silence_timeout: f64,
+    /// Realtime: spin on the clock for the last this many microseconds before a deadline
+    /// (capped at a quarter period).
+    #[arg(long, default_value_t = 100.0)]
+    pub spin_us: f64,
+    /// Pin the process to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Poll the event for up to this many microseconds before blocking on it (bounded
+    /// spin-then-block; 0: block at once).
+    #[arg(long, default_value_t = 0.0)]
+    pub wait_spin_us: f64,
+    /// Print nothing on success.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Soak: each episode starts from `alpha(t0) + eps * direction` drawn from (seed, episode):
+    /// direction `a (5.27) + (1 - a) (5.32)` with `a` uniform in [0, 1], eps uniform in
+    /// [0.05, 1] (general 8-D directions leave the validity domain for most draws at the
+    /// scenario's gains). Recorded per episode in plant.json (`perturbations`).
+    #[arg(long)]
+    pub perturb_seed: Option<u64>,
+}
+
+/// Run the plant process; the report is also written to `plant.json`.
+pub fn main(args: &PlantArgs) -> Result<PlantReport> {
+    refspread::transport::init();
+    refspread::transport::set_wait_spin_us(args.wait_spin_us);
+    pin_or_say("plant", args.cpu);
+    let run = Run::new(&args.run_id)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out_dir(run.id()));
+    let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
+    // The model alone: the reference is the Bundle's (designing it again
+    // would cost 15 ms and some megabytes that the plant never reads).
+    let model = PlankBlockSetup::model_of(&scenario)
+        .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
+    let alpha0 = bundle.initial_reference_state();
+    let x0 = perturbed_state(
+        &alpha0,
+        scenario.perturbation.eps,
+        &scenario.perturbation.direction,
+    );
+    let id = Identity::of(&bundle);
+    let limits = Limits::new(args.pacing, id.rate_hz, id.ticks, args.episodes);
+    std::fs::create_dir_all(&out).map_err(|e| {
+        TransportError::Other(format!("plant: cannot create {}: {e}", out.display()))
+    })?;
+
+    let inject = InjectPlan::from_env("REFSPREAD_TEST_INJECT_SAMPLES")
+        .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
+    let _cleanup = run.remove_files_when_done();
+    let node = run.node(Role::Plant)?;
+    let ports = PlantPorts::<8, 3>::open(&node, &run, &limits)?;
+    let mut hs = Handshake::open(
+        &node,
+        &run,
+        id.hello(Role::Plant, args.pacing, args.episodes),
+        &id.bundle_path,
+    )?;
+    let peers = hs.await_peers(Duration::from_secs_f64(args.connect_timeout), || {
+        ports.connections().missing_for_plant()
+    })?;
+    if !args.quiet {
+        refspread::say!(
+            "plant: run {}: controller pid {} and analyzer pid {} connected; {} episode(s) of {} ticks, {} at {} Hz",
+            run.id(),
+            peers.controller.pid,
+            peers.analyzer.pid,
+            args.episodes,
+            id.ticks,
+            args.pacing,
+            id.rate_hz
+        );
+    }
+
+    let period_ns = (1e9 / id.rate_hz).round() as u64;
+    if args.pacing == Pacing::Realtime {
+        set_timer_slack_ns(1);
+    }
+    let mut lp = Loop {
+        args,
+        bundle: &bundle,
+        run: &run,
+        ports: &ports,
+        limits,
+        period_ns,
+        spin_ns: ((args.spin_us * 1e3) as u64).min(period_ns / 4),
+        hs,
+        controller: Some(peers.controller.pid),
+        analyzer: Some(peers.analyzer.pid),
+        flow: limits.flow_control,
+        analyzed: 0,
+        c: Counters {
+            late: 0,
+            missed: 0,
+            refused: 0,
+            stale: 0,
+            short: 0,
+            overruns: 0,
+            slip_ns: 0,
+            samples: 0,
+            completed: 0,
+            digest: 0xcbf2_9ce4_8422_2325,
+            flow_waits: 0,
+            rejects: Rejects::default(),
+        },
+        rt: hist(),
+        lateness: hist(),
+        trace: Vec::with_capacity(id.ticks as usize + 2),
+        faults: vec![],
+        resume_pending: false,
+        last_applied: None,
+        episode: 0,
+        inject,
+        pump_every: ((id.rate_hz / 100.0).round() as u64).max(1),
+    };
+
+    let trace_path = out.join("plant-trace.csv");
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(&trace_path).map_err(|e| {
+        TransportError::Other(format!("plant: cannot write {}: {e}", trace_path.display()))
+    })?);
+    let write_err =
+        |e: std::io::Error| TransportError::Other(format!("plant: {}: {e}", trace_path.display()));
+    writeln!(csv, "{TRACE_HEADER}").map_err(write_err)?;
+
+    let started = Instant::now();
+    let (mut held, mut fallback, mut rejected) = (0, 0, 0);
+    let mut k_global = 0u64;
+    let mut outcome: Result<()> = Ok(());
+    let mut perturbations = vec![];
+    let mut allocs = TickAllocations::default();
+    for ep in 1..=args.episodes {
+        let x0 = match args.perturb_seed {
+            Some(seed) => {
+                let p = Perturbation::draw(seed, ep);
+                perturbations.push(p);
+                perturbed_state(&alpha0, p.eps, &p.direction)
+            }
+            None => x0,
+        };
+        let mut plant = allocs
+            .exclude(|| PlankBlockPlant::new(model.clone(), SimOptions::default(), &bundle, x0));
+        lp.trace.clear();
+        lp.episode = ep;
+        // The first episode warms up (the trace buffers and histograms grow to size).
+        if ep == 2 {
+            allocs.start();
+        }
+        let published = lp.c.samples;
+        let r = lp.episode(&mut plant, &mut k_global);
+        allocs.ticks(lp.c.samples - published);
+        held += plant.held;
+        fallback += plant.fallbacks;
+        rejected += plant.rejected;
+        allocs.exclude(|| -> Result<()> {
+            for s in &lp.trace {
+                writeln!(csv, "{}", trace_row(ep, s)).map_err(write_err)?;
+            }
+            Ok(())
+        })?;
+        match r {
+            Ok(None) => lp.c.completed += 1,
+            Ok(Some(e)) => {
+                outcome = Err(TransportError::Refused(format!(
+                    "plant: run {}: episode {ep} stopped at tick {}: {e}",
+                    run.id(),
+                    plant.tick()
+                )));
+                break;
+            }
+            Err(e) => {
+                outcome = Err(e);
+                break;
+            }
+        }
+    }
+    allocs.stop();
+    csv.flush().map_err(write_err)?;
+    let wall = started.elapsed().as_secs_f64();
+
+    let report = PlantReport {
+        run_id: run.id().to_owned(),
+        pacing: args.pacing.to_string(),
+        rate_hz: id.rate_hz,
+        ticks_per_episode: id.ticks,
+        episodes_requested: args.episodes,
+        episodes_completed: lp.c.completed,
+        samples: lp.c.samples,
+        late: lp.c.late,
+        missed: lp.c.missed,
+        held,
+        fallback,
+        rejected: rejected + lp.c.rejects.total(),
+        rejected_by_reason: lp.c.rejects,
+        faults: lp.faults.clone(),
+        refused_by_controller: lp.c.refused,
+        stale_commands: lp.c.stale,
+        short_deliveries: lp.c.short,
+        flow_waits: lp.c.flow_waits,
+        overruns: lp.c.overruns,
+        slip_ms: lp.c.slip_ns as f64 / 1e6,
+        wall_s: wall,
+        round_trip_us: Micros::of(&lp.rt),
+        wake_lateness_us: Micros::of(&lp.lateness),
+        digest: format!("{:016x}", lp.c.digest),
+        cpu_s: process_usage().0,
+        max_rss_kib: process_usage().1,
+        allocations_per_tick: allocs,
+        error: outcome.as_ref().err().map(|e| e.to_string()),
+        files: vec![
+            trace_path.display().to_string(),
+            out.join("plant.json").display().to_string(),
+        ],
+        perturbations,
+    };
+    let json = serde_json::to_string_pretty(&report).expect("plain data serializes");
+    std::fs::write(out.join("plant.json"), json + "\n").map_err(|e| {
+        TransportError::Other(format!(
+            "plant: cannot write plant.json in {}: {e}",
+            out.display()
+        ))
+    })?;
+    outcome?;
+    if !args.quiet {
+        println!(
+            "plant: run {}: {} samples in {} episode(s), {} at {} Hz, {:.3} s; late {}, missed {}, overruns {}; round trip p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+            report.run_id,
+            report.samples,
+            report.episodes_completed,
+            report.pacing,
+            report.rate_hz,
+            report.wall_s,
+            report.late,
+            report.missed,
+            report.overruns,
+            report.round_trip_us.p50,
+            report.round_trip_us.p99,
+            report.round_trip_us.max
+        );
+    }
+    Ok(report)
+}

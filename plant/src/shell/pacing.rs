@@ -1,0 +1,178 @@
+//! Pacing: the realtime deadlines, and waiting for command k (lockstep as
+//! long as the controller lives, realtime until the deadline).
+
+use super::tick::{Got, Loop};
+use refspread::transport::{Result, TransportError, Wake, stop_requested, wait_until_ns};
+use refspread::wire::{Command, WireError, flags, monotonic_ns, phase};
+use std::time::{Duration, Instant};
+
+impl Loop<'_> {
+    /// The queued command for tick `k`; refuses (and counts) malformed,
+    /// duplicate and out-of-order commands, drops stale ones (realtime: a
+    /// command for a tick that is over) and episode markers.
+    pub(super) fn take_command(&mut self, k: u64) -> Result<Option<Command<8, 3>>> {
+        while let Some(c) = self.ports.receive_command()? {
+            if c.phase == phase::EPISODE_END {
+                continue;
+            }
+            if let Err(e) = c.check() {
+                self.c.rejects.count(&e);
+                continue;
+            }
+            if c.tick == k {
+                return Ok(Some(c));
+            }
+            match self.last_applied {
+                Some(l) if c.tick == l => self.c.rejects.count(&WireError::Duplicate(c.tick)),
+                Some(l) if c.tick < l => self.c.rejects.count(&WireError::OutOfOrder {
+                    got: c.tick,
+                    expected: k,
+                }),
+                _ if c.tick > k => self.c.rejects.count(&WireError::OutOfOrder {
+                    got: c.tick,
+                    expected: k,
+                }),
+                _ => self.c.stale += 1,
+            }
+        }
+        Ok(None)
+    }
+
+    /// Wait for command `k`: lockstep as long as the controller lives
+    /// (checking it every period, so its death is seen within about one
+    /// period, not after a long liveness poll), realtime until `bound_ns`.
+    pub(super) fn wait_command(&mut self, k: u64, pid: u32, bound_ns: Option<u64>) -> Result<Got> {
+        let started = Instant::now();
+        let poll = Duration::from_nanos(self.period_ns.max(100_000));
+        loop {
+            if let Some(c) = self.take_command(k)? {
+                return Ok(Got::Command(c, monotonic_ns()));
+            }
+            if stop_requested() {
+                return Err(TransportError::Terminated);
+            }
+            let now = monotonic_ns();
+            let timeout = match bound_ns {
+                Some(b) if now >= b => {
+                    return Ok(if self.controller_dead(pid) {
+                        Got::ControllerDead
+                    } else {
+                        Got::Missed
+                    });
+                }
+                Some(b) => Duration::from_nanos(b - now),
+                // A stalled but live controller (e.g. SIGSTOP): check every
+                // 10 ms after 100 ms, every 50 ms after 1 s (~0.2 % CPU).
+                None if started.elapsed() > Duration::from_secs(1) => {
+                    poll.max(Duration::from_millis(50))
+                }
+                None if started.elapsed() > Duration::from_millis(100) => {
+                    poll.max(Duration::from_millis(10))
+                }
+                None => poll,
+            };
+            let w = self.ports.wait_command_for(timeout, bound_ns.is_some())?;
+            if w == Wake::Quiet && bound_ns.is_none() {
+                if self.controller_dead(pid) {
+                    return Ok(Got::ControllerDead);
+                }
+                let silent = started.elapsed();
+                if silent.as_secs_f64() > self.args.silence_timeout {
+                    return Err(TransportError::Timeout(format!(
+                        "plant: run {}: the controller (pid {pid}) is alive but has not answered tick {k} for {:.0} s (--silence-timeout)",
+                        self.run.id(),
+                        silent.as_secs_f64()
+                    )));
+                }
+            }
+        }
+    }
+
+    /// No controller known: a command for tick `k` until `bound_ns`, if one comes.
+    pub(super) fn wait_any_command(
+        &mut self,
+        k: u64,
+        bound_ns: u64,
+    ) -> Result<Option<(Command<8, 3>, u64)>> {
+        loop {
+            if let Some(c) = self.take_command(k)? {
+                return Ok(Some((c, monotonic_ns())));
+            }
+            let now = monotonic_ns();
+            if now >= bound_ns {
+                return Ok(None);
+            }
+            self.ports
+                .wait_command_precise(Duration::from_nanos(bound_ns - now))?;
+        }
+    }
+
+    /// Realtime: sleep (then spin) until tick `k`'s deadline `base + k h`.
+    /// A plant more than one period behind (a VM stall) re-anchors `base`
+    /// and counts an overrun instead of skipping ticks.
+    pub(super) fn await_deadline(&mut self, base: &mut u64, k: u64) {
+        let deadline = *base + k * self.period_ns;
+        let now = monotonic_ns();
+        if now > deadline + self.period_ns {
+            self.c.overruns += 1;
+            self.c.slip_ns += now - deadline;
+            *base += now - deadline;
+            self.lateness.record(now - deadline).ok();
+        } else {
+            let woke = wait_until_ns(deadline, self.spin_ns, stop_requested);
+            self.lateness
+                .record(woke.saturating_sub(deadline).max(1))
+                .ok();
+        }
+    }
+
+    /// Wait for command `k` of the sample published at `sent_ns`; returns
+    /// what came and the flags it adds to the next sample (`MISSED` when a
+    /// realtime deadline passed with the controller dead).
+    pub(super) fn await_command(
+        &mut self,
+        k: u64,
+        sent_ns: u64,
+        realtime: bool,
+    ) -> Result<(Got, u32)> {
+        let mut extra = 0;
+        let got = match self.controller {
+            // No controller: wait for a restarted one's answer, else
+            // feedforward. Lockstep: one period (what keeps the plant at the
+            // control rate, so that a restart can catch up with the run).
+            // Realtime: half a period (a restarted controller answers in
+            // ~0.2 ms), so the tick is integrated before the next deadline;
+            // a full period would publish every tick late by the
+            // integration time and the plant would fall behind its rate.
+            None => match self.wait_any_command(
+                k,
+                sent_ns
+                    + if realtime {
+                        self.period_ns / 2
+                    } else {
+                        self.period_ns
+                    },
+            )? {
+                Some((c, received)) => {
+                    self.watch_for_peers(k)?;
+                    Got::Command(c, received)
+                }
+                None => Got::ControllerDead,
+            },
+            Some(pid) => {
+                let bound = realtime.then_some(sent_ns + self.period_ns);
+                let g = self.wait_command(k, pid, bound)?;
+                if matches!(g, Got::ControllerDead) {
+                    self.controller_died(pid, k);
+                    if realtime {
+                        // This tick's deadline passed without its command.
+                        self.c.missed += 1;
+                        extra |= flags::MISSED;
+                    }
+                }
+                g
+            }
+        };
+        Ok((got, extra))
+    }
+}

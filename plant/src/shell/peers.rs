@@ -1,0 +1,100 @@
+//! Watching the peers: a dead controller or analyzer is noticed and said
+//! in one line, a restarted one is taken back (docs/reliability.md).
+
+use super::report::Fault;
+use super::tick::Loop;
+use refspread::transport::{Result, process_alive};
+use refspread::wire::{hello_state, monotonic_ns, role};
+
+impl Loop<'_> {
+    pub(super) fn fault(&mut self, event: &str, pid: u32, tick: u64) {
+        self.faults.push(Fault {
+            event: event.into(),
+            pid,
+            episode: self.episode,
+            tick,
+            at_ns: monotonic_ns(),
+            command_sent_ns: None,
+        });
+    }
+
+    /// [`Self::fault`], said in one line: `who (pid P) happened at episode E
+    /// tick K` and what the plant does about it.
+    pub(super) fn fault_said(
+        &mut self,
+        event: &str,
+        pid: u32,
+        k: u64,
+        who: &str,
+        happened: &str,
+        then: &str,
+    ) {
+        self.fault(event, pid, k);
+        refspread::say!(
+            "plant: run {}: {who} (pid {pid}) {happened} at episode {} tick {k}{then}",
+            self.run.id(),
+            self.episode
+        );
+    }
+
+    /// Is the controller (pid) gone? Cheap (`kill(pid, 0)` + /proc, a few
+    /// microseconds; no node-registry walk on the tick path).
+    pub(super) fn controller_dead(&self, pid: u32) -> bool {
+        !process_alive(pid)
+    }
+
+    /// While a peer is missing: take the Hellos of restarted peers.
+    pub(super) fn watch_for_peers(&mut self, k: u64) -> Result<()> {
+        if self.controller.is_some() && self.analyzer.is_some() {
+            return Ok(());
+        }
+        for h in self.hs.newcomers()? {
+            if h.state != hello_state::READY || !process_alive(h.pid) {
+                continue;
+            }
+            if h.role == role::CONTROLLER && self.controller.is_none() {
+                self.controller = Some(h.pid);
+                self.resume_pending = true;
+                self.fault_said(
+                    "controller_rejoined",
+                    h.pid,
+                    k,
+                    "a controller",
+                    "joined",
+                    "; closed-loop control resumes with its first command",
+                );
+            } else if h.role == role::ANALYZER && self.analyzer.is_none() {
+                self.analyzer = Some(h.pid);
+                self.fault_said("analyzer_rejoined", h.pid, k, "an analyzer", "joined", "");
+            }
+        }
+        Ok(())
+    }
+
+    pub(super) fn controller_died(&mut self, pid: u32, k: u64) {
+        self.controller = None;
+        self.resume_pending = false;
+        self.fault_said(
+            "controller_died",
+            pid,
+            k,
+            "the controller",
+            "died",
+            "; running on the extended feedforward (flag FALLBACK) until a controller rejoins",
+        );
+    }
+
+    pub(super) fn analyzer_died(&mut self, pid: u32, k: u64) {
+        self.analyzer = None;
+        // A restarted analyzer counts its progress from zero: stop pacing on it.
+        self.flow = false;
+        self.fault_said(
+            "analyzer_died",
+            pid,
+            k,
+            "the analyzer",
+            "died",
+            "; carrying on without it",
+        );
+    }
+}

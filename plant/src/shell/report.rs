@@ -1,0 +1,161 @@
+//! What the plant process writes: `plant.json` ([`PlantReport`]) and the
+//! rows of `plant-trace.csv`.
+
+use hdrhistogram::Histogram;
+use refspread::transport::TickAllocations;
+use refspread::wire::{Rejects, StateSample};
+
+use crate::Perturbation;
+
+/// Percentiles in microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Micros {
+    /// Values recorded.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Micros {
+    pub(super) fn of(h: &Histogram<u64>) -> Micros {
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+        Micros {
+            count: h.len(),
+            p50: us(0.5),
+            p90: us(0.9),
+            p99: us(0.99),
+            p999: us(0.999),
+            max: h.max() as f64 / 1000.0,
+        }
+    }
+}
+
+/// What the plant did (`plant.json`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct PlantReport {
+    /// The run.
+    pub run_id: String,
+    /// `lockstep` or `realtime`.
+    pub pacing: String,
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// Ticks per episode (samples `0..=ticks`).
+    pub ticks_per_episode: u32,
+    /// Episodes asked for.
+    pub episodes_requested: u32,
+    /// Episodes that reached their last tick.
+    pub episodes_completed: u32,
+    /// Samples published (all episodes).
+    pub samples: u64,
+    /// Commands that arrived after 0.2 period (realtime).
+    pub late: u64,
+    /// Ticks whose command did not arrive within one period (realtime): the last command was held.
+    pub missed: u64,
+    /// Ticks that held the previous command's feedback.
+    pub held: u64,
+    /// Ticks run on feedforward only.
+    pub fallback: u64,
+    /// Commands the plant refused: malformed (schema, non-finite), duplicate or out-of-order
+    /// ticks (never applied; the plant waited on for the valid one).
+    pub rejected: u64,
+    /// `rejected` by reason.
+    pub rejected_by_reason: Rejects,
+    /// Faults seen (a peer died or rejoined) and when the plant acted on them.
+    pub faults: Vec<Fault>,
+    /// Samples the controller refused (it answered "refused": feedforward only).
+    pub refused_by_controller: u64,
+    /// Commands that came after their tick was over (realtime).
+    pub stale_commands: u64,
+    /// Publications that reached fewer than the two readers.
+    pub short_deliveries: u64,
+    /// Lockstep: times the plant waited for the analyzer to catch up (flow control).
+    pub flow_waits: u64,
+    /// Realtime: times the plant was more than one period behind and re-anchored its schedule.
+    pub overruns: u64,
+    /// Realtime: total schedule slip from overruns [ms].
+    pub slip_ms: f64,
+    /// Wall time from tick 0 to the end [s].
+    pub wall_s: f64,
+    /// Sample published -> its command received, as the plant saw it [us].
+    pub round_trip_us: Micros,
+    /// Realtime: publication time minus deadline [us].
+    pub wake_lateness_us: Micros,
+    /// FNV-1a over every sample's science digest, in order.
+    pub digest: String,
+    /// CPU time of the process (user + system) [s].
+    pub cpu_s: f64,
+    /// Peak resident set of the process [KiB].
+    pub max_rss_kib: u64,
+    /// Heap allocations per tick of the tick loop from episode 2 on; null
+    /// for a single episode.
+    pub allocations_per_tick: TickAllocations,
+    /// Why the run stopped early, if it did.
+    pub error: Option<String>,
+    /// Files written.
+    pub files: Vec<String>,
+    /// `--perturb-seed`: every episode's initial perturbation.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub perturbations: Vec<Perturbation>,
+}
+
+pub(super) fn hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
+}
+
+/// The trace file's header.
+pub const TRACE_HEADER: &str = "episode,tick,t,flags,mode,macro_index,micro_index,n_events,command_tick,digest,sent_ns,command_received_ns,x_l,y_l,theta_l,phi,xdot_l,ydot_l,thetadot_l,phidot,u1,u2,u3";
+
+pub(super) fn trace_row(episode: u32, s: &StateSample<8, 3>) -> String {
+    let mut row = format!(
+        "{episode},{},{:.9},{},{},{},{},{},{},{:016x},{},{}",
+        s.tick,
+        s.t,
+        s.flags,
+        s.mode,
+        s.macro_index,
+        s.micro_index,
+        s.n_events,
+        s.command_tick as i64,
+        s.science_digest(),
+        s.sent_ns,
+        s.command_received_ns
+    );
+    for v in s.x.iter().chain(&s.u_applied) {
+        row.push_str(&format!(",{v:e}"));
+    }
+    row
+}
+
+/// A fault the plant saw, or its end (`plant.json` `faults`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Fault {
+    /// `controller_died`, `controller_rejoined`, `closed_loop_resumed`,
+    /// `analyzer_died`, `analyzer_rejoined`.
+    pub event: String,
+    /// The peer's process id.
+    pub pid: u32,
+    /// Episode (1-based) and tick at which the plant acted on it.
+    pub episode: u32,
+    /// Tick.
+    pub tick: u64,
+    /// When the plant noticed it (`CLOCK_MONOTONIC` ns, comparable with the
+    /// trace's stamps and with a test's clock).
+    pub at_ns: u64,
+    /// `closed_loop_resumed`: when the restarted controller published its first command.
+    pub command_sent_ns: Option<u64>,
+}
+
+/// FNV-1a step of the run digest: fold one sample's science digest into `h`.
+pub(super) fn fold_digest(h: u64, d: u64) -> u64 {
+    d.to_le_bytes().iter().fold(h, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
