@@ -1,22 +1,38 @@
-//! The plant's drive: feedforward from the Bundle plus the held feedback.
+//! The plant's drive: feedforward from the Bundle plus the held feedback,
+//! clipped to the actuator limits.
 
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
-use refspread::control::{HybridClock, Phase};
+use refspread::control::{ControllerKind, HybridClock, Phase};
 use refspread::hybrid::Mode;
 use refspread::sim::{Event, InputLaw};
 use refspread::wire::{MAX_EVENTS_PER_TICK, TickEvent};
+use std::cell::Cell;
 
-/// `u(t) = mubar(t, segment(i, mode)) + feedback`, switching segment at events.
+/// `u(t) = sat(mubar(t, segment) + feedback)`: the feedforward of the
+/// controller's reference segment, the held feedback, and the actuator
+/// limits `|u_j| <= u_max_j` on their sum.
+///
+/// The segment follows the controller ([`ControllerKind`]): RS switches it
+/// at the plant's own events ((3.15), the ante-event segment while the
+/// nominal event is incomplete (3.18)); the classic controller at the
+/// nominal times `tau`, whatever the plant's mode ([`Drive::pass_time`]).
 #[derive(Clone)]
 pub struct Drive<'a, const NX: usize, const NU: usize> {
     bundle: &'a LoadedBundle<NX, NU>,
+    kind: ControllerKind,
     /// The hybrid time, advanced at every event.
     pub clock: HybridClock,
     /// Feedforward segment in force (index into the Bundle).
     segment: usize,
+    /// Classic: nominal events whose `tau` has passed.
+    nominal_done: usize,
     /// The held feedback.
     pub feedback: SVector<f64, NU>,
+    /// `u_max`, if the actuators saturate.
+    limit: Option<SVector<f64, NU>>,
+    /// The limits clipped the input since [`Drive::begin_tick`].
+    saturated: Cell<bool>,
     /// Events of the current tick.
     pub events: [TickEvent; MAX_EVENTS_PER_TICK],
     /// Number of events of the current tick (may exceed the array: extra ones are counted, not stored).
@@ -24,14 +40,27 @@ pub struct Drive<'a, const NX: usize, const NU: usize> {
 }
 
 impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
-    /// A drive at the start of the horizon.
+    /// An RS drive without limits at the start of the horizon.
     pub fn new(bundle: &'a LoadedBundle<NX, NU>) -> Self {
+        Self::with(bundle, ControllerKind::Rs, None)
+    }
+
+    /// A drive for `kind`'s reference, clipped to `limit`.
+    pub fn with(
+        bundle: &'a LoadedBundle<NX, NU>,
+        kind: ControllerKind,
+        limit: Option<SVector<f64, NU>>,
+    ) -> Self {
         let clock = HybridClock::new(bundle.events());
         let mut d = Self {
             bundle,
+            kind,
             clock,
             segment: 0,
+            nominal_done: 0,
             feedback: SVector::zeros(),
+            limit,
+            saturated: Cell::new(false),
             events: [TickEvent::NONE; MAX_EVENTS_PER_TICK],
             n_events: 0,
         };
@@ -40,9 +69,18 @@ impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
     }
 
     /// The feedforward segment of the current phase: the segment itself when
-    /// measurable, the ante-event segment in unspecified modes (3.18).
+    /// measurable, the ante-event segment in unspecified modes (3.18); for
+    /// the classic controller the nominal segment.
     fn feedforward_segment(&self) -> usize {
         let key = match self.clock.phase() {
+            _ if self.kind == ControllerKind::Classic => {
+                let t = self
+                    .bundle
+                    .events()
+                    .get(self.nominal_done.wrapping_sub(1))
+                    .map_or(f64::NEG_INFINITY, |e| e.tau);
+                return self.bundle.nominal_segment(t);
+            }
             Phase::Measurable { key } => key,
             Phase::Unspecified { ante, .. } => ante,
         };
@@ -51,22 +89,77 @@ impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
             .expect("the Bundle has every segment of the reference")
     }
 
-    /// Start a new tick.
+    /// Start a new tick with `feedback` in force.
     pub fn begin_tick(&mut self, feedback: SVector<f64, NU>) {
         self.feedback = feedback;
         self.n_events = 0;
         self.events = [TickEvent::NONE; MAX_EVENTS_PER_TICK];
+        self.saturated.set(false);
+    }
+
+    /// The next time in `(t, t_end)` at which the drive switches segment by
+    /// the clock (the classic controller's nominal `tau`); the plant stops
+    /// the integrator there.
+    pub fn next_switch(&self, t: f64, t_end: f64) -> Option<f64> {
+        if self.kind != ControllerKind::Classic {
+            return None;
+        }
+        self.bundle
+            .events()
+            .get(self.nominal_done)
+            .map(|e| e.tau)
+            .filter(|&tau| tau > t && tau < t_end)
+    }
+
+    /// Time has reached `t`: the classic controller's feedforward switches
+    /// to the post-event segment of every nominal event with `tau <= t`.
+    pub fn pass_time(&mut self, t: f64) {
+        if self.kind != ControllerKind::Classic {
+            return;
+        }
+        let events = self.bundle.events();
+        let before = self.nominal_done;
+        while events.get(self.nominal_done).is_some_and(|e| e.tau <= t) {
+            self.nominal_done += 1;
+        }
+        if self.nominal_done != before {
+            self.segment = self.feedforward_segment();
+        }
     }
 
     /// The feedforward alone at `t`.
     pub fn feedforward(&self, t: f64) -> SVector<f64, NU> {
         self.bundle.feedforward(self.segment, t)
     }
+
+    /// True when the limits clipped the input since the tick began.
+    pub fn saturated(&self) -> bool {
+        self.saturated.get()
+    }
+
+    /// `u(t)`: feedforward plus feedback, clipped to the limits.
+    pub fn total_input(&self, t: f64) -> SVector<f64, NU> {
+        self.clip(self.feedforward(t) + self.feedback)
+    }
+
+    /// `u` clipped to the limits (unchanged, bit for bit, without limits).
+    pub fn clip(&self, u: SVector<f64, NU>) -> SVector<f64, NU> {
+        match &self.limit {
+            None => u,
+            Some(max) => {
+                let clipped = u.zip_map(max, |v, m| v.clamp(-m, m));
+                if clipped != u {
+                    self.saturated.set(true);
+                }
+                clipped
+            }
+        }
+    }
 }
 
 impl<const NX: usize, const NU: usize> InputLaw<NX, NU> for Drive<'_, NX, NU> {
     fn input(&self, t: f64, _x: &SVector<f64, NX>, _mode: Mode) -> SVector<f64, NU> {
-        self.feedforward(t) + self.feedback
+        self.total_input(t)
     }
 
     fn on_event(&mut self, event: &Event<NX>) {
@@ -80,5 +173,42 @@ impl<const NX: usize, const NU: usize> InputLaw<NX, NU> for Drive<'_, NX, NU> {
             };
         }
         self.n_events += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_input_never_exceeds_the_limits_and_says_when_it_clipped() {
+        let (_, bundle) = crate::fixtures::plank_block();
+        let limit = SVector::from_column_slice(&[40.0, 40.0, 5.0]);
+        let mut d = Drive::with(bundle, ControllerKind::Rs, Some(limit));
+        for fb in [
+            SVector::zeros(),
+            SVector::from_column_slice(&[1e3, -1e3, 1e2]),
+        ] {
+            d.begin_tick(fb);
+            let mut clipped = false;
+            for i in 0..=3000 {
+                let t = i as f64 * 1e-3;
+                let u = d.total_input(t);
+                let raw = d.feedforward(t) + fb;
+                assert!(
+                    u.iter().zip(&limit).all(|(v, m)| v.abs() <= *m),
+                    "{u} at {t}"
+                );
+                clipped |= raw != u;
+            }
+            assert_eq!(d.saturated(), clipped);
+            assert!(clipped, "the test's limits are below the input");
+        }
+        let free = Drive::new(bundle);
+        assert_eq!(
+            free.total_input(0.5),
+            free.feedforward(0.5),
+            "no limits: no clipping"
+        );
     }
 }

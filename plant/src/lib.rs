@@ -25,7 +25,40 @@ mod drive;
 mod perturbation;
 mod plant;
 pub mod shell;
+pub mod timing;
 
 pub use drive::Drive;
 pub use perturbation::Perturbation;
-pub use plant::{PlankBlockPlant, Plant, PlantError};
+pub use plant::{Actuation, PlankBlockPlant, Plant, PlantError};
+
+/// The plank-block world the component tests run on (one place names its dimensions).
+#[cfg(test)]
+pub(crate) mod fixtures {
+    use refspread::bundle::LoadedBundle;
+    use refspread::scenario::Scenario;
+    use refspread::study::PlankBlockSetup;
+    use std::sync::OnceLock;
+
+    type World = (PlankBlockSetup, LoadedBundle<8, 3>);
+
+    fn build(rate_hz: f64) -> World {
+        let mut sc = Scenario::builtin("thesis").unwrap();
+        sc.control.rate_hz = rate_hz;
+        let setup = PlankBlockSetup::new(&sc).unwrap();
+        let bundle = LoadedBundle::from_bundle(&setup.bundle()).unwrap();
+        (setup, bundle)
+    }
+
+    /// The `thesis` scenario at 1 kHz and its Bundle, built once.
+    pub fn plank_block() -> &'static World {
+        static W: OnceLock<World> = OnceLock::new();
+        W.get_or_init(|| build(1000.0))
+    }
+
+    /// The same at 1000/3 Hz, where the nominal `tau` = 1 s falls inside
+    /// a tick (a third of the way through tick 333).
+    pub fn plank_block_off_grid() -> &'static World {
+        static W: OnceLock<World> = OnceLock::new();
+        W.get_or_init(|| build(1000.0 / 3.0))
+    }
+}

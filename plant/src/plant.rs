@@ -1,11 +1,13 @@
 //! The plant state machine.
 
 use crate::Drive;
+use crate::timing::{Bus, Due, Status, TickTiming};
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
+use refspread::control::ControllerKind;
 use refspread::hybrid::HybridModel;
 use refspread::model::{MechanicalSystem, PlankBlock};
-use refspread::sim::{EventSimulator, HybridState, SimError, SimOptions};
+use refspread::sim::{EventSimulator, HybridState, Observer, SimError, SimOptions};
 use refspread::wire::{
     Command, MAX_EVENTS_PER_TICK, SCHEMA_VERSION, StateSample, WireError, flags,
 };
@@ -19,6 +21,17 @@ pub enum PlantError {
     /// The episode is over.
     #[error("plant: the episode ended at tick {0}")]
     Finished(u64),
+}
+
+/// What drives the actuators: whose feedforward (the controller's
+/// reference) and their limits.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Actuation<const NU: usize> {
+    /// RS or classic: which reference segment the drive's feedforward follows.
+    pub controller: ControllerKind,
+    /// `u_max`: `|u_j| <= u_max_j` on the total input (feedforward plus
+    /// feedback); `None`: unlimited.
+    pub limit: Option<SVector<f64, NU>>,
 }
 
 /// The plant of a system with `NQ` coordinates, `NC` contacts, `NU` inputs.
@@ -35,10 +48,14 @@ pub struct Plant<'b, S, const NQ: usize, const NX: usize, const NC: usize, const
     pub fallbacks: u64,
     /// Ticks with more events than a sample can carry.
     pub overflowed_events: u64,
-    /// Ticks that held the previous command's feedback ([`Plant::step_holding`]).
+    /// Ticks in which no new command came into force: the one in force was held.
     pub held: u64,
-    /// Feedback and tick of the last accepted command.
-    last_command: Option<(SVector<f64, NU>, u64)>,
+    /// Ticks in which the actuator limits clipped the input.
+    pub saturated: u64,
+    /// Commands in flight and the one in force.
+    bus: Bus<NU>,
+    /// What every tick experienced ([`Plant::keep_timing_log`]).
+    log: Option<Vec<TickTiming>>,
 }
 
 /// The thesis's plank-block plant.
@@ -49,14 +66,25 @@ impl<'b, S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
 where
     S: MechanicalSystem<NQ, NC, NU>,
 {
-    /// A plant at `t0` in state `x0`.
+    /// A plant at `t0` in state `x0`, driven for RS without limits.
     pub fn new(
         model: HybridModel<S, NQ, NX, NC, NU>,
         options: SimOptions,
         bundle: &'b LoadedBundle<NX, NU>,
         x0: SVector<f64, NX>,
     ) -> Self {
-        let drive = Drive::new(bundle);
+        Self::with(model, options, bundle, x0, Actuation::default())
+    }
+
+    /// A plant at `t0` in state `x0` with its actuation.
+    pub fn with(
+        model: HybridModel<S, NQ, NX, NC, NU>,
+        options: SimOptions,
+        bundle: &'b LoadedBundle<NX, NU>,
+        x0: SVector<f64, NX>,
+        actuation: Actuation<NU>,
+    ) -> Self {
+        let drive = Drive::with(bundle, actuation.controller, actuation.limit);
         let state = HybridState {
             t: bundle.tick_time(0),
             x: x0,
@@ -72,8 +100,21 @@ where
             fallbacks: 0,
             overflowed_events: 0,
             held: 0,
-            last_command: None,
+            saturated: 0,
+            bus: Bus::default(),
+            log: None,
         }
+    }
+
+    /// Record what every tick experienced ([`Plant::timing_log`]).
+    pub fn keep_timing_log(mut self) -> Self {
+        self.log = Some(vec![TickTiming::EMPTY; self.bundle.ticks() as usize]);
+        self
+    }
+
+    /// What every tick experienced so far (with [`Plant::keep_timing_log`]).
+    pub fn timing_log(&self) -> Option<&[TickTiming]> {
+        self.log.as_deref().map(|l| &l[..self.tick as usize])
     }
 
     /// The current tick.
@@ -94,6 +135,16 @@ where
     /// The integrator's contact-force log (minimum per mode over the run).
     pub fn contact_forces(&self) -> &refspread::sim::ContactForceLog {
         &self.sim.forces
+    }
+
+    /// The integrator's work so far (steps, rejections, vector-field evaluations).
+    pub fn integrator_stats(&self) -> refspread::sim::dopri::Stats {
+        self.sim.stats()
+    }
+
+    /// Commands dropped because a newer one was in force when they came due.
+    pub fn stale(&self) -> u64 {
+        self.bus.stale
     }
 
     fn sample(
@@ -135,7 +186,9 @@ where
 
     /// The sample of tick 0.
     pub fn initial_sample(&self) -> StateSample<NX, NU> {
-        self.sample(0, self.drive.feedforward(self.state.t), u64::MAX, 0)
+        let mut drive = self.drive.clone();
+        drive.pass_time(self.state.t);
+        self.sample(0, drive.clip(drive.feedforward(self.state.t)), u64::MAX, 0)
     }
 
     /// Validate a command for the current tick.
@@ -154,8 +207,76 @@ where
         Ok(SVector::from_row_slice(&cmd.feedback))
     }
 
-    /// Advance over `[t_k, t_{k+1}]` holding `cmd`'s feedback (none: the
-    /// extended feedforward alone, flagged [`flags::FALLBACK`]). A refused
+    /// Where command `tick`, arriving `delay` seconds after `t_tick`, comes
+    /// into force: `t_tick + delay`, in the step that contains it; a delay
+    /// of a whole number of periods (to 1e-9 of a period) lands exactly on
+    /// that tick's start; never before the current tick's start (a command
+    /// cannot act in the past).
+    pub fn due(&self, tick: u64, delay: f64) -> Due {
+        let at_start = |k: u64| Due {
+            tick: k,
+            t: self.bundle.tick_time(k),
+        };
+        let periods = delay.max(0.0) * self.bundle.rate_hz();
+        let whole = periods.floor();
+        let frac = periods - whole;
+        let due = if frac < 1e-9 {
+            at_start(tick + whole as u64)
+        } else if frac > 1.0 - 1e-9 {
+            at_start(tick + whole as u64 + 1)
+        } else {
+            let j = tick + whole as u64;
+            let t = self.bundle.tick_time(tick) + delay;
+            if t <= self.bundle.tick_time(j) {
+                at_start(j)
+            } else if t >= self.bundle.tick_time(j + 1) {
+                at_start(j + 1)
+            } else {
+                Due { tick: j, t }
+            }
+        };
+        if due.tick < self.tick {
+            at_start(self.tick)
+        } else {
+            due
+        }
+    }
+
+    /// Put command `cmd` on the actuator bus, arriving `delay` seconds
+    /// after its tick's time ([`Plant::due`]). Refused (and not applied):
+    /// malformed commands and commands for a tick not yet sampled.
+    pub fn deliver(&mut self, cmd: &Command<NX, NU>, delay: f64) -> Result<Due, WireError> {
+        let due = self.due(cmd.tick, delay);
+        self.deliver_due(cmd, due, delay)
+    }
+
+    /// Put `cmd` on the bus to come into force at `due` (a recorded
+    /// schedule's replay; `delay` is what the log records).
+    pub fn deliver_due(
+        &mut self,
+        cmd: &Command<NX, NU>,
+        due: Due,
+        delay: f64,
+    ) -> Result<Due, WireError> {
+        cmd.check()?;
+        if cmd.tick > self.tick {
+            return Err(WireError::OutOfOrder {
+                got: cmd.tick,
+                expected: self.tick,
+            });
+        }
+        self.bus
+            .send(cmd.tick, SVector::from_row_slice(&cmd.feedback), due);
+        if let Some(r) = self.log.as_mut().and_then(|l| l.get_mut(cmd.tick as usize)) {
+            r.delay = delay;
+            r.due = Some(due);
+            r.status = Status::Pending;
+        }
+        Ok(due)
+    }
+
+    /// Advance over `[t_k, t_{k+1}]` applying `cmd`'s feedback from `t_k`
+    /// (none: the extended feedforward alone, flagged [`flags::FALLBACK`]). A refused
     /// command counts in [`Plant::rejected`] and the tick runs on fallback.
     /// `extra_flags` (late/missed) are added to the new sample.
     pub fn step(
@@ -167,72 +288,147 @@ where
         if self.finished() {
             return Err(PlantError::Finished(self.tick));
         }
-        let (feedback, command_tick, fl) = match cmd.map(|c| (c, self.accept(c))) {
-            Some((c, Ok(fb))) => {
-                self.last_command = Some((fb, c.tick));
-                (fb, c.tick, 0)
+        match cmd.map(|c| (c, self.accept(c))) {
+            Some((c, Ok(_))) => {
+                self.deliver(c, 0.0)
+                    .expect("accepted: well-formed and for this tick");
+                self.step_on_bus(command_received_ns, extra_flags)
             }
             Some((_, Err(_))) => {
                 self.rejected += 1;
-                (SVector::zeros(), u64::MAX, flags::FALLBACK)
+                self.step_fallback(command_received_ns, extra_flags)
             }
-            None => (SVector::zeros(), u64::MAX, flags::FALLBACK),
-        };
-        self.advance(
-            feedback,
-            command_tick,
-            fl | extra_flags,
-            command_received_ns,
-        )
+            None => self.step_fallback(command_received_ns, extra_flags),
+        }
     }
 
-    /// Advance over `[t_k, t_{k+1}]` holding the feedback of the last
-    /// accepted command (realtime pacing when tick k's command missed its
-    /// deadline: a zero-order hold, as an actuator would). Before any
-    /// command was accepted this is the feedforward-only fallback
-    /// ([`flags::FALLBACK`]). `extra_flags` (usually [`flags::MISSED`]) are
-    /// added to the new sample; the sample's `command_tick` names the held
-    /// command.
-    pub fn step_holding(
+    /// Advance over `[t_k, t_{k+1}]` with what the actuator bus brings:
+    /// the command in force is held, and every command that comes due
+    /// inside the step takes over at its time (the integrator stops
+    /// there). A tick in which none comes into force counts in
+    /// [`Plant::held`]; one with no command in force at all runs on the
+    /// feedforward alone ([`flags::FALLBACK`]). `extra_flags` (late/missed)
+    /// are added to the new sample.
+    pub fn step_on_bus(
         &mut self,
         command_received_ns: u64,
         extra_flags: u32,
     ) -> Result<StateSample<NX, NU>, PlantError> {
+        self.step_on_bus_observed(command_received_ns, extra_flags, &mut ())
+    }
+
+    /// [`Plant::step_on_bus`], with the integrator's steps and events
+    /// reported to `observer` (its dense output: tests and traces).
+    pub fn step_on_bus_observed<O: Observer<NX>>(
+        &mut self,
+        command_received_ns: u64,
+        extra_flags: u32,
+        observer: &mut O,
+    ) -> Result<StateSample<NX, NU>, PlantError> {
+        self.advance(false, command_received_ns, extra_flags, observer)
+    }
+
+    /// Advance over `[t_k, t_{k+1}]` on the extended feedforward alone
+    /// ([`flags::FALLBACK`]: no controller, a refused sample); commands due
+    /// inside the step are dropped.
+    pub fn step_fallback(
+        &mut self,
+        command_received_ns: u64,
+        extra_flags: u32,
+    ) -> Result<StateSample<NX, NU>, PlantError> {
+        self.advance(true, command_received_ns, extra_flags, &mut ())
+    }
+
+    /// Bring into force what is due in the current tick up to `t`; true
+    /// when the command in force changed.
+    fn arrive_until(&mut self, t: f64) -> bool {
+        let log = &mut self.log;
+        self.bus.arrive_until(self.tick, t, |tick, applied| {
+            if let Some(r) = log.as_mut().and_then(|l| l.get_mut(tick as usize)) {
+                r.status = if applied {
+                    Status::Applied
+                } else {
+                    Status::Stale
+                };
+            }
+        })
+    }
+
+    fn advance<O: Observer<NX>>(
+        &mut self,
+        fallback: bool,
+        command_received_ns: u64,
+        extra_flags: u32,
+        observer: &mut O,
+    ) -> Result<StateSample<NX, NU>, PlantError> {
         if self.finished() {
             return Err(PlantError::Finished(self.tick));
         }
-        let (feedback, command_tick, fl) = match self.last_command {
-            Some((fb, tick)) => {
-                self.held += 1;
-                (fb, tick, 0)
-            }
-            None => (SVector::zeros(), u64::MAX, flags::FALLBACK),
-        };
-        self.advance(
-            feedback,
-            command_tick,
-            fl | extra_flags,
-            command_received_ns,
-        )
-    }
-
-    fn advance(
-        &mut self,
-        feedback: SVector<f64, NU>,
-        command_tick: u64,
-        mut fl: u32,
-        command_received_ns: u64,
-    ) -> Result<StateSample<NX, NU>, PlantError> {
-        if fl & flags::FALLBACK != 0 {
-            self.fallbacks += 1;
+        let k = self.tick;
+        let t_end = self.bundle.tick_time(k + 1);
+        let mut arrived = false;
+        if fallback {
+            self.bus.drop_due_in(k);
+        } else {
+            arrived = self.arrive_until(self.bundle.tick_time(k).max(self.state.t));
         }
-        self.drive.begin_tick(feedback);
+        let in_force = |bus: &Bus<NU>| {
+            if fallback { None } else { bus.in_force() }
+        };
+        let start = in_force(&self.bus);
+        self.drive
+            .begin_tick(start.map_or(SVector::zeros(), |(fb, _)| fb));
+        self.drive.pass_time(self.state.t);
         self.sim.forces.clear_recent();
-        let u_applied = self.drive.feedforward(self.state.t) + feedback;
-        let t_end = self.bundle.tick_time(self.tick + 1);
-        let result = self
-            .sim
-            .advance(&mut self.state, t_end, &mut self.drive, &mut ());
+        let u_applied = self.drive.total_input(self.state.t);
+        // Stop the integrator wherever the input switches inside the step:
+        // a command coming due, or the classic feedforward's nominal tau.
+        let mut result = Ok(());
+        loop {
+            let due = if fallback {
+                None
+            } else {
+                self.bus.next_due_in(k)
+            };
+            let switch = self.drive.next_switch(self.state.t, t_end);
+            let Some(t_b) = [due, switch].into_iter().flatten().reduce(f64::min) else {
+                break;
+            };
+            result = self
+                .sim
+                .advance(&mut self.state, t_b, &mut self.drive, observer);
+            if result.is_err() {
+                break;
+            }
+            if due == Some(t_b) && self.arrive_until(t_b) {
+                arrived = true;
+                self.drive.feedback = self.bus.in_force().map_or(SVector::zeros(), |(fb, _)| fb);
+            }
+            self.drive.pass_time(t_b);
+        }
+        if result.is_ok() {
+            result = self
+                .sim
+                .advance(&mut self.state, t_end, &mut self.drive, observer);
+        }
+        let end = in_force(&self.bus);
+        let mut fl = extra_flags;
+        if end.is_none() {
+            fl |= flags::FALLBACK;
+            self.fallbacks += 1;
+        } else if !arrived {
+            self.held += 1;
+        }
+        if self.drive.saturated() {
+            fl |= flags::SATURATED;
+            self.saturated += 1;
+        }
+        if let Some(r) = self.log.as_mut().and_then(|l| l.get_mut(k as usize)) {
+            r.late = extra_flags & flags::LATE != 0;
+            r.missed = extra_flags & flags::MISSED != 0;
+            r.fallback = fallback;
+            r.saturated = self.drive.saturated();
+        }
         self.tick += 1;
         if self.drive.n_events > MAX_EVENTS_PER_TICK {
             self.overflowed_events += 1;
@@ -241,6 +437,14 @@ where
             fl |= flags::PULLED;
         }
         result?;
-        Ok(self.sample(fl, u_applied, command_tick, command_received_ns))
+        Ok(self.sample(
+            fl,
+            u_applied,
+            end.map_or(u64::MAX, |(_, tick)| tick),
+            command_received_ns,
+        ))
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -14,7 +14,6 @@ use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
 use refspread::control::{HybridClock, Phase};
 use refspread::hybrid::Mode;
-use refspread::reference::SegmentKey;
 use refspread::sim::{ContactForceLog, Event, SimOptions};
 use refspread::study::{Episode, PlankBlockSetup, Sample};
 use refspread::wire::{StateSample, flags};
@@ -84,7 +83,7 @@ pub fn run(
         let key = phase.reporting_key();
         let seg = bundle.segment(key).expect("the Bundle has every segment");
         let e_r = x - bundle.alpha(seg, s.tick);
-        let e_euclid = x - bundle.alpha(nominal_segment(bundle, s.t), s.tick);
+        let e_euclid = x - bundle.alpha(bundle.nominal_segment(s.t), s.tick);
         eps_z.push(local.advance_to(s.tick, &e_r));
         // The input applied from t_k on: the drive's feedforward of the
         // phase's segment plus the command's held feedback.
@@ -130,23 +129,6 @@ pub fn run(
         prediction_error,
         period: bundle.period(),
     }
-}
-
-/// The nominal segment at `t` (the reference's own mode sequence).
-fn nominal_segment(bundle: &LoadedBundle<8, 3>, t: f64) -> usize {
-    let ev = bundle.events();
-    let done = ev.iter().take_while(|e| t >= e.tau).count();
-    let mode = if done == 0 {
-        ev.first().map_or(Mode::FREE, |e| e.before)
-    } else {
-        ev[done - 1].after
-    };
-    bundle
-        .segment(SegmentKey {
-            macro_index: done as u32,
-            mode,
-        })
-        .expect("nominal segment")
 }
 
 /// The plant's events of one tick as simulator events (pre/post states are

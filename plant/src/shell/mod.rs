@@ -15,7 +15,7 @@
 //!      `D_k = D_0 + k h` (sleep to ~`--spin-us` before it, then spin);
 //!      command k counts as late after 0.2 h and as missed after h from the
 //!      publication; a missed tick holds the last command's feedback
-//!      ([`PlankBlockPlant::step_holding`]). A plant more than one period
+//!      ([`PlankBlockPlant::step_on_bus`]). A plant more than one period
 //!      behind (a VM stall) re-anchors its schedule and counts an overrun:
 //!      ticks are never skipped, the plant's trace has every tick once.
 //!    - A dead controller (its pid gone when a wait times out, or the

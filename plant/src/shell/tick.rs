@@ -142,7 +142,7 @@ impl Loop<'_> {
                 }
                 Got::Missed => {
                     self.c.missed += 1;
-                    plant.step_holding(0, flags::MISSED)
+                    plant.step_on_bus(0, flags::MISSED)
                 }
                 // No controller: the extended feedforward mubar alone.
                 Got::ControllerDead => plant.step(None, 0, extra),

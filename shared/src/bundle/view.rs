@@ -440,6 +440,25 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
     pub fn segment(&self, key: SegmentKey) -> Option<usize> {
         self.keys.iter().position(|k| *k == key)
     }
+    /// The key of segment `seg`.
+    pub fn segment_key(&self, seg: usize) -> SegmentKey {
+        self.keys[seg]
+    }
+    /// The segment of the non-extended reference at `t`: the reference's
+    /// own mode sequence, switched at the nominal times `tau` (every event
+    /// with `tau <= t` has happened).
+    pub fn nominal_segment(&self, t: f64) -> usize {
+        let done = self.events.iter().take_while(|e| t >= e.tau).count();
+        let mode = match done {
+            0 => self.events.first().map_or(Mode::FREE, |e| e.before),
+            n => self.events[n - 1].after,
+        };
+        self.segment(SegmentKey {
+            macro_index: done as u32,
+            mode,
+        })
+        .expect("validated: every nominal segment exists")
+    }
     /// `alpha(t0)`: the initial state of the first reference segment.
     pub fn initial_reference_state(&self) -> SVector<f64, NX> {
         let key = SegmentKey {

@@ -5,8 +5,10 @@
 
 mod gains;
 mod hybrid_time;
+mod kind;
 mod rs_law;
 
 pub use gains::GainSchedule;
 pub use hybrid_time::{HybridClock, Phase};
+pub use kind::ControllerKind;
 pub use rs_law::RsLaw;

@@ -44,6 +44,8 @@ pub mod flags {
     pub const FINAL: u32 = 1 << 4;
     /// The plant left its validity domain; the episode ends with this sample.
     pub const DOMAIN_EXIT: u32 = 1 << 5;
+    /// The actuator limits clipped the input during the previous tick.
+    pub const SATURATED: u32 = 1 << 6;
 }
 
 /// An event located inside a tick.
@@ -91,11 +93,13 @@ pub struct StateSample<const NX: usize, const NU: usize> {
     pub n_events: u32,
     /// Events inside `(t_{k-1}, t_k]`, in time order.
     pub events: [TickEvent; MAX_EVENTS_PER_TICK],
-    /// Total input applied over the previous tick at its start (feedforward + feedback).
+    /// Total input applied over the previous tick at its start (feedforward + feedback,
+    /// within the actuator limits).
     pub u_applied: [f64; NU],
-    /// Feedback applied over the previous tick.
+    /// Feedback in force at the end of the previous tick (a delayed command may have
+    /// taken over inside it).
     pub feedback_applied: [f64; NU],
-    /// Tick of the command applied over the previous tick (`u64::MAX` when none).
+    /// Tick of the command in force at the end of the previous tick (`u64::MAX` when none).
     pub command_tick: u64,
     /// Smallest contact force of a closed contact over the previous tick (`+inf` if none).
     pub min_contact_force: f64,
