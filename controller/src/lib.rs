@@ -16,12 +16,19 @@
 //!
 //! Refused samples (schema, non-finite, out of order, duplicate) are counted
 //! and produce no command.
+//!
+//! [`ClassicController`] is the baseline RS is compared with: time-switched
+//! tracking of the non-extended reference; [`AnyController`] runs either
+//! (`--controller rs|classic`).
 
+mod classic;
 pub mod shell;
+
+pub use classic::ClassicController;
 
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
-use refspread::control::{HybridClock, Phase};
+use refspread::control::{ControllerKind, HybridClock, Phase};
 use refspread::hybrid::Mode;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::wire::{Command, SCHEMA_VERSION, StateSample, WireError};
@@ -51,29 +58,13 @@ impl<'b, const NX: usize, const NU: usize> Controller<'b, NX, NU> {
         }
     }
 
-    fn check(&self, s: &StateSample<NX, NU>) -> Result<(), WireError> {
-        s.check()?;
-        match self.last_tick {
-            Some(last) if s.tick == last => Err(WireError::Duplicate(s.tick)),
-            Some(last) if s.tick < last => Err(WireError::OutOfOrder {
-                got: s.tick,
-                expected: last + 1,
-            }),
-            _ if s.tick > self.bundle.ticks() as u64 => Err(WireError::OutOfOrder {
-                got: s.tick,
-                expected: self.bundle.ticks() as u64,
-            }),
-            _ => Ok(()),
-        }
-    }
-
     /// The command for sample `s` (`received_ns`: when it arrived).
     pub fn on_sample(
         &mut self,
         s: &StateSample<NX, NU>,
         received_ns: u64,
     ) -> Result<Command<NX, NU>, WireError> {
-        if let Err(e) = self.check(s) {
+        if let Err(e) = check_order(self.bundle, self.last_tick, s) {
             self.rejected += 1;
             return Err(e);
         }
@@ -116,5 +107,69 @@ impl<'b, const NX: usize, const NU: usize> Controller<'b, NX, NU> {
         cmd.feedback.copy_from_slice(feedback.as_slice());
         cmd.e_r.copy_from_slice(e_r.as_slice());
         Ok(cmd)
+    }
+}
+
+/// A sample a controller may answer: well-formed, after the last one it
+/// answered (`last`), and inside the horizon.
+fn check_order<const NX: usize, const NU: usize>(
+    bundle: &LoadedBundle<NX, NU>,
+    last: Option<u64>,
+    s: &StateSample<NX, NU>,
+) -> Result<(), WireError> {
+    s.check()?;
+    match last {
+        Some(last) if s.tick == last => Err(WireError::Duplicate(s.tick)),
+        Some(last) if s.tick < last => Err(WireError::OutOfOrder {
+            got: s.tick,
+            expected: last + 1,
+        }),
+        _ if s.tick > bundle.ticks() as u64 => Err(WireError::OutOfOrder {
+            got: s.tick,
+            expected: bundle.ticks() as u64,
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// The RS controller or the classic one, chosen at start-up.
+pub enum AnyController<'b, const NX: usize, const NU: usize> {
+    /// Reference spreading.
+    Rs(Controller<'b, NX, NU>),
+    /// The classic time-switched baseline.
+    Classic(ClassicController<'b, NX, NU>),
+}
+
+impl<'b, const NX: usize, const NU: usize> AnyController<'b, NX, NU> {
+    /// The controller of `kind` (`strategy`: RS's (3.18) or (3.19)).
+    pub fn new(
+        kind: ControllerKind,
+        bundle: &'b LoadedBundle<NX, NU>,
+        strategy: UnspecifiedStrategy,
+    ) -> Self {
+        match kind {
+            ControllerKind::Rs => AnyController::Rs(Controller::new(bundle, strategy)),
+            ControllerKind::Classic => AnyController::Classic(ClassicController::new(bundle)),
+        }
+    }
+
+    /// The command for sample `s` (`received_ns`: when it arrived).
+    pub fn on_sample(
+        &mut self,
+        s: &StateSample<NX, NU>,
+        received_ns: u64,
+    ) -> Result<Command<NX, NU>, WireError> {
+        match self {
+            AnyController::Rs(c) => c.on_sample(s, received_ns),
+            AnyController::Classic(c) => c.on_sample(s, received_ns),
+        }
+    }
+
+    /// Samples refused.
+    pub fn rejected(&self) -> u64 {
+        match self {
+            AnyController::Rs(c) => c.rejected,
+            AnyController::Classic(c) => c.rejected,
+        }
     }
 }
