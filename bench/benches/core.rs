@@ -218,11 +218,61 @@ fn episodes(c: &mut Criterion, w: &World) {
     g.finish();
 }
 
+/// One sampled episode through the components (no analyzer, as the timing
+/// study runs them) under a timing model, against the same undelayed.
+fn timed_episodes(c: &mut Criterion, w: &World) {
+    use refspread::control::ControllerKind;
+    use refspread_bench::inprocess::drive_episode;
+    use refspread_controller::AnyController;
+    use refspread_plant::Actuation;
+    use refspread_plant::timing::{Delay, DelaySource, Schedule};
+    let mut g = c.benchmark_group("timed episode");
+    g.sample_size(20);
+    let x0 = w.setup.initial_state(1.0, &Case::Case3.direction());
+    let cases = [
+        ("rs, undelayed", ControllerKind::Rs, "0"),
+        ("rs, delay 0.5 ms (inside the 1 ms step)", ControllerKind::Rs, "500us"),
+        ("rs, delay uniform 0..4 ms (several periods)", ControllerKind::Rs, "uniform:0..4ms"),
+        ("classic, undelayed", ControllerKind::Classic, "0"),
+        ("classic, delay 0.5 ms", ControllerKind::Classic, "500us"),
+    ];
+    for (name, controller, delay) in cases {
+        let schedule = Schedule {
+            delay: DelaySource::Dist(Delay::parse(delay, "bench").unwrap()),
+            ..Schedule::default()
+        };
+        let actuation = Actuation {
+            controller,
+            ..Actuation::default()
+        };
+        g.bench_function(format!("closed loop 3 s at 1 kHz, {name}"), |b| {
+            b.iter(|| {
+                let mut plant = PlankBlockPlant::with(
+                    w.setup.model.clone(),
+                    SimOptions::default(),
+                    &w.bundle,
+                    x0,
+                    actuation,
+                );
+                let mut ctl =
+                    AnyController::new(controller, &w.bundle, UnspecifiedStrategy::Feedforward);
+                let mut ticks = 0u64;
+                let e = drive_episode(&mut plant, &mut ctl, &mut schedule.episode(1), |_, _| {
+                    ticks += 1
+                });
+                black_box((e, ticks))
+            })
+        });
+    }
+    g.finish();
+}
+
 fn all(c: &mut Criterion) {
     let w = world();
     model(c, &w);
     components(c, &w);
     episodes(c, &w);
+    timed_episodes(c, &w);
 }
 
 criterion_group!(benches, all);

@@ -2,17 +2,78 @@
 //! connected by direct calls, or by crossbeam channels with one thread per
 //! component. One code path computes; only the transport differs, and both
 //! transports give bit-identical plant traces.
+//!
+//! [`drive_episode`] is that code path for direct calls, generic in the
+//! system: the controller answers sample k, the episode's [`Schedule`]
+//! decides when (or whether) command k reaches the plant, and the plant
+//! integrates tick k with what its actuator bus holds. Under the default
+//! [`Conditions`] (RS, no delay, no loss, no limits) it makes exactly the
+//! calls the plant's `step` makes: today's results, bit for bit.
 
 use crossbeam_channel::bounded;
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
+use refspread::model::MechanicalSystem;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
 use refspread::wire::{Command, StateSample, monotonic_ns};
 use refspread_analyzer::{PlankBlockAnalyzer, Summary, TraceRow};
-use refspread_controller::PlankBlockController;
-use refspread_plant::{PlankBlockPlant, PlantError};
+use refspread_controller::{AnyController, PlankBlockController};
+use refspread_plant::timing::{EpisodeSchedule, Fate, Schedule};
+use refspread_plant::{Actuation, PlankBlockPlant, Plant, PlantError};
+
+/// What an episode runs under: the controller and the actuators
+/// ([`Actuation`]), and when commands reach the plant ([`Schedule`]). The
+/// default is today's pipeline: RS, every command acting from its tick,
+/// unlimited actuators.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Conditions<const NU: usize> {
+    /// Controller and actuator limits.
+    pub actuation: Actuation<NU>,
+    /// Command latency and loss.
+    pub schedule: Schedule,
+}
+
+/// One episode by direct calls: sample k goes to `observe` with the
+/// command that answers it (none for the last sample, or when the
+/// controller refused the sample: that tick runs on the feedforward alone),
+/// the command reaches the plant as `schedule` says, and the plant
+/// integrates tick k. Returns why the plant stopped early, if it did.
+pub fn drive_episode<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+    controller: &mut AnyController<'_, NX, NU>,
+    schedule: &mut EpisodeSchedule<'_>,
+    mut observe: impl FnMut(&StateSample<NX, NU>, Option<&Command<NX, NU>>),
+) -> Option<PlantError>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    let mut sample = plant.initial_sample();
+    loop {
+        if plant.finished() {
+            observe(&sample, None);
+            return None;
+        }
+        let cmd = controller.on_sample(&sample, 0).ok();
+        observe(&sample, cmd.as_ref());
+        let next = match &cmd {
+            Some(c) => {
+                if let Fate::Delivered(d) = schedule.fate(c.tick) {
+                    plant
+                        .deliver(c, d)
+                        .expect("the controller answers the plant's own sample");
+                }
+                plant.step_on_bus(0, 0)
+            }
+            None => plant.step_fallback(0, 0),
+        };
+        match next {
+            Ok(s) => sample = s,
+            Err(e) => return Some(e),
+        }
+    }
+}
 
 /// What one episode produced.
 #[derive(Debug, Clone)]
@@ -64,28 +125,36 @@ impl InProcess<'_> {
 
     /// All three components called in turn on one thread.
     pub fn run_direct(&self, x0: SVector<f64, 8>) -> Outcome {
-        let (mut plant, mut controller, mut analyzer) = self.parts(x0);
+        self.run_direct_under(x0, &Conditions::default(), 1)
+    }
+
+    /// [`InProcess::run_direct`] under `conditions`, drawing the schedule
+    /// of `episode` (1-based).
+    pub fn run_direct_under(
+        &self,
+        x0: SVector<f64, 8>,
+        conditions: &Conditions<3>,
+        episode: u32,
+    ) -> Outcome {
+        let mut plant = PlankBlockPlant::with(
+            self.setup.model.clone(),
+            self.sim,
+            self.bundle,
+            x0,
+            conditions.actuation,
+        );
+        let mut controller =
+            AnyController::new(conditions.actuation.controller, self.bundle, self.strategy);
+        let mut analyzer = PlankBlockAnalyzer::new(self.bundle, None, self.strategy);
         let mut samples = Vec::with_capacity(self.bundle.ticks() as usize + 1);
-        let mut sample = plant.initial_sample();
-        let mut error = None;
-        loop {
-            samples.push(sample);
-            analyzer.on_sample(&sample, 0);
-            if plant.finished() {
-                break;
-            }
-            let cmd = controller.on_sample(&sample, 0).ok();
-            if let Some(c) = &cmd {
+        let mut schedule = conditions.schedule.episode(episode);
+        let error = drive_episode(&mut plant, &mut controller, &mut schedule, |s, c| {
+            samples.push(*s);
+            analyzer.on_sample(s, 0);
+            if let Some(c) = c {
                 analyzer.on_command(c, 0);
             }
-            match plant.step(cmd.as_ref(), 0, 0) {
-                Ok(s) => sample = s,
-                Err(e) => {
-                    error = Some(e);
-                    break;
-                }
-            }
-        }
+        });
         Outcome {
             samples,
             trace: analyzer.trace().to_vec(),
@@ -240,6 +309,99 @@ mod tests {
                 "threads are stamped"
             );
         }
+    }
+
+    /// Everything a sample says about the plant, bit for bit, except which
+    /// command it names (a shifted schedule names another tick).
+    fn same_trajectory(a: &StateSample<8, 3>, b: &StateSample<8, 3>) -> bool {
+        let unnamed = |s: &StateSample<8, 3>| StateSample {
+            command_tick: 0,
+            ..*s
+        };
+        unnamed(a).science_digest() == unnamed(b).science_digest()
+    }
+
+    /// The legacy loop: the plant's `step` with each tick's own command.
+    fn stepped(r: &InProcess<'_>, x0: SVector<f64, 8>) -> Vec<StateSample<8, 3>> {
+        let (mut plant, mut controller, _) = r.parts(x0);
+        let mut out = vec![plant.initial_sample()];
+        while !plant.finished() {
+            let cmd = controller.on_sample(out.last().unwrap(), 0).ok();
+            out.push(plant.step(cmd.as_ref(), 0, 0).unwrap());
+        }
+        out
+    }
+
+    #[test]
+    fn zero_delay_no_loss_and_no_saturation_reproduce_todays_sampled_results_bit_for_bit() {
+        use refspread_plant::timing::{Delay, DelaySource};
+        for (case, gain) in [(Case::Case3, 40.0), (Case::Case2, 400.0)] {
+            let w = world(gain);
+            let r = runner(w);
+            let x0 = w.0.initial_state(1.0, &case.direction());
+            let legacy: Vec<u64> = stepped(&r, x0).iter().map(|s| s.science_digest()).collect();
+            assert_eq!(r.run_direct(x0).digests(), legacy, "{case}: defaults");
+            // Written out: a zero delay, no loss, limits at infinity, another seed.
+            let zero = Conditions {
+                actuation: Actuation {
+                    limit: Some(SVector::from_element(f64::INFINITY)),
+                    ..Actuation::default()
+                },
+                schedule: Schedule {
+                    delay: DelaySource::Dist(Delay::parse("0", "--inject").unwrap()),
+                    loss: 0.0,
+                    seed: 12345,
+                },
+            };
+            assert_eq!(
+                r.run_direct_under(x0, &zero, 3).digests(),
+                legacy,
+                "{case}: zeros"
+            );
+        }
+    }
+
+    #[test]
+    fn a_delay_of_exactly_one_period_is_tick_k_command_applied_over_step_k_plus_1() {
+        use refspread_plant::timing::{Delay, DelaySource};
+        let w = world(40.0);
+        let r = runner(w);
+        let x0 = w.0.initial_state(1.0, &Case::Case3.direction());
+        let conditions = Conditions {
+            schedule: Schedule {
+                delay: DelaySource::Dist(Delay::Fixed(w.1.period())),
+                ..Schedule::default()
+            },
+            ..Conditions::default()
+        };
+        let delayed = r.run_direct_under(x0, &conditions, 1);
+        assert!(delayed.error.is_none(), "{:?}", delayed.error);
+        // By hand: tick 0 on the feedforward alone, tick k on the command
+        // computed from sample k - 1.
+        let (mut plant, mut controller, _) = r.parts(x0);
+        let mut shifted = vec![plant.initial_sample()];
+        let mut previous: Option<Command<8, 3>> = None;
+        while !plant.finished() {
+            let cmd = controller.on_sample(shifted.last().unwrap(), 0).ok();
+            let late = previous.map(|c| Command {
+                tick: plant.tick(),
+                ..c
+            });
+            shifted.push(plant.step(late.as_ref(), 0, 0).unwrap());
+            previous = cmd;
+        }
+        assert_eq!(delayed.samples.len(), shifted.len());
+        let differ = delayed
+            .samples
+            .iter()
+            .zip(&shifted)
+            .position(|(a, b)| !same_trajectory(a, b));
+        assert_eq!(differ, None, "first differing tick");
+        // And it is another trajectory than the undelayed one.
+        assert!(!same_trajectory(
+            delayed.samples.last().unwrap(),
+            r.run_direct(x0).samples.last().unwrap()
+        ));
     }
 
     #[test]
