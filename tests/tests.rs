@@ -23,6 +23,9 @@
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
 //! * [`pipeline_realtime`]  — realtime 1 kHz for 3 s: every tick once, every hop measured, .hgrm + PNG;
 //!   the Bundle overwritten and truncated under a running run kills nothing
+//! * [`pipeline_timing`]    — realtime commands act at their measured arrival and `replay` reproduces
+//!   the run bit for bit; lockstep with injected jitter, loss and the classic controller equals
+//!   in-process; bad timing options refused
 //! * [`pipeline_isolation`] — two runs at once; Ctrl-C and a killed controller leave nothing behind
 //! * [`pipeline_faults`]    — SIGKILL of the controller, analyzer or plant mid-run: noticed, survived, restarted, flushed
 //! * [`pipeline_bad_input`] — injected NaN / duplicate / out-of-order / foreign-schema messages refused and
@@ -48,4 +51,5 @@ mod pipeline_isolation;
 mod pipeline_lockstep;
 mod pipeline_realtime;
 mod pipeline_support;
+mod pipeline_timing;
 mod util;

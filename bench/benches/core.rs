@@ -222,7 +222,7 @@ fn episodes(c: &mut Criterion, w: &World) {
 /// study runs them) under a timing model, against the same undelayed.
 fn timed_episodes(c: &mut Criterion, w: &World) {
     use refspread::control::ControllerKind;
-    use refspread_bench::inprocess::drive_episode;
+    use refspread_bench::inprocess::{Feed, drive_episode};
     use refspread_controller::AnyController;
     use refspread_plant::Actuation;
     use refspread_plant::timing::{Delay, DelaySource, Schedule};
@@ -231,8 +231,16 @@ fn timed_episodes(c: &mut Criterion, w: &World) {
     let x0 = w.setup.initial_state(1.0, &Case::Case3.direction());
     let cases = [
         ("rs, undelayed", ControllerKind::Rs, "0"),
-        ("rs, delay 0.5 ms (inside the 1 ms step)", ControllerKind::Rs, "500us"),
-        ("rs, delay uniform 0..4 ms (several periods)", ControllerKind::Rs, "uniform:0..4ms"),
+        (
+            "rs, delay 0.5 ms (inside the 1 ms step)",
+            ControllerKind::Rs,
+            "500us",
+        ),
+        (
+            "rs, delay uniform 0..4 ms (several periods)",
+            ControllerKind::Rs,
+            "uniform:0..4ms",
+        ),
         ("classic, undelayed", ControllerKind::Classic, "0"),
         ("classic, delay 0.5 ms", ControllerKind::Classic, "500us"),
     ];
@@ -257,8 +265,10 @@ fn timed_episodes(c: &mut Criterion, w: &World) {
                 let mut ctl =
                     AnyController::new(controller, &w.bundle, UnspecifiedStrategy::Feedforward);
                 let mut ticks = 0u64;
-                let e = drive_episode(&mut plant, &mut ctl, &mut schedule.episode(1), |_, _| {
-                    ticks += 1
+                let mut feed = Feed::Schedule(schedule.episode(1));
+                let e = drive_episode(&mut plant, &mut ctl, &mut feed, |_, _| {
+                    ticks += 1;
+                    std::ops::ControlFlow::Continue(())
                 });
                 black_box((e, ticks))
             })

@@ -17,11 +17,12 @@ use refspread::model::MechanicalSystem;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
-use refspread::wire::{Command, StateSample, monotonic_ns};
+use refspread::wire::{Command, StateSample, flags, monotonic_ns};
 use refspread_analyzer::{PlankBlockAnalyzer, Summary, TraceRow};
 use refspread_controller::{AnyController, PlankBlockController};
-use refspread_plant::timing::{EpisodeSchedule, Fate, Schedule};
+use refspread_plant::timing::{EpisodeSchedule, Fate, Schedule, TickTiming};
 use refspread_plant::{Actuation, PlankBlockPlant, Plant, PlantError};
+use std::ops::ControlFlow;
 
 /// What an episode runs under: the controller and the actuators
 /// ([`Actuation`]), and when commands reach the plant ([`Schedule`]). The
@@ -35,16 +36,66 @@ pub struct Conditions<const NU: usize> {
     pub schedule: Schedule,
 }
 
+/// When the commands of an episode reach the plant.
+pub enum Feed<'a> {
+    /// Drawn command by command from a schedule.
+    Schedule(EpisodeSchedule<'a>),
+    /// What a recorded run experienced (`timing.csv`, one row per tick):
+    /// where each command came due, which ticks ran on the feedforward
+    /// alone, the pacing flags.
+    Recorded(&'a [TickTiming]),
+}
+
+impl Feed<'_> {
+    /// Put command `c` on the plant's bus as this feed says.
+    fn deliver<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        &mut self,
+        plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+        c: &Command<NX, NU>,
+    ) where
+        S: MechanicalSystem<NQ, NC, NU>,
+    {
+        let own = "the controller answers the plant's own sample";
+        match self {
+            Feed::Schedule(s) => {
+                if let Fate::Delivered(d) = s.fate(c.tick) {
+                    plant.deliver(c, d).expect(own);
+                }
+            }
+            Feed::Recorded(r) => {
+                if let Some(t) = r.get(c.tick as usize)
+                    && let Some(due) = t.due
+                {
+                    plant.deliver_due(c, due, t.delay).expect(own);
+                }
+            }
+        }
+    }
+
+    /// Whether tick `k` ran on the feedforward alone, and its pacing flags.
+    fn tick(&self, k: u64) -> (bool, u32) {
+        match self {
+            Feed::Schedule(_) => (false, 0),
+            Feed::Recorded(r) => r.get(k as usize).map_or((false, 0), |t| {
+                let late = if t.late { flags::LATE } else { 0 };
+                let missed = if t.missed { flags::MISSED } else { 0 };
+                (t.fallback, late | missed)
+            }),
+        }
+    }
+}
+
 /// One episode by direct calls: sample k goes to `observe` with the
 /// command that answers it (none for the last sample, or when the
 /// controller refused the sample: that tick runs on the feedforward alone),
-/// the command reaches the plant as `schedule` says, and the plant
-/// integrates tick k. Returns why the plant stopped early, if it did.
+/// the command reaches the plant as `feed` says, and the plant integrates
+/// tick k. `observe` may stop the episode. Returns why the plant stopped
+/// early, if it did.
 pub fn drive_episode<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
     plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
     controller: &mut AnyController<'_, NX, NU>,
-    schedule: &mut EpisodeSchedule<'_>,
-    mut observe: impl FnMut(&StateSample<NX, NU>, Option<&Command<NX, NU>>),
+    feed: &mut Feed<'_>,
+    mut observe: impl FnMut(&StateSample<NX, NU>, Option<&Command<NX, NU>>) -> ControlFlow<()>,
 ) -> Option<PlantError>
 where
     S: MechanicalSystem<NQ, NC, NU>,
@@ -52,21 +103,20 @@ where
     let mut sample = plant.initial_sample();
     loop {
         if plant.finished() {
-            observe(&sample, None);
+            let _ = observe(&sample, None);
             return None;
         }
         let cmd = controller.on_sample(&sample, 0).ok();
-        observe(&sample, cmd.as_ref());
+        if observe(&sample, cmd.as_ref()).is_break() {
+            return None;
+        }
+        let (fallback, extra) = feed.tick(plant.tick());
         let next = match &cmd {
-            Some(c) => {
-                if let Fate::Delivered(d) = schedule.fate(c.tick) {
-                    plant
-                        .deliver(c, d)
-                        .expect("the controller answers the plant's own sample");
-                }
-                plant.step_on_bus(0, 0)
+            Some(c) if !fallback => {
+                feed.deliver(plant, c);
+                plant.step_on_bus(0, extra)
             }
-            None => plant.step_fallback(0, 0),
+            _ => plant.step_fallback(0, extra),
         };
         match next {
             Ok(s) => sample = s,
@@ -147,13 +197,14 @@ impl InProcess<'_> {
             AnyController::new(conditions.actuation.controller, self.bundle, self.strategy);
         let mut analyzer = PlankBlockAnalyzer::new(self.bundle, None, self.strategy);
         let mut samples = Vec::with_capacity(self.bundle.ticks() as usize + 1);
-        let mut schedule = conditions.schedule.episode(episode);
-        let error = drive_episode(&mut plant, &mut controller, &mut schedule, |s, c| {
+        let mut feed = Feed::Schedule(conditions.schedule.episode(episode));
+        let error = drive_episode(&mut plant, &mut controller, &mut feed, |s, c| {
             samples.push(*s);
             analyzer.on_sample(s, 0);
             if let Some(c) = c {
                 analyzer.on_command(c, 0);
             }
+            ControlFlow::Continue(())
         });
         Outcome {
             samples,

@@ -14,6 +14,7 @@ pub mod latency;
 pub mod output;
 pub mod pipeline;
 pub mod reference;
+pub mod replay;
 pub mod reproduce;
 pub mod simulate;
 pub mod soak;
@@ -80,6 +81,7 @@ pub enum Command {
     Controller(pipeline::roles::ControllerArgs),
     /// The analyzer process of a run (started by `run`, or by hand).
     Analyzer(pipeline::roles::AnalyzerArgs),
+    Replay(replay::ReplayArgs),
     /// Run the pipeline for a long time, episodes back to back from seeded perturbations, next
     /// to a timer-only baseline; report per-minute latency, RSS over time, late/missed/lost ticks.
     Soak(soak::SoakArgs),
@@ -108,6 +110,7 @@ impl Cli {
             Command::Plant(a) => pipeline::roles::plant(a),
             Command::Controller(a) => pipeline::roles::controller(a),
             Command::Analyzer(a) => pipeline::roles::analyzer(a),
+            Command::Replay(a) => replay::main(a),
             Command::Soak(a) => soak::main(a),
             Command::Latency(a) => latency::main(a),
             Command::LatencyNode(a) => latency::ring::main(a),

@@ -18,9 +18,9 @@
 //!    marker (the analyzer's episode boundary) and start a fresh controller;
 //!    stop after the plant's number of episodes, or when the plant is gone.
 
-use crate::PlankBlockController;
+use crate::AnyController;
 use refspread::bundle::LoadedBundle;
-use refspread::scenario::UnspecifiedStrategy;
+use refspread::control::ControllerKind;
 use refspread::transport::{
     ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
     TickAllocations, TransportError, Wake, open_bundle, pin_or_say, process_usage,
@@ -62,6 +62,10 @@ pub struct ControllerArgs {
     /// Print nothing on success.
     #[arg(long)]
     pub quiet: bool,
+    /// `rs` (reference spreading) or `classic` (the time-switched baseline); the plant must
+    /// be started with the same (its drive's feedforward follows the controller's reference).
+    #[arg(long, default_value = "rs", value_name = "rs|classic")]
+    pub controller: ControllerKind,
 }
 
 /// What the controller did (`controller.json`).
@@ -140,16 +144,16 @@ fn inject(
 }
 
 /// Answer samples until the plant's episodes are over (or it is gone).
-fn serve(
+fn serve<'b>(
     run: &Run,
     ports: &ControllerPorts<8, 3>,
-    bundle: &LoadedBundle<8, 3>,
-    strategy: UnspecifiedStrategy,
+    bundle: &'b LoadedBundle<8, 3>,
+    fresh: impl Fn() -> AnyController<'b, 8, 3>,
     plant: &Hello,
     plan: &InjectPlan,
     report: &mut ControllerReport,
 ) -> Result<()> {
-    let mut controller = PlankBlockController::new(bundle, strategy);
+    let mut controller = fresh();
     // One line each for the first sample refused on the wire and by the controller.
     let (mut warned, mut warned_refused) = (false, false);
     let mut last: Option<(u32, u64)> = None;
@@ -249,9 +253,7 @@ fn serve(
             if episode >= plant.episodes || s.flags & flags::DOMAIN_EXIT != 0 {
                 return Ok(());
             }
-            controller = report
-                .allocations_per_tick
-                .exclude(|| PlankBlockController::new(bundle, strategy));
+            controller = report.allocations_per_tick.exclude(&fresh);
             continue;
         }
         let mut cmd = match controller.on_sample(&s, received) {
@@ -335,7 +337,7 @@ fn session(
         run,
         &ports,
         bundle,
-        scenario.control.unspecified,
+        || AnyController::new(args.controller, bundle, scenario.control.unspecified),
         &plant,
         plan,
         &mut report,

@@ -176,9 +176,82 @@ impl<const NX: usize, const NU: usize> InputLaw<NX, NU> for Drive<'_, NX, NU> {
     }
 }
 
+/// The peak `|mu_j|` of the non-extended reference's feedforward over the
+/// tick grid, and when it occurs: a limit below it makes the reference
+/// itself infeasible.
+pub fn feedforward_peak<const NX: usize, const NU: usize>(
+    bundle: &LoadedBundle<NX, NU>,
+) -> [(f64, f64); NU] {
+    let mut peak = [(0.0, bundle.tick_time(0)); NU];
+    for k in 0..=bundle.ticks() as u64 {
+        let t = bundle.tick_time(k);
+        let mu = bundle.mu(bundle.nominal_segment(t), k);
+        for (p, v) in peak.iter_mut().zip(mu.iter()) {
+            if v.abs() > p.0 {
+                *p = (v.abs(), t);
+            }
+        }
+    }
+    peak
+}
+
+/// Check actuator limits `u_max` (one per input): positive, and not below
+/// the reference's own feedforward ([`feedforward_peak`]); `flag` names the
+/// option in the one-line error.
+pub fn check_limits<const NX: usize, const NU: usize>(
+    bundle: &LoadedBundle<NX, NU>,
+    u_max: &[f64],
+    flag: &str,
+) -> Result<SVector<f64, NU>, String> {
+    if u_max.len() != NU {
+        return Err(format!(
+            "{flag}: expected {NU} limits U1,...,U{NU}, one per input (got {})",
+            u_max.len()
+        ));
+    }
+    for (j, (&m, (peak, t))) in u_max.iter().zip(feedforward_peak(bundle)).enumerate() {
+        if m.is_nan() || m <= 0.0 {
+            return Err(format!(
+                "{flag}: U{} = {m} must be a limit > 0 (inf: unlimited)",
+                j + 1
+            ));
+        }
+        if m < peak {
+            return Err(format!(
+                "{flag}: U{} = {m} is below the reference's own feedforward peak |mu_{}| = {peak:.4} at t = {t:.3} s: the reference itself is not feasible under this limit",
+                j + 1,
+                j + 1
+            ));
+        }
+    }
+    Ok(SVector::from_column_slice(u_max))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn limits_below_the_feedforwards_own_peak_are_refused_naming_the_flag() {
+        let (_, bundle) = crate::fixtures::plank_block();
+        let peak = feedforward_peak(bundle);
+        assert!(peak.iter().all(|p| p.0 > 0.0));
+        let just = |f: f64| -> Vec<f64> { peak.iter().map(|p| p.0 * f).collect() };
+        assert!(check_limits(bundle, &just(1.0), "--saturation").is_ok());
+        let mut low = just(1.01);
+        low[1] = peak[1].0 * 0.99;
+        let e = check_limits(bundle, &low, "--saturation").unwrap_err();
+        assert!(
+            e.starts_with("--saturation: U2 = ") && e.contains("not feasible"),
+            "{e}"
+        );
+        for bad in [vec![1.0], vec![0.0, 1e9, 1e9], vec![f64::NAN, 1e9, 1e9]] {
+            let e = check_limits(bundle, &bad, "--saturation").unwrap_err();
+            assert!(e.starts_with("--saturation: "), "{e}");
+        }
+        let inf = [f64::INFINITY; 3];
+        assert!(check_limits(bundle, &inf, "--saturation").is_ok());
+    }
 
     #[test]
     fn the_input_never_exceeds_the_limits_and_says_when_it_clipped() {

@@ -27,7 +27,7 @@ mod plant;
 pub mod shell;
 pub mod timing;
 
-pub use drive::Drive;
+pub use drive::{Drive, check_limits, feedforward_peak};
 pub use perturbation::Perturbation;
 pub use plant::{Actuation, PlankBlockPlant, Plant, PlantError};
 

@@ -186,9 +186,10 @@ where
 
     /// The sample of tick 0.
     pub fn initial_sample(&self) -> StateSample<NX, NU> {
-        let mut drive = self.drive.clone();
-        drive.pass_time(self.state.t);
-        self.sample(0, drive.clip(drive.feedforward(self.state.t)), u64::MAX, 0)
+        // (The nominal events come after t0: the classic feedforward starts on
+        // its first segment too.)
+        let d = &self.drive;
+        self.sample(0, d.clip(d.feedforward(self.state.t)), u64::MAX, 0)
     }
 
     /// Validate a command for the current tick.

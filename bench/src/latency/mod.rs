@@ -464,6 +464,7 @@ fn pipeline(m: &Measure, run_id: &str, episodes: u32, period_ns: u64) -> Result<
         },
         no_restart: true,
         max_restarts: 0,
+        timing: Default::default(),
         connect_timeout: 30.0,
         json: true,
     };

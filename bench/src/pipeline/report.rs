@@ -3,11 +3,12 @@
 //! table and the science summary (text or one JSON object).
 
 use crate::error::CliError;
-use crate::inprocess::InProcess;
+use crate::inprocess::{Conditions, InProcess};
 use refspread::bundle::LoadedBundle;
 use refspread::scenario::Scenario;
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
+use refspread_plant::shell::Timing;
 use serde_json::{Value, json};
 use std::path::Path;
 
@@ -132,11 +133,13 @@ pub fn add_reliability(
     );
 }
 
-/// Compare every episode of the plant's trace with an in-process direct run.
+/// Compare every episode of the plant's trace with an in-process direct run
+/// under the same timing (episode e draws the schedule of episode e).
 pub fn compare_with_in_process(
     scenario: &Scenario,
     bundle: &LoadedBundle<8, 3>,
     trace: &PlantTrace,
+    timing: &Timing<3>,
 ) -> Result<bool, CliError> {
     let setup = PlankBlockSetup::new(scenario).map_err(|e| CliError::bad(e.to_string()))?;
     let runner = InProcess {
@@ -146,8 +149,24 @@ pub fn compare_with_in_process(
         strategy: scenario.control.unspecified,
     };
     let x0 = setup.initial_state(scenario.perturbation.eps, &scenario.perturbation.direction);
-    let reference = runner.run_direct(x0).digests();
-    Ok(!trace.digests.is_empty() && trace.digests.iter().all(|d| *d == reference))
+    let conditions = Conditions {
+        actuation: timing.actuation,
+        schedule: timing.schedule.clone(),
+    };
+    // Without random draws every episode is the same run: compute it once.
+    let once = conditions
+        .schedule
+        .is_zero()
+        .then(|| runner.run_direct_under(x0, &conditions, 1).digests());
+    Ok(!trace.digests.is_empty()
+        && trace.digests.iter().enumerate().all(|(e, d)| match &once {
+            Some(reference) => d == reference,
+            None => {
+                *d == runner
+                    .run_direct_under(x0, &conditions, e as u32 + 1)
+                    .digests()
+            }
+        }))
 }
 
 /// Everything one run produced.
@@ -222,6 +241,12 @@ pub fn run_json(
         "missed": p["missed"],
         "held": p["held"],
         "fallback": p["fallback"],
+        "controller": p["controller"],
+        "apply_at": p["apply_at"],
+        "inject": p["inject"],
+        "lost_commands": p["lost_commands"],
+        "saturated": p["saturated"],
+        "stale_commands": p["stale_commands"],
         "overruns": p["overruns"],
         "flow_waits": p["flow_waits"],
         "wall_s": p["wall_s"],
@@ -282,6 +307,15 @@ pub fn run_text(j: &Value) -> String {
     s.push_str(&format!(
         "ticks: lost {}, late {} (> 0.2 period), missed {} (> 1 period, last command held), fallback {} (feedforward only), overruns {}, analyzer gaps {}/{} (samples/commands)\n",
         j["lost"], j["late"], j["missed"], j["fallback"], j["overruns"], j["sample_gaps"], j["command_gaps"]
+    ));
+    s.push_str(&format!(
+        "timing: controller {}, commands act at {}{}; commands lost (--loss) {}, stale {}, saturated ticks {}\n",
+        j["controller"].as_str().unwrap_or("?"),
+        j["apply_at"].as_str().unwrap_or("?"),
+        j["inject"].as_str().map_or(String::new(), |d| format!(" + injected {d}")),
+        j["lost_commands"],
+        j["stale_commands"],
+        j["saturated"]
     ));
     let restarts = |r: &str| j["restarts"][r].as_u64().unwrap_or(0);
     if restarts("controller") + restarts("analyzer") > 0

@@ -27,6 +27,7 @@ use refspread::transport::{
     Pacing, Role, Run, allowed_cpus, default_out_dir, install_signal_handlers, open_bundle,
     remove_run_files, validate_run_id,
 };
+use refspread_plant::shell::TimingArgs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
@@ -64,6 +65,8 @@ pub struct RunArgs {
     /// Restart the controller (and, separately, the analyzer) at most this many times.
     #[arg(long, default_value_t = 3)]
     pub max_restarts: u32,
+    #[command(flatten)]
+    pub timing: TimingArgs,
     /// Print one JSON object (keys: ticks, lost, late, missed, fallback, latency_us, e_R_final,
     /// pred_err_max_after_impact, peak_ratio_euclid_over_rs, bit_identical_to_in_process, ...).
     #[arg(long)]
@@ -184,7 +187,11 @@ pub(crate) fn role_command(
             .arg("--episodes")
             .arg(args.episodes.to_string())
             .arg("--spin-us")
-            .arg(args.process.spin_us.to_string());
+            .arg(args.process.spin_us.to_string())
+            .args(args.timing.to_args());
+    }
+    if role == Role::Controller {
+        c.arg("--controller").arg(args.timing.controller.as_str());
     }
     if let Some(cpu) = cpu {
         c.arg("--cpu").arg(cpu.to_string());
@@ -243,6 +250,11 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
         }
     };
     let (bundle, scenario) = open_bundle::<8, 3>(&bundle_path)?;
+    // Timing options checked here too, so that a bad one is one line before any process.
+    let timing = args
+        .timing
+        .resolve(&bundle, args.pacing)
+        .map_err(CliError::bad)?;
     // A perturbation that starts outside the validity domain: one line, before any process.
     let setup = refspread::study::PlankBlockSetup::new(&scenario)
         .map_err(|e| CliError::bad(e.to_string()))?;
@@ -326,7 +338,9 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     let files = read_run_files(&out)?;
     let trace = read_plant_trace(&out.join("plant-trace.csv"))?;
     let bit_identical = if args.pacing == Pacing::Lockstep {
-        Some(compare_with_in_process(&scenario, &bundle, &trace)?)
+        Some(compare_with_in_process(
+            &scenario, &bundle, &trace, &timing,
+        )?)
     } else {
         None
     };

@@ -413,6 +413,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         },
         no_restart: true,
         max_restarts: 0,
+        timing: Default::default(),
         connect_timeout: args.connect_timeout,
         json: false,
     };

@@ -42,9 +42,11 @@ mod peers;
 mod publish;
 mod report;
 mod tick;
+mod timing;
 
 pub use crate::Perturbation;
-pub use report::{Fault, Micros, PlantReport, TRACE_HEADER};
+pub use report::{Fault, Micros, PlantReport, TRACE_HEADER, trace_row};
+pub use timing::{Timing, TimingArgs};
 
 use crate::PlankBlockPlant;
 use refspread::sim::SimOptions;
@@ -55,8 +57,7 @@ use refspread::transport::{
 };
 use refspread::wire::Rejects;
 use refspread::wire::inject::InjectPlan;
-use report::{hist, trace_row};
-use std::io::Write;
+use report::{Records, hist};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tick::{Counters, Loop};
@@ -106,6 +107,8 @@ pub struct PlantArgs {
     /// scenario's gains). Recorded per episode in plant.json (`perturbations`).
     #[arg(long)]
     pub perturb_seed: Option<u64>,
+    #[command(flatten)]
+    pub timing: TimingArgs,
 }
 
 /// Run the plant process; the report is also written to `plant.json`.
@@ -131,6 +134,10 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     );
     let id = Identity::of(&bundle);
     let limits = Limits::new(args.pacing, id.rate_hz, id.ticks, args.episodes);
+    let timing = args
+        .timing
+        .resolve(&bundle, args.pacing)
+        .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
     std::fs::create_dir_all(&out).map_err(|e| {
         TransportError::Other(format!("plant: cannot create {}: {e}", out.display()))
     })?;
@@ -192,6 +199,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             digest: 0xcbf2_9ce4_8422_2325,
             flow_waits: 0,
             rejects: Rejects::default(),
+            lost: 0,
         },
         rt: hist(),
         lateness: hist(),
@@ -202,18 +210,14 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         episode: 0,
         inject,
         pump_every: ((id.rate_hz / 100.0).round() as u64).max(1),
+        timing: &timing,
+        fates: timing.schedule.episode(1),
+        late_commands: Vec::with_capacity(64),
     };
 
-    let trace_path = out.join("plant-trace.csv");
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(&trace_path).map_err(|e| {
-        TransportError::Other(format!("plant: cannot write {}: {e}", trace_path.display()))
-    })?);
-    let write_err =
-        |e: std::io::Error| TransportError::Other(format!("plant: {}: {e}", trace_path.display()));
-    writeln!(csv, "{TRACE_HEADER}").map_err(write_err)?;
-
+    let mut records = Records::create(&out)?;
     let started = Instant::now();
-    let (mut held, mut fallback, mut rejected) = (0, 0, 0);
+    let (mut held, mut fallback, mut rejected, mut saturated, mut stale) = (0, 0, 0, 0, 0);
     let mut k_global = 0u64;
     let mut outcome: Result<()> = Ok(());
     let mut perturbations = vec![];
@@ -227,10 +231,19 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
             }
             None => x0,
         };
-        let mut plant = allocs
-            .exclude(|| PlankBlockPlant::new(model.clone(), SimOptions::default(), &bundle, x0));
+        let mut plant = allocs.exclude(|| {
+            PlankBlockPlant::with(
+                model.clone(),
+                SimOptions::default(),
+                &bundle,
+                x0,
+                timing.actuation,
+            )
+            .keep_timing_log()
+        });
         lp.trace.clear();
         lp.episode = ep;
+        lp.fates = timing.schedule.episode(ep);
         // The first episode warms up (the trace buffers and histograms grow to size).
         if ep == 2 {
             allocs.start();
@@ -241,12 +254,9 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         held += plant.held;
         fallback += plant.fallbacks;
         rejected += plant.rejected;
-        allocs.exclude(|| -> Result<()> {
-            for s in &lp.trace {
-                writeln!(csv, "{}", trace_row(ep, s)).map_err(write_err)?;
-            }
-            Ok(())
-        })?;
+        saturated += plant.saturated;
+        stale += plant.stale();
+        allocs.exclude(|| records.episode(ep, &lp.trace, plant.timing_log().unwrap_or(&[])))?;
         match r {
             Ok(None) => lp.c.completed += 1,
             Ok(Some(e)) => {
@@ -264,7 +274,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         }
     }
     allocs.stop();
-    csv.flush().map_err(write_err)?;
+    records.flush()?;
     let wall = started.elapsed().as_secs_f64();
 
     let report = PlantReport {
@@ -283,7 +293,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         rejected_by_reason: lp.c.rejects,
         faults: lp.faults.clone(),
         refused_by_controller: lp.c.refused,
-        stale_commands: lp.c.stale,
+        stale_commands: lp.c.stale + stale,
         short_deliveries: lp.c.short,
         flow_waits: lp.c.flow_waits,
         overruns: lp.c.overruns,
@@ -295,9 +305,17 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         cpu_s: process_usage().0,
         max_rss_kib: process_usage().1,
         allocations_per_tick: allocs,
+        bundle: bundle.path().to_owned(),
+        controller: timing.actuation.controller.to_string(),
+        apply_at: timing.apply_at.to_string(),
+        inject: args.timing.inject.clone(),
+        lost_commands: lp.c.lost,
+        saturation: args.timing.saturation.clone(),
+        saturated,
         error: outcome.as_ref().err().map(|e| e.to_string()),
         files: vec![
-            trace_path.display().to_string(),
+            records.paths[0].display().to_string(),
+            records.paths[1].display().to_string(),
             out.join("plant.json").display().to_string(),
         ],
         perturbations,

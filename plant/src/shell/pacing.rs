@@ -8,8 +8,9 @@ use std::time::{Duration, Instant};
 
 impl Loop<'_> {
     /// The queued command for tick `k`; refuses (and counts) malformed,
-    /// duplicate and out-of-order commands, drops stale ones (realtime: a
-    /// command for a tick that is over) and episode markers.
+    /// duplicate and out-of-order commands and skips episode markers. A
+    /// command for a tick that is over (realtime) is kept to act late at its
+    /// arrival (`--apply-at arrival`), or dropped as stale (`tick-start`).
     pub(super) fn take_command(&mut self, k: u64) -> Result<Option<Command<8, 3>>> {
         while let Some(c) = self.ports.receive_command()? {
             if c.phase == phase::EPISODE_END {
@@ -32,6 +33,12 @@ impl Loop<'_> {
                     got: c.tick,
                     expected: k,
                 }),
+                // Realtime at the arrival: it still acts, late (the bus
+                // drops it if a newer one came first).
+                _ if self.keeps_late_commands() => {
+                    self.last_applied = Some(c.tick);
+                    self.late_commands.push((c, monotonic_ns()));
+                }
                 _ => self.c.stale += 1,
             }
         }

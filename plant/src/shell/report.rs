@@ -2,10 +2,13 @@
 //! rows of `plant-trace.csv`.
 
 use hdrhistogram::Histogram;
-use refspread::transport::TickAllocations;
+use refspread::transport::{Result, TickAllocations, TransportError};
 use refspread::wire::{Rejects, StateSample};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
 
 use crate::Perturbation;
+use crate::timing::{TIMING_HEADER, TickTiming, timing_row};
 
 /// Percentiles in microseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -97,6 +100,20 @@ pub struct PlantReport {
     /// Heap allocations per tick of the tick loop from episode 2 on; null
     /// for a single episode.
     pub allocations_per_tick: TickAllocations,
+    /// The Bundle the run used.
+    pub bundle: String,
+    /// `rs` or `classic`.
+    pub controller: String,
+    /// Where commands acted: `arrival` (realtime: the measured arrival) or `tick-start`.
+    pub apply_at: String,
+    /// The simulated delay (`--inject`), if any.
+    pub inject: Option<String>,
+    /// Commands the simulated loss (`--loss`) dropped.
+    pub lost_commands: u64,
+    /// The actuator limits (`--saturation`), if any.
+    pub saturation: Option<Vec<f64>>,
+    /// Ticks in which the actuator limits clipped the input.
+    pub saturated: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// Files written.
@@ -113,7 +130,12 @@ pub(super) fn hist() -> Histogram<u64> {
 /// The trace file's header.
 pub const TRACE_HEADER: &str = "episode,tick,t,flags,mode,macro_index,micro_index,n_events,command_tick,digest,sent_ns,command_received_ns,x_l,y_l,theta_l,phi,xdot_l,ydot_l,thetadot_l,phidot,u1,u2,u3";
 
-pub(super) fn trace_row(episode: u32, s: &StateSample<8, 3>) -> String {
+/// One `plant-trace.csv` row (`refspread replay` formats its own samples
+/// with it to name the first field that differs).
+pub fn trace_row<const NX: usize, const NU: usize>(
+    episode: u32,
+    s: &StateSample<NX, NU>,
+) -> String {
     let mut row = format!(
         "{episode},{},{:.9},{},{},{},{},{},{},{:016x},{},{}",
         s.tick,
@@ -158,4 +180,64 @@ pub(super) fn fold_digest(h: u64, d: u64) -> u64 {
     d.to_le_bytes().iter().fold(h, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })
+}
+
+/// The per-tick files: `plant-trace.csv` (every sample) and `timing.csv`
+/// (what every tick experienced), one episode after another.
+pub(super) struct Records {
+    trace: BufWriter<std::fs::File>,
+    timing: BufWriter<std::fs::File>,
+    /// `plant-trace.csv`, `timing.csv`.
+    pub(super) paths: [PathBuf; 2],
+}
+
+impl Records {
+    /// Create both files in `out` with their headers.
+    pub(super) fn create(out: &Path) -> Result<Records> {
+        let paths = [out.join("plant-trace.csv"), out.join("timing.csv")];
+        let open = |p: &Path, header: &str| -> Result<BufWriter<std::fs::File>> {
+            let mut w = BufWriter::new(std::fs::File::create(p).map_err(|e| {
+                TransportError::Other(format!("plant: cannot write {}: {e}", p.display()))
+            })?);
+            writeln!(w, "{header}").map_err(|e| Self::error(p, e))?;
+            Ok(w)
+        };
+        Ok(Records {
+            trace: open(&paths[0], TRACE_HEADER)?,
+            timing: open(&paths[1], TIMING_HEADER)?,
+            paths,
+        })
+    }
+
+    fn error(p: &Path, e: std::io::Error) -> TransportError {
+        TransportError::Other(format!("plant: {}: {e}", p.display()))
+    }
+
+    /// Append episode `ep`'s samples and tick timings.
+    pub(super) fn episode(
+        &mut self,
+        ep: u32,
+        samples: &[StateSample<8, 3>],
+        timing: &[TickTiming],
+    ) -> Result<()> {
+        for s in samples {
+            writeln!(self.trace, "{}", trace_row(ep, s))
+                .map_err(|e| Self::error(&self.paths[0], e))?;
+        }
+        for (k, t) in timing.iter().enumerate() {
+            writeln!(self.timing, "{}", timing_row(ep, k as u64, t))
+                .map_err(|e| Self::error(&self.paths[1], e))?;
+        }
+        Ok(())
+    }
+
+    /// Flush both files.
+    pub(super) fn flush(&mut self) -> Result<()> {
+        self.trace
+            .flush()
+            .map_err(|e| Self::error(&self.paths[0], e))?;
+        self.timing
+            .flush()
+            .map_err(|e| Self::error(&self.paths[1], e))
+    }
 }

@@ -4,6 +4,8 @@
 
 use super::PlantArgs;
 use super::report::Fault;
+use super::timing::Timing;
+use crate::timing::{ApplyAt, EpisodeSchedule, Fate};
 use crate::{PlankBlockPlant, PlantError};
 use hdrhistogram::Histogram;
 use refspread::bundle::LoadedBundle;
@@ -26,6 +28,8 @@ pub(super) struct Counters {
     pub(super) digest: u64,
     pub(super) flow_waits: u64,
     pub(super) rejects: Rejects,
+    /// Commands the simulated loss (--loss) dropped.
+    pub(super) lost: u64,
 }
 
 /// What waiting for command k gave.
@@ -70,6 +74,13 @@ pub(super) struct Loop<'a> {
     pub(super) inject: InjectPlan,
     /// Look for restarted peers every this many ticks while one is missing.
     pub(super) pump_every: u64,
+    /// The run's timing options.
+    pub(super) timing: &'a Timing<3>,
+    /// This episode's simulated delays and losses.
+    pub(super) fates: EpisodeSchedule<'a>,
+    /// Realtime, commands at their arrival: commands that came after their
+    /// tick was over, with when they came (delivered at once).
+    pub(super) late_commands: Vec<(Command<8, 3>, u64)>,
 }
 
 impl Loop<'_> {
@@ -125,27 +136,29 @@ impl Loop<'_> {
                     }
                 }
             }
+            self.deliver_late(plant);
             let next = match got {
                 Got::Command(c, received) if c.phase == phase::REFUSED => {
                     self.c.refused += 1;
-                    plant.step(None, received, extra)
+                    plant.step_fallback(received, extra)
                 }
                 Got::Command(c, received) => {
                     self.last_applied = Some(c.tick);
-                    plant.step(Some(&c), received, extra)
+                    self.deliver(plant, &c, received);
+                    plant.step_on_bus(received, extra)
                 }
                 // A rejoined controller has not answered yet: what the plant
                 // held is the dead controller's last command; stay on feedforward.
                 Got::Missed if self.resume_pending => {
                     self.c.missed += 1;
-                    plant.step(None, 0, flags::MISSED)
+                    plant.step_fallback(0, flags::MISSED)
                 }
                 Got::Missed => {
                     self.c.missed += 1;
                     plant.step_on_bus(0, flags::MISSED)
                 }
                 // No controller: the extended feedforward mubar alone.
-                Got::ControllerDead => plant.step(None, 0, extra),
+                Got::ControllerDead => plant.step_fallback(0, extra),
             };
             match next {
                 Ok(s) => sample = s,
@@ -162,5 +175,42 @@ impl Loop<'_> {
             }
             k += 1;
         }
+    }
+
+    /// Put command `c` (received at `received_ns`) on the plant's bus: its
+    /// simulated fate (--inject, --loss), plus in realtime its measured
+    /// arrival after its sample was published (--apply-at arrival).
+    fn deliver(&mut self, plant: &mut PlankBlockPlant<'_>, c: &Command<8, 3>, received_ns: u64) {
+        let injected = match self.fates.fate(c.tick) {
+            Fate::Lost => {
+                self.c.lost += 1;
+                return;
+            }
+            Fate::Delivered(d) => d,
+        };
+        let sent = self
+            .trace
+            .get(c.tick as usize)
+            .filter(|s| s.tick == c.tick)
+            .map_or(received_ns, |s| s.sent_ns);
+        let delay = self.timing.apply_at.delay(sent, received_ns, injected);
+        if let Err(e) = plant.deliver(c, delay) {
+            self.c.rejects.count(&e);
+        }
+    }
+
+    /// Deliver the commands that came after their tick (realtime, at their arrival).
+    fn deliver_late(&mut self, plant: &mut PlankBlockPlant<'_>) {
+        let late = std::mem::take(&mut self.late_commands);
+        for (c, received) in &late {
+            self.deliver(plant, c, *received);
+        }
+        self.late_commands = late;
+        self.late_commands.clear();
+    }
+
+    /// Realtime at the arrival: a command for a tick that is over still acts, late.
+    pub(super) fn keeps_late_commands(&self) -> bool {
+        self.args.pacing == Pacing::Realtime && self.timing.apply_at == ApplyAt::Arrival
     }
 }

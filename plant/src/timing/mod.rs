@@ -12,9 +12,12 @@
 //! * The actuator limits `|u_j| <= u_max_j` on the total input are the
 //!   drive's ([`crate::Drive`]).
 //! * [`TickTiming`]: what each tick experienced, as `timing.csv` records it.
+//! * [`ApplyAt`]: a realtime plant applies a command at its measured
+//!   arrival (or, as before, at the start of the step).
 //!
 //! Sensor latency (the controller seeing `x(t_k - s)`) is not modelled.
 
+mod apply_at;
 mod bus;
 mod dist;
 mod hgrm;
@@ -22,6 +25,7 @@ mod record;
 mod rng;
 mod schedule;
 
+pub use apply_at::ApplyAt;
 pub use bus::{Bus, Due};
 pub use dist::{Delay, parse_duration};
 pub use hgrm::Hgrm;
