@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use nalgebra::SVector;
-use refspread::control::RsLaw;
+use refspread::control::{ControllerKind, RsLaw};
 use refspread::homogenization::Selection;
 use refspread::hybrid::Mode;
 use refspread::model::{DomainViolation, MechanicalSystem};
@@ -150,6 +150,11 @@ pub struct SimulateCmd {
         value_name = "continuous|sampled"
     )]
     control: ControlArg,
+    /// The controller of --control sampled: `rs` (reference spreading) or `classic` (the
+    /// time-switched tracking baseline of the non-extended reference alpha(t), mu(t),
+    /// switching at the nominal tau whatever the plant's mode; not in the thesis).
+    #[arg(long, default_value = "rs", value_name = "rs|classic")]
+    controller: ControllerKind,
     /// Control rate of --control sampled [Hz] (default: the scenario's
     /// control.rate_hz, 1000 for `thesis`); samples are the ticks nearest
     /// to the sample times.
@@ -282,6 +287,10 @@ impl SimulateCmd {
             return Err(CliError::bad(
                 "--rate applies to --control sampled only; add --control sampled",
             ));
+        } else if self.controller == ControllerKind::Classic {
+            return Err(CliError::bad(
+                "--controller classic runs the pipeline's components: add --control sampled (the continuous law is the thesis's RS law)",
+            ));
         }
         let setup = prepare(&scenario)?;
         let (t0, tf) = (setup.reference.t0, setup.reference.tf);
@@ -323,7 +332,7 @@ impl SimulateCmd {
         let run = match (self.control, self.engine) {
             (ControlArg::Sampled, _) => {
                 let bundle = sampled::bundle_of(&setup)?;
-                let r = sampled::run(&setup, &bundle, options, &x0);
+                let r = sampled::run_with(&setup, &bundle, options, &x0, self.controller);
                 let mut picked: Vec<usize> =
                     samples_at.iter().filter_map(|&t| r.nearest(t)).collect();
                 picked.dedup();
@@ -693,6 +702,7 @@ impl Report<'_> {
             obj["dt"] = num(self.cmd.dt);
         }
         obj["control"] = Value::String(self.cmd.control.as_str().to_owned());
+        obj["controller"] = Value::String(self.cmd.controller.as_str().to_owned());
         if let Some(r) = self.run.rate_hz {
             obj["rate_hz"] = num(r);
         }
@@ -728,7 +738,8 @@ impl Report<'_> {
             match (self.cmd.engine, self.run.rate_hz) {
                 (EngineArg::Event, None) => "event-based, continuous control".to_owned(),
                 (EngineArg::Event, Some(r)) => format!(
-                    "event-based, sampled control at {r} Hz (zero-order-hold feedback, feedforward by the plant's drive)"
+                    "event-based, sampled control at {r} Hz ({} controller, zero-order-hold feedback, feedforward by the plant's drive)",
+                    self.cmd.controller
                 ),
                 (EngineArg::Timestep, _) => format!("Moreau-Jean h = {}", self.cmd.dt),
             },

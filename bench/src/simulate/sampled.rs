@@ -12,16 +12,17 @@
 
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
+use refspread::control::ControllerKind;
 use refspread::control::{HybridClock, Phase};
 use refspread::hybrid::Mode;
 use refspread::sim::{ContactForceLog, Event, SimOptions};
 use refspread::study::{Episode, PlankBlockSetup, Sample};
 use refspread::wire::{StateSample, flags};
 use refspread_analyzer::LocalModelRunner;
-use refspread_controller::PlankBlockController;
-use refspread_plant::PlantError;
+use refspread_controller::AnyController;
+use refspread_plant::{Actuation, PlantError};
 
-use crate::inprocess::InProcess;
+use crate::inprocess::{Conditions, InProcess};
 
 /// One sampled episode: every tick as a [`Sample`], with `eps z` of the
 /// analyzer's tick-by-tick local model (zero-order-hold `v = -K z`).
@@ -52,22 +53,40 @@ pub fn bundle_of(setup: &PlankBlockSetup) -> Result<LoadedBundle<8, 3>, crate::e
         .map_err(|e| crate::error::CliError::internal(format!("cannot load the Bundle: {e}")))
 }
 
-/// Run plant, controller and analyzer at the Bundle's rate from `x0`.
+/// Run plant, RS controller and analyzer at the Bundle's rate from `x0`.
 pub fn run(
     setup: &PlankBlockSetup,
     bundle: &LoadedBundle<8, 3>,
     sim: SimOptions,
     x0: &SVector<f64, 8>,
 ) -> SampledEpisode {
+    run_with(setup, bundle, sim, x0, ControllerKind::Rs)
+}
+
+/// [`run`] with the controller `kind`.
+pub fn run_with(
+    setup: &PlankBlockSetup,
+    bundle: &LoadedBundle<8, 3>,
+    sim: SimOptions,
+    x0: &SVector<f64, 8>,
+    kind: ControllerKind,
+) -> SampledEpisode {
     let strategy = setup.scenario.control.unspecified;
+    let conditions = Conditions {
+        actuation: Actuation {
+            controller: kind,
+            ..Actuation::default()
+        },
+        ..Conditions::default()
+    };
     let outcome = InProcess {
         setup,
         bundle,
         sim,
         strategy,
     }
-    .run_direct(*x0);
-    let mut controller = PlankBlockController::new(bundle, strategy);
+    .run_direct_under(*x0, &conditions, 1);
+    let mut controller = AnyController::new(kind, bundle, strategy);
     let mut local = LocalModelRunner::new(bundle, strategy);
     let events = bundle.events();
     let n = outcome.samples.len();
@@ -85,18 +104,16 @@ pub fn run(
         let e_r = x - bundle.alpha(seg, s.tick);
         let e_euclid = x - bundle.alpha(bundle.nominal_segment(s.t), s.tick);
         eps_z.push(local.advance_to(s.tick, &e_r));
-        // The input applied from t_k on: the drive's feedforward of the
-        // phase's segment plus the command's held feedback.
-        let ff_key = match phase {
-            Phase::Measurable { key } => key,
-            Phase::Unspecified { ante, .. } => ante,
+        // The input applied from t_k on: the drive's feedforward (RS: of
+        // the phase's segment; classic: of the nominal segment) plus the
+        // command's held feedback.
+        let ff_seg = match (kind, phase) {
+            (ControllerKind::Classic, _) => bundle.nominal_segment(s.t),
+            (_, Phase::Measurable { key }) | (_, Phase::Unspecified { ante: key, .. }) => {
+                bundle.segment(key).expect("the Bundle has every segment")
+            }
         };
-        let ff = bundle.feedforward(
-            bundle
-                .segment(ff_key)
-                .expect("the Bundle has every segment"),
-            s.t,
-        );
+        let ff = bundle.feedforward(ff_seg, s.t);
         let feedback = controller
             .on_sample(s, 0)
             .map_or(SVector::zeros(), |c| SVector::from_row_slice(&c.feedback));
