@@ -75,6 +75,54 @@ impl Band {
     }
 }
 
+/// A grid of coloured cells, e.g. a success rate over (delay, rate): cell
+/// `(i, j)` spans `x_edges[j]..x_edges[j + 1]` and `y_edges[i]..y_edges[i + 1]`
+/// (data units) and is filled by its value on a dark-to-bright colour scale
+/// from `lo` to `hi` ([`heat_color`]); its value is written in it with
+/// `decimals` digits. NaN cells are light grey and read "n/a".
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heatmap {
+    /// Column edges (`values[i].len() + 1` of them, increasing).
+    pub x_edges: Vec<f64>,
+    /// Row edges (`values.len() + 1` of them, increasing).
+    pub y_edges: Vec<f64>,
+    /// `values[i][j]`: row `i` (y), column `j` (x).
+    pub values: Vec<Vec<f64>>,
+    /// The value drawn darkest.
+    pub lo: f64,
+    /// The value drawn brightest.
+    pub hi: f64,
+    /// Digits after the point in the cell labels.
+    pub decimals: usize,
+}
+
+/// The colour of `v` on the heat scale from `lo` (dark blue) through teal
+/// and green to `hi` (yellow), a perceptually ordered ramp (viridis'
+/// anchors); values outside are clamped, NaN is light grey.
+pub fn heat_color(v: f64, lo: f64, hi: f64) -> Color {
+    const RAMP: [(u8, u8, u8); 5] = [
+        (68, 1, 84),
+        (59, 82, 139),
+        (33, 145, 140),
+        (94, 201, 98),
+        (253, 231, 37),
+    ];
+    if v.is_nan() {
+        return Color(220, 220, 220);
+    }
+    let t = if hi > lo {
+        ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let x = t * (RAMP.len() - 1) as f64;
+    let i = (x.floor() as usize).min(RAMP.len() - 2);
+    let f = x - i as f64;
+    let mix = |a: u8, b: u8| (f64::from(a) + (f64::from(b) - f64::from(a)) * f).round() as u8;
+    let (a, b) = (RAMP[i], RAMP[i + 1]);
+    Color(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
 /// One set of axes.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Panel {
@@ -98,6 +146,12 @@ pub struct Panel {
     pub vlines: Vec<(f64, String)>,
     /// Shaded strips along the top.
     pub bands: Vec<Band>,
+    /// Coloured cell grids, drawn under the series.
+    pub heatmaps: Vec<Heatmap>,
+    /// Labelled x ticks at these data values instead of the automatic ones.
+    pub x_ticks: Option<Vec<(f64, String)>>,
+    /// Labelled y ticks at these data values instead of the automatic ones.
+    pub y_ticks: Option<Vec<(f64, String)>>,
 }
 
 impl Panel {
@@ -164,6 +218,24 @@ impl Panel {
     /// Add a shaded, labelled strip from `x0` to `x1` along the top.
     pub fn band(&mut self, x0: f64, x1: f64, label: impl Into<String>, color: Color) -> &mut Self {
         self.bands.push(Band::new(x0, x1, label, color));
+        self
+    }
+
+    /// Add a grid of coloured cells (under the series).
+    pub fn heatmap(&mut self, map: Heatmap) -> &mut Self {
+        self.heatmaps.push(map);
+        self
+    }
+
+    /// Label the x axis at these data values only (e.g. the columns of a heatmap).
+    pub fn x_ticks(&mut self, ticks: Vec<(f64, String)>) -> &mut Self {
+        self.x_ticks = Some(ticks);
+        self
+    }
+
+    /// Label the y axis at these data values only (e.g. the rows of a heatmap).
+    pub fn y_ticks(&mut self, ticks: Vec<(f64, String)>) -> &mut Self {
+        self.y_ticks = Some(ticks);
         self
     }
 }

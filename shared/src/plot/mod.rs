@@ -6,9 +6,10 @@
 //! once through plotters' `ab_glyph` backend.
 //!
 //! A [`Figure`] is a grid of [`Panel`]s; each panel holds [`Series`] (lines,
-//! dashed/dotted lines, markers), vertical marker lines and [`Band`]s (labelled
-//! strips along the top, e.g. the hybrid mode a trajectory is in). Axes are
-//! linear or base-10 logarithmic ([`Scale`]).
+//! dashed/dotted lines, markers), vertical marker lines, [`Band`]s (labelled
+//! strips along the top, e.g. the hybrid mode a trajectory is in) and
+//! [`Heatmap`]s (labelled coloured cells). Axes are linear or base-10
+//! logarithmic ([`Scale`]), with automatic or given ticks.
 //!
 //! Robustness rules: NaN/inf points, and non-positive values on a log axis, are
 //! skipped (leaving a gap in the line); default ranges are the data's bounding
@@ -61,5 +62,5 @@ mod style;
 mod tests;
 
 pub use error::PlotError;
-pub use figure::{Band, Figure, Panel, Scale, Series};
+pub use figure::{Band, Figure, Heatmap, Panel, Scale, Series, heat_color};
 pub use style::{Color, LineKind, Marker, Style, palette};

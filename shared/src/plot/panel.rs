@@ -15,7 +15,7 @@ use super::draw::{
     BLACK, DARK_GREY, NOTE_GREY, WHITE, clean, fit, line_style, msg, px, sans, text, text_width,
     to_i32,
 };
-use super::figure::{Panel, Series};
+use super::figure::{Heatmap, Panel, Scale, Series, heat_color};
 use super::geom::{self, Rect};
 use super::style::{LineKind, Marker};
 
@@ -68,7 +68,17 @@ pub(super) fn render_panel<DB: DrawingBackend>(
         bx.add(u);
         by.add(v);
     }
-    let has_data = bx.get().is_some();
+    for map in &panel.heatmaps {
+        map.x_edges
+            .iter()
+            .filter_map(|&x| to_axis(xs, x))
+            .for_each(|u| bx.add(u));
+        map.y_edges
+            .iter()
+            .filter_map(|&y| to_axis(ys, y))
+            .for_each(|v| by.add(v));
+    }
+    let has_data = bx.get().is_some() && by.get().is_some();
 
     // Layout: margins, title, label areas.
     let margin = px(base * 0.7);
@@ -103,7 +113,8 @@ pub(super) fn render_panel<DB: DrawingBackend>(
         yr.1 += (yr.1 - yr.0) * (f64::from(strip_h) / free).min(0.5);
     }
     let tick_font = sans(m.tick);
-    let ya = Axis::new(ys, yr, (f64::from(plot_h) / (m.tick * 3.6)) as usize);
+    let mut ya = Axis::new(ys, yr, (f64::from(plot_h) / (m.tick * 3.6)) as usize);
+    given_ticks(&mut ya, ys, panel.y_ticks.as_deref());
     let y_label_w = ya
         .labels()
         .map(|s| text_width(&tick_font, s))
@@ -125,6 +136,7 @@ pub(super) fn render_panel<DB: DrawingBackend>(
     if needed * xa.ticks.major.len() as f64 > f64::from(plot_w) {
         xa = Axis::new(xs, xr, (f64::from(plot_w) / needed) as usize);
     }
+    given_ticks(&mut xa, xs, panel.x_ticks.as_deref());
     // The last x label is centred on the right edge: leave room for its half.
     let margin_right = margin.max(widest(&xa) / 2 + m.d(2));
     let plot_w = cw.saturating_sub(margin + margin_right + y_area);
@@ -184,6 +196,11 @@ pub(super) fn render_panel<DB: DrawingBackend>(
         (x - origin.0, y - origin.1)
     };
     let pixels = plot.strip_coord_spec();
+
+    // Heatmap cells under everything else.
+    for map in &panel.heatmaps {
+        draw_heatmap(&pixels, map, (xs, ys), &to_px, &m)?;
+    }
 
     // Series, in device pixels relative to the plotting area.
     let view = Rect {
@@ -319,6 +336,70 @@ pub(super) fn render_panel<DB: DrawingBackend>(
         pixels
             .draw_text("no data", &style, (pw / 2, ph / 2))
             .map_err(msg)?;
+    }
+    Ok(())
+}
+
+/// Replace the automatic ticks by the given ones (data units; those the
+/// scale cannot show, or outside the range, are skipped).
+fn given_ticks(axis: &mut Axis, scale: Scale, given: Option<&[(f64, String)]>) {
+    if let Some(given) = given {
+        axis.ticks.major = given
+            .iter()
+            .filter_map(|(v, label)| to_axis(scale, *v).map(|u| (u, clean(label))))
+            .filter(|(u, _)| (axis.lo..=axis.hi).contains(u))
+            .collect();
+        axis.ticks.minor.clear();
+    }
+}
+
+/// Fill every cell of `map` with its colour and write its value in it
+/// (white on dark cells, black on bright ones) when the text fits.
+fn draw_heatmap<DB: DrawingBackend>(
+    pixels: &DrawingArea<DB, Shift>,
+    map: &Heatmap,
+    (xs, ys): (Scale, Scale),
+    to_px: &impl Fn((f64, f64)) -> (i32, i32),
+    m: &Metrics,
+) -> Result<(), String> {
+    let font = sans(m.small);
+    for (i, row) in map.values.iter().enumerate() {
+        let (Some(&y0), Some(&y1)) = (map.y_edges.get(i), map.y_edges.get(i + 1)) else {
+            continue;
+        };
+        for (j, &v) in row.iter().enumerate() {
+            let (Some(&x0), Some(&x1)) = (map.x_edges.get(j), map.x_edges.get(j + 1)) else {
+                continue;
+            };
+            let corners = [(x0, y0), (x1, y1)].map(|(x, y)| to_axis(xs, x).zip(to_axis(ys, y)));
+            let [Some(a), Some(b)] = corners else {
+                continue;
+            };
+            let (pa, pb) = (to_px(a), to_px(b));
+            let c = heat_color(v, map.lo, map.hi);
+            pixels
+                .draw(&Rectangle::new([pa, pb], c.rgb().filled()))
+                .map_err(msg)?;
+            let label = if v.is_nan() {
+                "n/a".to_owned()
+            } else {
+                format!("{v:.*}", map.decimals)
+            };
+            let room = u32::try_from((pb.0 - pa.0).abs() - m.di(4)).unwrap_or(0);
+            let label = fit(&font, &label, room);
+            if label.is_empty() || (pb.1 - pa.1).abs() < to_i32(px(m.small * 1.2)) {
+                continue;
+            }
+            let bright =
+                u32::from(c.0) * 299 + u32::from(c.1) * 587 + u32::from(c.2) * 114 > 140_000;
+            let ink = if bright { BLACK } else { WHITE };
+            let style = TextStyle::from(font.clone())
+                .color(&ink)
+                .pos(Pos::new(HPos::Center, VPos::Center));
+            pixels
+                .draw_text(&label, &style, ((pa.0 + pb.0) / 2, (pa.1 + pb.1) / 2))
+                .map_err(msg)?;
+        }
     }
     Ok(())
 }

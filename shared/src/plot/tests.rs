@@ -526,3 +526,58 @@ proptest::proptest! {
         proptest::prop_assert!(rgb.is_ok(), "{:?}", rgb.err());
     }
 }
+
+#[test]
+fn plot_heatmap_cells_take_their_colour_and_nan_is_grey() {
+    // Two rows (log y: 250 and 1000 Hz), three columns (delays 0, 1, 2 ms).
+    let mut fig = Figure::new("", 1, 1).size(600, 400);
+    fig.panel_mut(0, 0)
+        .x_label("delay [ms]")
+        .y_label("rate [Hz]")
+        .y_scale(Scale::Log10)
+        .heatmap(Heatmap {
+            x_edges: vec![-0.5, 0.5, 1.5, 2.5],
+            y_edges: vec![125.0, 500.0, 2000.0],
+            values: vec![vec![0.0, 0.5, f64::NAN], vec![1.0, 1.0, 1.0]],
+            lo: 0.0,
+            hi: 1.0,
+            decimals: 2,
+        })
+        .x_ticks(vec![
+            (0.0, "0".into()),
+            (1.0, "1".into()),
+            (2.0, "2".into()),
+            (9.0, "off".into()),
+        ])
+        .y_ticks(vec![(250.0, "250".into()), (1000.0, "1000".into())]);
+    let (w, h) = fig.dimensions();
+    let buf = render_rgb(&fig);
+    let all = (0, w, 0, h);
+    let area = |c: Color| count_color(&buf, w, c, 3, all);
+    let (dark, mid, bright, grey) = (
+        area(heat_color(0.0, 0.0, 1.0)),
+        area(heat_color(0.5, 0.0, 1.0)),
+        area(heat_color(1.0, 0.0, 1.0)),
+        area(heat_color(f64::NAN, 0.0, 1.0)),
+    );
+    // One cell each of lo, mid and NaN, three of hi: areas in about that ratio.
+    assert!(
+        dark > 5000 && mid > 5000 && grey > 5000,
+        "{dark} {mid} {grey}"
+    );
+    let ratio = bright as f64 / dark as f64;
+    assert!(
+        (2.5..3.5).contains(&ratio),
+        "three bright cells for one dark: {ratio}"
+    );
+    // The bright cells are the top row (1000 Hz, higher on the page).
+    assert!(count_color(&buf, w, heat_color(1.0, 0.0, 1.0), 3, (0, w, 0, h / 2)) > bright / 2);
+    // The ramp runs dark to bright and is clamped outside [lo, hi].
+    let lum = |c: Color| u32::from(c.0) * 299 + u32::from(c.1) * 587 + u32::from(c.2) * 114;
+    let steps: Vec<u32> = (0..=10)
+        .map(|i| lum(heat_color(f64::from(i) / 10.0, 0.0, 1.0)))
+        .collect();
+    assert!(steps.windows(2).all(|p| p[0] < p[1]), "{steps:?}");
+    assert_eq!(heat_color(-5.0, 0.0, 1.0), heat_color(0.0, 0.0, 1.0));
+    assert_eq!(heat_color(7.0, 0.0, 1.0), heat_color(1.0, 0.0, 1.0));
+}
