@@ -19,6 +19,7 @@ pub mod reproduce;
 pub mod simulate;
 pub mod soak;
 pub mod sweep;
+pub mod timing;
 
 use clap::{Parser, Subcommand};
 
@@ -82,6 +83,7 @@ pub enum Command {
     /// The analyzer process of a run (started by `run`, or by hand).
     Analyzer(pipeline::roles::AnalyzerArgs),
     Replay(replay::ReplayArgs),
+    Timing(timing::TimingCmd),
     /// Run the pipeline for a long time, episodes back to back from seeded perturbations, next
     /// to a timer-only baseline; report per-minute latency, RSS over time, late/missed/lost ticks.
     Soak(soak::SoakArgs),
@@ -111,6 +113,7 @@ impl Cli {
             Command::Controller(a) => pipeline::roles::controller(a),
             Command::Analyzer(a) => pipeline::roles::analyzer(a),
             Command::Replay(a) => replay::main(a),
+            Command::Timing(c) => c.run(),
             Command::Soak(a) => soak::main(a),
             Command::Latency(a) => latency::main(a),
             Command::LatencyNode(a) => latency::ring::main(a),

@@ -5,7 +5,7 @@
 //! Ctrl-C, removes the run's iceoryx2 files and reports latency and science.
 
 pub mod prepare;
-mod report;
+pub(crate) mod report;
 pub mod roles;
 pub mod run;
 pub(crate) mod spawn;

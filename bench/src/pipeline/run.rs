@@ -260,8 +260,36 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
         .map_err(|e| CliError::bad(e.to_string()))?;
     crate::common::initial_state(&setup, scenario.perturbation.eps)?;
 
+    let restarts = launch(args, &run_id, &bundle_path, &out, pins, &[])?;
+
+    let files = read_run_files(&out)?;
+    let trace = read_plant_trace(&out.join("plant-trace.csv"))?;
+    let bit_identical = if args.pacing == Pacing::Lockstep {
+        Some(compare_with_in_process(
+            &scenario, &bundle, &trace, &timing,
+        )?)
+    } else {
+        None
+    };
+    let mut j = run_json(&files, &out, bit_identical, &scenario, &run_id);
+    add_reliability(&mut j, &files, &trace, &restarts);
+    Ok(j)
+}
+
+/// Start the run's three processes (refusing a run id in use, removing
+/// what a dead run with that id left), wait for them and reap them; the
+/// plant gets `plant_extra` too. Returns the restarts made. Every process
+/// is reaped and the run's iceoryx2 files are removed in every case.
+pub(crate) fn launch(
+    args: &RunArgs,
+    run_id: &str,
+    bundle_path: &Path,
+    out: &Path,
+    pins: [Option<usize>; 3],
+    plant_extra: &[String],
+) -> Result<Vec<super::spawn::Restarted>, CliError> {
     // A previous run with this id: refuse if alive, else clean up after it.
-    let run = Run::new(&run_id)?;
+    let run = Run::new(run_id)?;
     if let Some(n) = run.nodes().iter().find(|n| n.alive) {
         return Err(CliError::bad(format!(
             "run id {run_id} is in use ({} pid {} is alive); choose another --run-id",
@@ -270,7 +298,7 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     }
     let dead = run.cleanup_dead_nodes();
     drop(run);
-    let removed = remove_run_files(&run_id);
+    let removed = remove_run_files(run_id);
     if !dead.is_empty() || removed > 0 {
         refspread::say!(
             "refspread run {run_id}: removed what an earlier run with this id left: stale iceoryx2 resources of {} dead node(s) and {removed} file(s)",
@@ -280,7 +308,7 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
 
     let exe = std::env::current_exe()
         .map_err(|e| CliError::internal(format!("cannot find this executable: {e}")))?;
-    let mut children = Children::new(&run_id);
+    let mut children = Children::new(run_id);
     // Readers first, so the plant rarely has to wait; any order works.
     for (role, cpu) in [
         (Role::Analyzer, pins[2]),
@@ -289,12 +317,21 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     ] {
         let (exe, id, b, o, a) = (
             exe.clone(),
-            run_id.clone(),
-            bundle_path.clone(),
-            out.clone(),
+            run_id.to_owned(),
+            bundle_path.to_path_buf(),
+            out.to_path_buf(),
             args.clone(),
         );
-        let make = Box::new(move || role_command(&exe, role, &id, &b, &o, cpu, &a));
+        let extra = if role == Role::Plant {
+            plant_extra.to_vec()
+        } else {
+            vec![]
+        };
+        let make = Box::new(move || {
+            let mut c = role_command(&exe, role, &id, &b, &o, cpu, &a);
+            c.args(&extra);
+            c
+        });
         children
             .spawn_role(role, make)
             .map_err(|e| CliError::internal(format!("cannot start the {role}: {e}")))?;
@@ -334,17 +371,5 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
             )));
         }
     }
-
-    let files = read_run_files(&out)?;
-    let trace = read_plant_trace(&out.join("plant-trace.csv"))?;
-    let bit_identical = if args.pacing == Pacing::Lockstep {
-        Some(compare_with_in_process(
-            &scenario, &bundle, &trace, &timing,
-        )?)
-    } else {
-        None
-    };
-    let mut j = run_json(&files, &out, bit_identical, &scenario, &run_id);
-    add_reliability(&mut j, &files, &trace, &restarts);
-    Ok(j)
+    Ok(restarts)
 }

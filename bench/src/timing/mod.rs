@@ -1,0 +1,419 @@
+//! `refspread timing`: how command latency, jitter, lost commands, the
+//! control rate and actuator limits change tracking through the
+//! simultaneous impact, for RS and the classic baseline.
+//!
+//! How it works:
+//! 1. One Bundle per control rate (the same scenario on another tick grid).
+//! 2. The grid ([`grid`]): every rate × delay (the centre of `--jitter`) ×
+//!    controller, each a command-delay distribution written as the
+//!    `--inject` text `refspread run` takes.
+//! 3. Every (cell, episode) runs in-process ([`crate::inprocess`], the one
+//!    episode loop of the plant, controller and analyzer components) on a
+//!    rayon pool: episode e starts from the seeded perturbation soak draws
+//!    for (seed, e) (or the `--case/--eps` one) and draws its command fates
+//!    from (seed, e) — the same in every cell, so cells differ only by
+//!    their timing.
+//! 4. [`metrics`] per episode and per cell, the budget per rate and
+//!    controller; [`report`] writes timing.csv, timing.json, report.md and
+//!    the PNGs.
+//! 5. `--validate-pipeline` ([`validate`]) re-runs a few cells through the
+//!    three processes in lockstep and compares their plant traces with
+//!    this study's, bit for bit.
+
+pub mod grid;
+pub mod metrics;
+pub mod report;
+pub mod validate;
+
+use crate::common::{CaseArg, initial_state, load_scenario};
+use crate::error::CliError;
+use crate::inprocess::{Conditions, InProcess, Outcome};
+use grid::{Cell, Jitter};
+use indicatif::{ProgressBar, ProgressStyle};
+use metrics::{CellMetrics, EpisodeMetrics};
+use nalgebra::SVector;
+use rayon::prelude::*;
+use refspread::bundle::LoadedBundle;
+use refspread::control::ControllerKind;
+use refspread::scenario::Scenario;
+use refspread::sim::SimOptions;
+use refspread::study::{PlankBlockSetup, perturbed_state};
+use refspread_plant::timing::{DelaySource, Schedule};
+use refspread_plant::{Actuation, Perturbation, check_limits};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// `refspread timing`.
+#[derive(Debug, Clone, clap::Args)]
+#[command(
+    about = "Timing study: success, |e_R| and input peaks of RS and classic control over control rate x command delay (in-process, parallel)",
+    long_about = "How much command latency, jitter, lost commands or actuator saturation can RS control take \
+through the simultaneous impact, at which control rate, and how does it compare with the classic \
+time-switched controller? For every control rate (--rates) x command delay (--delays; the centre of \
+--jitter) x controller (--controllers) the plant, controller and analyzer components run --episodes \
+episodes in-process, in parallel: command k acts from t_k + d_k (the plant integrates [t_k, t_k + d_k] \
+on the previous command), a lost command (--loss) never arrives and the command in force is held, and \
+--saturation clips the total input. Episode e starts from soak's seeded perturbation (seed, e) \
+(eps in [0.05, 1], between the case1 and case3 directions), or from --case/--eps, and draws its delays \
+from (seed, e): every cell sees the same perturbations and the same random stream.\n\n\
+Per cell: the success rate (on the plank to tf with |e_R|(tf) <= --converged-below), p50 and max of \
+|e_R|(tf), p50 of the peak |e_R| and of the peak |u| over [first impact, first impact + 0.2 s], the \
+smallest contact force and the episodes that left the plank; per rate and controller the latency \
+budget: the largest delay up to which every grid delay converges in at least 95 % of the episodes. \
+|e_R| is the mode-matched error to the extended reference (3.16) for both controllers.\n\n\
+Writes DIR/timing.csv (one row per episode), timing.json (cells and budget), report.md, \
+timing-heatmaps.png (rate x delay -> success rate and p50 |e_R|(tf), a panel per controller) and \
+timing-curves.png (metrics against delay, RS and classic on the same axes). A progress bar on stderr. \
+--validate-pipeline re-runs a few cells through the three real processes in lockstep with the same \
+injected delays and checks that their trajectories equal the study's bit for bit.",
+    after_help = "Examples:\n  \
+refspread timing --out out/timing\n  \
+refspread timing --rates 500,1000 --delays 0,1ms,2ms --jitter uniform:500us --loss 0.05 --json\n  \
+refspread timing --case case3 --eps 1 --controllers rs --saturation 200,200,20\n  \
+refspread timing --rates 1000 --delays 0:1ms:3 --episodes 4 --validate-pipeline"
+)]
+pub struct TimingCmd {
+    /// Scenario: a built-in name (`thesis`, `ground`) or a TOML file (SCENARIO.md).
+    #[arg(long, short = 's', value_name = "NAME|PATH", default_value = "thesis")]
+    pub scenario: String,
+    /// Control rates [Hz].
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "250,500,1000,2000,4000",
+        allow_negative_numbers = true
+    )]
+    pub rates: Vec<f64>,
+    /// Command delays: LO:HI:N (N evenly spaced, e.g. 0:2ms:9) or a list (0,500us,1ms); each is
+    /// the fixed delay of a cell, or the centre of --jitter.
+    #[arg(long, default_value = "0:2ms:9", allow_hyphen_values = true)]
+    pub delays: String,
+    /// How the delay varies around the cell's: none, uniform:W (width W centred on it, clipped
+    /// at 0), normal:SD (truncated at 0), exp:MEAN (added to it), hgrm:FILE (an .hgrm file that
+    /// `run` or `soak` wrote, added to it).
+    #[arg(long, default_value = "none", allow_hyphen_values = true)]
+    pub jitter: String,
+    /// Probability in [0, 1] that a command is lost (the command in force is held).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub loss: f64,
+    /// Actuator limits |u_j| <= U_j on the total input (F_1, F_2, tau_rot; `inf`: unlimited).
+    #[arg(
+        long,
+        value_name = "U1,U2,U3",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub saturation: Option<Vec<f64>>,
+    /// Controllers to compare: rs, classic.
+    #[arg(long, default_value = "rs,classic")]
+    pub controllers: String,
+    /// Episodes per cell [default: 20; 1 with --case].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub episodes: Option<u32>,
+    /// Seed of the perturbations and of the delay and loss draws.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// One perturbation for every episode instead of seeded ones: case1 (5.27), case2 (5.28),
+    /// case3 (5.32).
+    #[arg(long, value_enum)]
+    pub case: Option<CaseArg>,
+    /// Perturbation size with --case [default: 1].
+    #[arg(long, requires = "case", allow_negative_numbers = true)]
+    pub eps: Option<f64>,
+    /// An episode converged when it stays on the plank to tf with |e_R|(tf) at most this.
+    #[arg(long, default_value_t = 0.25)]
+    pub converged_below: f64,
+    /// Output directory.
+    #[arg(long, default_value = "refspread-out/timing")]
+    pub out: PathBuf,
+    /// Re-run a few cells (2 episodes each) through the three real processes in lockstep and
+    /// check their plant traces against the study's bit for bit (exit code 1 if they differ).
+    #[arg(long)]
+    pub validate_pipeline: bool,
+    /// Run id of the --validate-pipeline runs (names their iceoryx2 services and files)
+    /// [default: tv<pid>].
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Print one JSON object: grid, budget, elapsed_s (and validate_pipeline when asked).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One control rate's scenario, setup and Bundle.
+pub struct RateWorld {
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// The scenario on this rate's tick grid.
+    pub scenario: Scenario,
+    /// Reference, gains and model.
+    pub setup: PlankBlockSetup,
+    /// The Bundle the components read.
+    pub bundle: LoadedBundle<8, 3>,
+    /// Actuator limits checked against this Bundle's feedforward.
+    pub limit: Option<SVector<f64, 3>>,
+}
+
+impl RateWorld {
+    fn new(base: &Scenario, rate_hz: f64, saturation: Option<&[f64]>) -> Result<Self, CliError> {
+        let mut scenario = base.clone();
+        scenario.control.rate_hz = rate_hz;
+        let setup = PlankBlockSetup::new(&scenario).map_err(|e| CliError::bad(e.to_string()))?;
+        let bundle = LoadedBundle::from_bundle(&setup.bundle())
+            .map_err(|e| CliError::internal(format!("the Bundle at {rate_hz} Hz: {e}")))?;
+        let limit = saturation
+            .map(|u| check_limits(&bundle, u, "--saturation"))
+            .transpose()
+            .map_err(CliError::bad)?;
+        Ok(RateWorld {
+            rate_hz,
+            scenario,
+            setup,
+            bundle,
+            limit,
+        })
+    }
+}
+
+/// Where episode e starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// Soak's seeded perturbation of (seed, e).
+    Seeded(u64),
+    /// The scenario's perturbation (`--case/--eps`) for every episode.
+    Scenario,
+}
+
+/// Everything the study runs: the resolved options.
+pub struct Study {
+    /// One world per rate, increasing.
+    pub worlds: Vec<RateWorld>,
+    /// Delays [s], increasing.
+    pub delays: Vec<f64>,
+    /// The jitter around them.
+    pub jitter: Jitter,
+    /// Loss probability.
+    pub loss: f64,
+    /// `--saturation` as given.
+    pub saturation: Option<Vec<f64>>,
+    /// Controllers.
+    pub controllers: Vec<ControllerKind>,
+    /// Episodes per cell.
+    pub episodes: u32,
+    /// Seed of perturbations and timing draws.
+    pub seed: u64,
+    /// Where episodes start.
+    pub start: Start,
+    /// Convergence threshold on `|e_R|(tf)`.
+    pub converged_below: f64,
+    /// The cells.
+    pub cells: Vec<Cell>,
+}
+
+impl Study {
+    /// Check every option (one-line errors naming the flag) and build the
+    /// worlds, in parallel.
+    pub fn resolve(cmd: &TimingCmd) -> Result<Study, CliError> {
+        let rates = grid::parse_rates(&cmd.rates).map_err(CliError::bad)?;
+        let delays = grid::parse_delays(&cmd.delays).map_err(CliError::bad)?;
+        let jitter = Jitter::parse(&cmd.jitter).map_err(CliError::bad)?;
+        let controllers = grid::parse_controllers(&cmd.controllers).map_err(CliError::bad)?;
+        if !(0.0..=1.0).contains(&cmd.loss) {
+            return Err(CliError::bad(format!(
+                "--loss {}: must be a probability in [0, 1]",
+                cmd.loss
+            )));
+        }
+        if !(cmd.converged_below.is_finite() && cmd.converged_below > 0.0) {
+            return Err(CliError::bad(format!(
+                "--converged-below {}: must be a finite |e_R| > 0",
+                cmd.converged_below
+            )));
+        }
+        let mut base = load_scenario(&cmd.scenario, cmd.case)?;
+        let start = match cmd.case {
+            Some(_) => {
+                let eps = cmd.eps.unwrap_or(1.0);
+                crate::common::check_eps("--eps", eps)?;
+                base.perturbation.eps = eps;
+                Start::Scenario
+            }
+            None => Start::Seeded(cmd.seed),
+        };
+        let cells = grid::cells(&rates, &delays, &controllers, &jitter).map_err(CliError::bad)?;
+        let worlds = rates
+            .par_iter()
+            .map(|&r| RateWorld::new(&base, r, cmd.saturation.as_deref()))
+            .collect::<Result<Vec<_>, _>>()?;
+        if start == Start::Scenario {
+            initial_state(&worlds[0].setup, base.perturbation.eps)?;
+        }
+        Ok(Study {
+            worlds,
+            delays,
+            jitter,
+            loss: cmd.loss,
+            saturation: cmd.saturation.clone(),
+            controllers,
+            episodes: cmd
+                .episodes
+                .unwrap_or(if cmd.case.is_some() { 1 } else { 20 }),
+            seed: cmd.seed,
+            start,
+            converged_below: cmd.converged_below,
+            cells,
+        })
+    }
+
+    /// The in-process runner of a rate.
+    pub fn runner(&self, rate: usize) -> InProcess<'_> {
+        let w = &self.worlds[rate];
+        InProcess {
+            setup: &w.setup,
+            bundle: &w.bundle,
+            sim: SimOptions::default(),
+            strategy: w.scenario.control.unspecified,
+        }
+    }
+
+    /// Episode `episode`'s initial state at `rate`, as the plant process
+    /// computes it (from the Bundle's `alpha(t0)`).
+    pub fn initial_state(&self, rate: usize, episode: u32) -> SVector<f64, 8> {
+        let w = &self.worlds[rate];
+        let alpha0 = w.bundle.initial_reference_state();
+        match self.start {
+            Start::Seeded(seed) => {
+                let p = Perturbation::draw(seed, episode);
+                perturbed_state(&alpha0, p.eps, &p.direction)
+            }
+            Start::Scenario => perturbed_state(
+                &alpha0,
+                w.scenario.perturbation.eps,
+                &w.scenario.perturbation.direction,
+            ),
+        }
+    }
+
+    /// What a cell runs under.
+    pub fn conditions(&self, cell: &Cell) -> Conditions<3> {
+        Conditions {
+            actuation: Actuation {
+                controller: cell.controller,
+                limit: self.worlds[cell.rate].limit,
+            },
+            schedule: Schedule {
+                delay: DelaySource::Dist(cell.dist.clone()),
+                loss: self.loss,
+                seed: self.seed,
+            },
+        }
+    }
+
+    /// One episode of one cell, in-process.
+    pub fn episode(&self, cell: &Cell, episode: u32) -> Outcome {
+        self.runner(cell.rate).run_direct_under(
+            self.initial_state(cell.rate, episode),
+            &self.conditions(cell),
+            episode,
+        )
+    }
+
+    /// Every episode of every cell on the current rayon pool; `[cell][episode - 1]`.
+    pub fn run(&self, bar: &ProgressBar) -> Vec<Vec<EpisodeMetrics>> {
+        let tasks: Vec<(usize, u32)> = (0..self.cells.len())
+            .flat_map(|c| (1..=self.episodes).map(move |e| (c, e)))
+            .collect();
+        let flat: Vec<EpisodeMetrics> = tasks
+            .par_iter()
+            .map(|&(c, e)| {
+                let m = EpisodeMetrics::of(&self.episode(&self.cells[c], e));
+                bar.inc(1);
+                m
+            })
+            .collect();
+        flat.chunks(self.episodes as usize)
+            .map(<[EpisodeMetrics]>::to_vec)
+            .collect()
+    }
+}
+
+/// What the study found.
+pub struct Findings {
+    /// Per cell (in [`Study::cells`] order), per episode.
+    pub episodes: Vec<Vec<EpisodeMetrics>>,
+    /// Per cell.
+    pub cells: Vec<CellMetrics>,
+    /// Wall time of the study [s] (worlds, episodes and files; not the validation).
+    pub elapsed_s: f64,
+}
+
+fn progress_bar(n: u64) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(n);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix} [{bar:40}] {pos}/{len} episodes  {elapsed_precise} (eta {eta})",
+    ) {
+        b.set_style(style.progress_chars("=> "));
+    }
+    b.set_prefix("timing");
+    b
+}
+
+impl TimingCmd {
+    /// Run the study, write its files, print the summary.
+    pub fn run(&self) -> Result<(), CliError> {
+        let started = Instant::now();
+        crate::output::ensure_dir(&self.out)?;
+        let threads = std::thread::available_parallelism().map_or(2, |n| n.get().min(2));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| CliError::internal(format!("cannot start worker threads: {e}")))?;
+        let study = pool.install(|| Study::resolve(self))?;
+        let bar = progress_bar(study.cells.len() as u64 * u64::from(study.episodes));
+        let episodes = pool.install(|| study.run(&bar));
+        bar.finish_and_clear();
+        let cells = episodes
+            .iter()
+            .map(|e| CellMetrics::of(e, study.converged_below))
+            .collect();
+        let mut findings = Findings {
+            episodes,
+            cells,
+            elapsed_s: 0.0,
+        };
+        let files = report::write(&study, &findings, &self.out)?;
+        findings.elapsed_s = started.elapsed().as_secs_f64();
+        let validation = if self.validate_pipeline {
+            let id = self
+                .run_id
+                .clone()
+                .unwrap_or_else(|| format!("tv{}", std::process::id()));
+            Some(validate::run(&study, &self.out, &id)?)
+        } else {
+            None
+        };
+        let mut j = report::json(&study, &findings);
+        if let Some(v) = &validation {
+            j["validate_pipeline"] = v.json();
+        }
+        if self.json {
+            crate::output::print_json(&j)?;
+        } else {
+            print!("{}", report::text(&study, &findings, &files));
+            if let Some(v) = &validation {
+                println!("{}", v.text());
+            }
+        }
+        match validation {
+            Some(v) if !v.bit_identical() => Err(CliError::internal(format!(
+                "--validate-pipeline: the pipeline's trajectories differ from the study's ({}); see {}",
+                v.text(),
+                self.out.display()
+            ))),
+            _ => Ok(()),
+        }
+    }
+}
