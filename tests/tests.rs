@@ -18,6 +18,8 @@
 //! * [`cli_reproduce`] — `reproduce --only`: PNG + CSV + report.md sections; `simulate --control sampled`
 //! * [`cli_soak`]      — `soak`: short soaks (also `--stress`, Ctrl-C) write soak.json/md/png, lose
 //!   no tick, count episodes consistently, leave nothing behind
+//! * [`cli_timing`]    — `timing`: a small study's keys, CSV rows and figures; its cells bit-identical
+//!   through the pipeline; the zero-delay cell is `simulate --control sampled`; bad input refused
 //! * [`cli_latency`]   — `latency`: raw ring, timer floor, in-process and pipeline in one run; keys, order, nothing left
 //! * [`pipeline_support`]   — start/reap processes, run ids, traces, in-process reference
 //! * [`pipeline_lockstep`]  — lockstep case3 / case2 (K = 400 from a file) bit-identical to in-process
@@ -44,6 +46,7 @@ mod cli_simulate;
 mod cli_soak;
 mod cli_sweep;
 mod cli_timestep;
+mod cli_timing;
 mod pipeline_bad_input;
 mod pipeline_by_hand;
 mod pipeline_faults;

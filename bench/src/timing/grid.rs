@@ -54,12 +54,14 @@ pub fn parse_delays(text: &str) -> Result<Vec<f64>, String> {
                 "{FLAG}: {text:?}: N must be in 2..={MAX_POINTS} (or 1 with LO = HI)"
             ));
         }
+        // On the nanosecond grid, so that 0:200ms:9 gives 75 ms, not 75.00000000000001.
         (0..n)
             .map(|i| {
                 if i + 1 == n {
                     hi
                 } else {
-                    lo + (hi - lo) * i as f64 / (n - 1).max(1) as f64
+                    let d = lo + (hi - lo) * i as f64 / (n - 1).max(1) as f64;
+                    (d * 1e9).round() / 1e9
                 }
             })
             .collect()
@@ -147,6 +149,11 @@ impl Jitter {
     }
 }
 
+/// A delay in microseconds, rounded to the nanosecond (for reports).
+pub fn micros(seconds: f64) -> f64 {
+    (seconds * 1e9).round() / 1e3
+}
+
 /// A duration for labels: `250us`, `1.5ms`.
 pub fn duration(seconds: f64) -> String {
     let us = seconds * 1e6;
@@ -227,6 +234,7 @@ mod tests {
         assert_eq!(d.len(), 9);
         assert_eq!((d[0], d[4], d[8]), (0.0, 1e-3, 2e-3));
         assert!(d.windows(2).all(|w| (w[1] - w[0] - 2.5e-4).abs() < 1e-15));
+        assert_eq!(parse_delays("0:200ms:9").unwrap()[3], 0.075);
         assert_eq!(parse_delays("1ms,0,500us").unwrap(), [0.0, 5e-4, 1e-3]);
         for (bad, says) in [
             ("-1ms", "--delays: \"-1ms\" is a negative delay"),
@@ -365,13 +373,24 @@ mod tests {
             Some(h.highest_equivalent(h.max())),
             "the maximum reads back"
         );
-        // Every value is attributed to its bucket's upper end: the mean is
-        // the histogram's within its 3 significant digits.
-        let mean_ns = h.mean();
+        // The file holds the distribution at HdrHistogram's percentile steps
+        // only: the count of a step is drawn at the step's upper value, so the
+        // mean read back is an upper bound of the histogram's, and the mean
+        // with each step's count at the step's lower value a lower bound.
+        let values: Vec<(u64, u64)> = parsed.counts().collect();
+        let lower: f64 = values
+            .iter()
+            .enumerate()
+            .map(|(i, &(v, n))| values[i.saturating_sub(1)].0.min(v) as f64 * n as f64)
+            .sum::<f64>()
+            / h.len() as f64;
+        let (mean_ns, upper) = (h.mean(), parsed.mean() * 1e9);
         assert!(
-            (parsed.mean() * 1e9 - mean_ns).abs() <= 1e-3 * mean_ns,
-            "{} vs {mean_ns}",
-            parsed.mean()
+            lower <= mean_ns && mean_ns <= upper,
+            "{lower} <= {mean_ns} <= {upper}"
+        );
+        eprintln!(
+            "hgrm mean read back {upper:.0} ns, histogram's {mean_ns:.0} ns, lower bound {lower:.0} ns"
         );
     }
 }

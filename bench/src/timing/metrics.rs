@@ -216,7 +216,11 @@ mod tests {
         assert_eq!(c.e_final_p50, 0.2);
         assert_eq!(c.e_final_max, 0.3);
         assert_eq!(c.left_domain, 1);
-        assert_eq!(c.min_contact_force, 5.0 - 0.3);
+        assert_eq!(
+            c.min_contact_force,
+            5.0 - 9.0,
+            "over every episode, the one that left too"
+        );
         assert_eq!(median([4.0, 1.0, 3.0, 2.0]), 2.5);
         assert!(median([f64::NAN]).is_nan());
     }

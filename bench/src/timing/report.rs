@@ -3,7 +3,7 @@
 //! two figures: heatmaps of rate × delay per controller, and the metrics
 //! against delay with RS and classic on the same axes.
 
-use super::grid::duration;
+use super::grid::{duration, micros};
 use super::metrics::{self, CellMetrics};
 use super::{Findings, Start, Study};
 use crate::error::{CliError, io_error};
@@ -58,7 +58,7 @@ pub fn write(study: &Study, found: &Findings, dir: &Path) -> Result<Files, CliEr
             };
             csv.row(&[
                 f(study.worlds[cell.rate].rate_hz),
-                f(study.delays[cell.delay] * 1e6),
+                f(micros(study.delays[cell.delay])),
                 study.jitter.label(),
                 f(study.loss),
                 cell.controller.to_string(),
@@ -138,7 +138,7 @@ pub fn json(study: &Study, found: &Findings) -> Value {
         .map(|(cell, m)| {
             json!({
                 "rate_hz": study.worlds[cell.rate].rate_hz,
-                "delay_us": study.delays[cell.delay] * 1e6,
+                "delay_us": micros(study.delays[cell.delay]),
                 "jitter": study.jitter.label(),
                 "loss": study.loss,
                 "controller": cell.controller.as_str(),
@@ -159,7 +159,7 @@ pub fn json(study: &Study, found: &Findings) -> Value {
             json!({
                 "rate_hz": rate,
                 "controller": c.as_str(),
-                "max_delay_us": d.map(|d| d * 1e6),
+                "max_delay_us": d.map(micros),
             })
         })
         .collect();
