@@ -14,6 +14,9 @@ use refspread_plant::Perturbation;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
+/// One number of a cell's summary, for a figure.
+type Metric = fn(&CellMetrics) -> f64;
+
 /// The files written.
 pub struct Files {
     /// Their paths.
@@ -216,7 +219,7 @@ pub fn heatmaps(study: &Study, cells: &[CellMetrics]) -> Figure {
         .filter(|x| x.is_finite())
         .fold(study.converged_below, f64::max);
     for (col, &c) in study.controllers.iter().enumerate() {
-        let grid = |pick: fn(&CellMetrics) -> f64| -> Vec<Vec<f64>> {
+        let grid = |pick: Metric| -> Vec<Vec<f64>> {
             (0..study.worlds.len())
                 .map(|r| {
                     (0..study.delays.len())
@@ -270,7 +273,7 @@ pub fn curves(study: &Study, cells: &[CellMetrics]) -> Figure {
         2,
     )
     .size(1400, 1000);
-    let panels: [(&str, fn(&CellMetrics) -> f64); 4] = [
+    let panels: [(&str, Metric); 4] = [
         ("success rate", |m| m.success_rate),
         ("p50 |e_R|(tf)", |m| m.e_final_p50),
         ("p50 peak |e_R| after the first impact", |m| m.peak_e_p50),
