@@ -18,7 +18,7 @@ fn read_json(p: &Path) -> Value {
 /// The files of a soak's run directory, the Bundle's hash left out: the
 /// same set whatever the number of episodes (docs/soak.md, "The run
 /// directory").
-const RUN_DIRECTORY: [&str; 11] = [
+const RUN_DIRECTORY: [&str; 12] = [
     "bundle-*.rkyv",
     "controller.json",
     "latency/",
@@ -29,6 +29,7 @@ const RUN_DIRECTORY: [&str; 11] = [
     "soak.md",
     "soak.png",
     "summary.json",
+    "timing.csv",
     "trace.csv",
 ];
 

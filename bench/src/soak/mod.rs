@@ -76,7 +76,8 @@ refspread soak --duration 10s --json             # one JSON object on stdout (so
 refspread soak --duration 1m --stress            # a CPU hog on the plant's CPU\n\n\
 The run directory (--out) holds the same files however long the soak runs: soak.json/md/png, \
 plant-trace.csv and trace.csv (one row per tick of every episode, keyed by an episode column), \
-plant.json, controller.json, summary.json, latency/*.hgrm, latency.png and the Bundle; \
+plant.json, controller.json, summary.json, timing.csv (when each command came into force), \
+latency/*.hgrm, latency.png and the Bundle; \
 docs/soak.md shows how to load them in pandas.")]
 pub struct SoakArgs {
     /// How long to run the pipeline (90s, 10m, 1h), rounded up to whole episodes; the

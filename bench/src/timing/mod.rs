@@ -70,7 +70,7 @@ injected delays and checks that their trajectories equal the study's bit for bit
     after_help = "Examples:\n  \
 refspread timing --out out/timing\n  \
 refspread timing --rates 500,1000 --delays 0,1ms,2ms --jitter uniform:500us --loss 0.05 --json\n  \
-refspread timing --case case3 --eps 1 --controllers rs --saturation 200,200,20\n  \
+refspread timing --case case3 --eps 1 --controllers rs --saturation 300,600,5\n  \
 refspread timing --rates 1000 --delays 0:1ms:3 --episodes 4 --validate-pipeline"
 )]
 pub struct TimingCmd {
