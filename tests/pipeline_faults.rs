@@ -66,17 +66,38 @@ fn kill9(pid: i32) -> u64 {
     at
 }
 
+/// The first step in which any command of episode 1 came into force, from
+/// the run's `timing.csv` (column `due_tick`; `u64::MAX` if none did).
+fn first_due_tick(out: &Path) -> u64 {
+    let text = std::fs::read_to_string(out.join("timing.csv")).expect("timing.csv");
+    text.lines()
+        .skip(1)
+        .filter(|l| l.starts_with("1,"))
+        .filter_map(|l| l.split(',').nth(4)?.parse::<u64>().ok())
+        .min()
+        .unwrap_or(u64::MAX)
+}
+
 /// Assert that the steps that ran on feedforward alone (FALLBACK) are those
 /// of `(t0, t1]` (by sample tick: a sample's flags are its step's), plus
-/// at most a prefix of the run whose commands missed their deadline with
-/// no earlier command to hold (MISSED, tick 0 on a loaded machine).
-/// Returns the length of that prefix.
-fn assert_fallback_between(r: &[TraceRow], t0: u64, t1: u64) -> u64 {
+/// at most a prefix of the run with no command in force yet: its commands
+/// missed their deadline (MISSED, tick 0 on a loaded machine), or a realtime
+/// plant measured the first command's latency above a period, so that it
+/// came into force in a later step (`timing.csv`'s due_tick). Returns the
+/// length of that prefix.
+fn assert_fallback_between(r: &[TraceRow], out: &Path, t0: u64, t1: u64) -> u64 {
+    let first_due = first_due_tick(out);
     let prefix = r
         .iter()
         .skip(1)
         .take_while(|x| x.tick <= t0 && x.flags & flags::FALLBACK != 0)
-        .inspect(|x| assert_ne!(x.flags & flags::MISSED, 0, "tick {}", x.tick))
+        .inspect(|x| {
+            assert!(
+                x.flags & flags::MISSED != 0 || x.tick <= first_due,
+                "tick {} ran on feedforward, not missed, and a command was in force from step {first_due}",
+                x.tick
+            )
+        })
         .count() as u64;
     for x in r {
         let ran_on_fallback = x.flags & flags::FALLBACK != 0;
@@ -137,7 +158,7 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
     );
     assert!(t1 > t0, "{j}");
     let r = plant_trace(&out);
-    let prefix = assert_fallback_between(&r, t0, t1);
+    let prefix = assert_fallback_between(&r, &out, t0, t1);
     assert_eq!(j["fallback"].as_u64().unwrap(), t1 - t0 + prefix);
     // The rate is kept: the feedforward ticks are a period apart (the median:
     // a VM stall delays a few ticks, which the schedule then re-anchors).
@@ -349,7 +370,7 @@ fn without_restarts_a_dead_controller_leaves_the_plant_on_feedforward_to_the_end
     assert_eq!(j["lost"], 0);
     // Feedforward alone from the death on (steps t0..2999).
     let t0 = fault(&j, "controller_died")["tick"].as_u64().unwrap();
-    let prefix = assert_fallback_between(&plant_trace(&out), t0, 3000);
+    let prefix = assert_fallback_between(&plant_trace(&out), &out, t0, 3000);
     assert_eq!(j["fallback"].as_u64().unwrap(), 3000 - t0 + prefix, "{j}");
     assert_run_gone(&id);
 }
