@@ -1,9 +1,11 @@
-//! `refspread latency`: one invocation measures the raw iceoryx2 ring, the
+//! `refspread latency`: one invocation measures the raw iceoryx2 ring, its
+//! peers (Unix and UDP sockets, zenoh with and without shared memory), the
 //! timer-only loop, the in-process and the three-process pipeline of
 //! `--scenario`; its JSON has every key with ordered percentiles and sane
-//! counts, the payload sizes of the scenario's system, and nothing of either
-//! run (ring or pipeline) is left behind. Sizes are small: these check the
-//! machinery, the numbers are BENCHMARKS.md's business.
+//! counts, the payload sizes of the scenario's system (and the peers moved
+//! exactly those bytes), the pipeline's ratios to every peer, and nothing of
+//! any run is left behind. Sizes are small: these check the machinery, the
+//! numbers are BENCHMARKS.md's business.
 
 use crate::pipeline_support::{Guard, assert_run_gone};
 use refspread::transport::remove_run_files;
@@ -12,14 +14,85 @@ use serde_json::Value;
 use std::time::Duration;
 
 const SYSTEMS: [&str; 4] = ["raw_ring", "timer_only", "in_process", "pipeline"];
+/// The rings: the raw iceoryx2 ring and its peers.
+const RINGS: [&str; 5] = ["raw_ring", "uds", "udp", "zenoh", "zenoh_shm"];
+/// The run id suffixes of the rings and of the pipeline.
+const RUN_SUFFIXES: [&str; 6] = ["ring", "uds", "udp", "zen", "zsh", "pipe"];
 
-/// Removes the ring's and the pipeline's iceoryx2 files even if the test fails.
+/// Removes every run's files (iceoryx2's, the peers' sockets) even if the test fails.
 struct RunFiles(String);
 
 impl Drop for RunFiles {
     fn drop(&mut self) {
-        remove_run_files(&format!("{}-ring", self.0));
-        remove_run_files(&format!("{}-pipe", self.0));
+        for s in RUN_SUFFIXES {
+            remove_run_files(&format!("{}-{s}", self.0));
+        }
+    }
+}
+
+/// Every ring ran `ticks` ticks (lockstep: every one but the last answered;
+/// realtime: the round trips counted per tick with the coordinated-omission
+/// correction, so at least one per answered tick), moved the
+/// scenario's payload bytes, reports its CPU per round trip for every
+/// process, and the pipeline's ratios to it are the quotients they name.
+fn assert_rings(j: &Value, ticks: u64) {
+    let (sample, command) = (
+        j["payload"]["sample_bytes"].as_f64().unwrap(),
+        j["payload"]["command_bytes"].as_f64().unwrap(),
+    );
+    for ring in RINGS {
+        assert_system(j, ring);
+        let r = &j[ring];
+        assert_eq!(r["ticks"], ticks, "{ring}: {r}");
+        let count = r["count"].as_u64().unwrap();
+        match r["missed"].as_u64() {
+            None => assert_eq!(count, ticks - 1, "{ring}: {r}"),
+            Some(missed) => assert!(count + missed >= ticks - 1, "{ring}: {r}"),
+        }
+        assert_eq!(r["bytes_per_message"]["sample"], sample, "{ring}: {r}");
+        assert_eq!(r["bytes_per_message"]["command"], command, "{ring}: {r}");
+        let cpu = &r["cpu_us_per_round_trip"];
+        let parts: Vec<f64> = ["plant", "controller", "analyzer"]
+            .iter()
+            .map(|p| cpu[p].as_f64().unwrap_or_else(|| panic!("{ring}.{p}: {r}")))
+            .collect();
+        assert!(parts.iter().all(|c| *c >= 0.0), "{ring}: {cpu}");
+        let total = cpu["total"].as_f64().unwrap();
+        assert!(
+            (total - parts.iter().sum::<f64>()).abs() < 1e-9,
+            "{ring}: {cpu}"
+        );
+        assert!(r["busy_polling"].is_boolean(), "{ring}: {r}");
+        if ring != "raw_ring" {
+            for q in ["p50", "p99"] {
+                let ratio = j[format!("ratio_{q}_pipeline_over_{ring}")]
+                    .as_f64()
+                    .unwrap();
+                let want = j["pipeline"][format!("{q}_us")].as_f64().unwrap()
+                    / r[format!("{q}_us")].as_f64().unwrap();
+                assert!(
+                    (ratio - want).abs() <= 1e-12 * want,
+                    "{ring} {q}: {ratio} vs {want}"
+                );
+            }
+        }
+    }
+    assert!(
+        j["pipeline"]["cpu_us_per_round_trip"]["total"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert!(j["targets"]["p50_and_p99_at_most_uds"].is_boolean(), "{j}");
+    assert!(
+        j["targets"]["cpu_per_round_trip_at_most_uds"].is_boolean(),
+        "{j}"
+    );
+}
+
+fn assert_runs_gone(base: &str) {
+    for s in RUN_SUFFIXES {
+        assert_run_gone(&format!("{base}-{s}"));
     }
 }
 
@@ -76,6 +149,7 @@ fn run_latency(g: &mut Guard, tag: &str, extra: &[&str]) -> (Value, String) {
     args.extend_from_slice(extra);
     let f = g.run("latency", &args, Duration::from_secs(180)).ok();
     assert!(f.stderr.contains("(a) raw iceoryx2 ring"), "{}", f.stderr);
+    assert!(f.stderr.contains("peer zenoh_shm"), "{}", f.stderr);
     assert!(
         f.stderr.contains("(d) three-process pipeline"),
         "{}",
@@ -121,8 +195,8 @@ fn lockstep_reports_every_system_with_ordered_percentiles_and_leaves_nothing_beh
         assert!(rss > 0, "{role} rss");
     }
     assert!(j["targets"]["p50_ratio_at_most_1_3"].is_boolean(), "{j}");
-    assert_run_gone(&format!("{base}-ring"));
-    assert_run_gone(&format!("{base}-pipe"));
+    assert_rings(&j, 500);
+    assert_runs_gone(&base);
 }
 
 #[test]
@@ -186,8 +260,11 @@ fn realtime_counts_late_and_missed_ticks_against_the_timer_floor_of_a_scenario_f
         j["pipeline"]["hops"]["plant_wake_lateness"].is_object(),
         "{j}"
     );
-    assert_run_gone(&format!("{base}-ring"));
-    assert_run_gone(&format!("{base}-pipe"));
+    for ring in RINGS {
+        assert!(j[ring]["missed"].as_u64().is_some(), "{ring}.missed: {j}");
+    }
+    assert_rings(&j, 300);
+    assert_runs_gone(&base);
 }
 
 #[test]
@@ -198,6 +275,7 @@ fn refused_options_are_one_line_with_exit_code_2() {
     crate::util::refspread(&["latency", "--rate", "0"]).refused(&["--rate"]);
     crate::util::refspread(&["latency", "--scenario", "nope"]).refused(&["scenario nope"]);
     crate::util::refspread(&["latency", "--pin", "1,2"]).refused(&["--pin"]);
+    crate::util::refspread(&["latency", "--peers", "uds,pigeon"]).refused(&["--peers pigeon"]);
     crate::util::refspread(&["latency", "--pin", "5000,0,0"]).refused(&["--pin", "CPU 5000"]);
     crate::util::refspread(&["run", "--pin", "0,0,4096"]).refused(&["--pin", "CPU 4096"]);
     // SCHED_FIFO without CAP_SYS_NICE (dropped from the bounding set) and RLIMIT_RTPRIO 0.

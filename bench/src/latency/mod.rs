@@ -20,7 +20,9 @@
 //! period) pipeline minus timer-only (target <= 1 percentage point).
 
 mod dist;
+pub mod link;
 pub mod payload;
+pub mod peers;
 pub mod ring;
 
 pub use dist::Dist;
@@ -32,6 +34,7 @@ use crate::pipeline::run::{ProcessArgs, RunArgs, default_run_id, execute};
 use crate::pipeline::spawn::{Children, Restart, Waited};
 use dist::hist;
 use payload::{Payload, payload_of};
+use peers::Transport;
 use refspread::sim::SimOptions;
 use refspread::study::PlankBlockSetup;
 use refspread::transport::{
@@ -104,9 +107,15 @@ pub struct LatencyArgs {
     /// Where the pipeline and the ring write their files [default: refspread-out/<run-id>].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Print one JSON object (keys scenario, payload, raw_ring, timer_only, in_process, pipeline, each with p50_us,
-    /// p90_us, p99_us, p999_us, max_us, late_fraction; ratio_p50_pipeline_over_raw,
-    /// ticks_per_s_lockstep, ...).
+    /// Peers measured beside the raw ring, each with the ring's topology, payload bytes, pacing and
+    /// pinning: uds (Unix datagram sockets), udp (UDP on loopback), zenoh (peer mode, TCP on
+    /// loopback), zenoh_shm (the same, payloads in zenoh's shared memory); comma-separated, or none.
+    #[arg(long, value_delimiter = ',', default_value = "uds,udp,zenoh,zenoh_shm")]
+    pub peers: Vec<String>,
+    /// Print one JSON object (keys scenario, payload, raw_ring, uds, udp, zenoh, zenoh_shm, timer_only, in_process, pipeline, each with p50_us,
+    /// p90_us, p99_us, p999_us, max_us, late_fraction; the rings and the pipeline also
+    /// cpu_us_per_round_trip; ratio_p50_pipeline_over_raw, ratio_p50_pipeline_over_uds,
+    /// ratio_p99_pipeline_over_uds (and so for every peer), ticks_per_s_lockstep, ...).
     #[arg(long)]
     pub json: bool,
 }
@@ -152,8 +161,39 @@ pub struct System {
     pub max_rss_kib: Option<Value>,
     /// CPU time of each process [s].
     pub cpu_s: Option<Value>,
+    /// CPU time per round trip of each process and in total [us] (the rings:
+    /// over the tick loop; the pipeline: over the whole process, start-up and
+    /// computation included, so an upper bound).
+    pub cpu_us_per_round_trip: Option<Value>,
+    /// Per-tick messages (sample and command) per second.
+    pub messages_per_s: Option<f64>,
+    /// A process was on the CPU for more than 90 % of the loop: it polls
+    /// instead of blocking (its CPU per round trip shows what that costs).
+    pub busy_polling: Option<bool>,
+    /// Rings: the mean size of the samples the controller took and of the
+    /// commands the plant took [bytes], as they came off the transport.
+    pub bytes_per_message: Option<Value>,
     /// How the row was measured.
     pub note: String,
+}
+
+/// A process busier than this fraction of the loop's wall time polls.
+const BUSY_FRACTION: f64 = 0.9;
+
+/// The CPU per round trip of the three processes and in total [us], and
+/// whether one of them was busy polling, from their CPU times over `wall_s`.
+fn cpu_per_round_trip(cpu_s: [f64; 3], round_trips: u64, wall_s: f64) -> (Value, bool) {
+    let per = |c: f64| c * 1e6 / round_trips.max(1) as f64;
+    let busy = wall_s > 0.0 && cpu_s.iter().any(|c| *c > BUSY_FRACTION * wall_s);
+    (
+        json!({
+            "plant": per(cpu_s[0]),
+            "controller": per(cpu_s[1]),
+            "analyzer": per(cpu_s[2]),
+            "total": per(cpu_s.iter().sum()),
+        }),
+        busy,
+    )
 }
 
 fn hop_value(d: &Dist) -> Value {
@@ -174,9 +214,11 @@ fn check_stop() -> Result<(), CliError> {
     }
 }
 
-/// (a) The raw ring, with the payload sizes of the Bundle's system.
-fn raw_ring(
+/// (a) The raw ring, or a peer: the ring's three nodes over `transport`,
+/// with the payload sizes of the Bundle's system.
+fn ring_row(
     m: &Measure,
+    transport: Transport,
     run_id: &str,
     pins: [Option<usize>; 3],
     samples: u64,
@@ -185,7 +227,7 @@ fn raw_ring(
     let exe = std::env::current_exe()
         .map_err(|e| CliError::internal(format!("cannot find this executable: {e}")))?;
     remove_run_files(run_id);
-    let report = |role: Role| out.join(format!("ring-{}.json", role.name()));
+    let report = |role: Role| out.join(format!("ring-{transport}-{}.json", role.name()));
     let mut children = Children::new(run_id);
     for (role, cpu) in [
         (Role::Analyzer, pins[2]),
@@ -216,6 +258,8 @@ fn raw_ring(
             })
             .arg("--report")
             .arg(report(role))
+            .arg("--transport")
+            .arg(transport.as_str())
             .stdin(Stdio::null())
             .stdout(Stdio::null());
         if let Some(cpu) = cpu {
@@ -231,7 +275,7 @@ fn raw_ring(
         Waited::AllOk => {}
         Waited::Failed(first, _) => {
             return Err(CliError::internal(format!(
-                "latency: the raw ring's {} failed with exit code {} (see its message above); the others were stopped and run {run_id}'s files removed",
+                "latency: the {transport} ring's {} failed with exit code {} (see its message above); the others were stopped and run {run_id}'s files removed",
                 first.role, first.code
             )));
         }
@@ -254,7 +298,7 @@ fn raw_ring(
         .map_err(|e| CliError::internal(format!("ring analyzer report: {e}")))?;
     if p.payload != m.payload {
         return Err(CliError::internal(format!(
-            "latency: the raw ring sent {:?}, not the Bundle's {:?}",
+            "latency: the {transport} ring sent {:?}, not the Bundle's {:?}",
             p.payload, m.payload
         )));
     }
@@ -284,19 +328,36 @@ fn raw_ring(
     if args.pacing == Pacing::Realtime {
         hops.insert("plant_wake_lateness".into(), no_late(&p.wake_lateness));
     }
+    let ticks_per_s = (p.wall_s > 0.0).then(|| (p.ticks - 1) as f64 / p.wall_s);
+    let (cpu, busy) = cpu_per_round_trip(
+        [p.loop_cpu_s, c.loop_cpu_s, a.loop_cpu_s],
+        main.count,
+        p.wall_s,
+    );
+    let what = match transport {
+        Transport::Iceoryx2 => "pipeline ports and wake-ups".to_owned(),
+        t => format!("{t} (`refspread latency-node --transport {t}`), the ring's protocol"),
+    };
     Ok(System {
         main,
         ticks: p.ticks,
         missed: (args.pacing == Pacing::Realtime).then_some(p.missed),
-        ticks_per_s: (p.wall_s > 0.0).then(|| (p.ticks - 1) as f64 / p.wall_s),
+        ticks_per_s,
         hops,
         max_rss_kib: Some(
             json!({"plant": p.max_rss_kib, "controller": c.max_rss_kib, "analyzer": a.max_rss_kib}),
         ),
         cpu_s: Some(json!({"plant": p.cpu_s, "controller": c.cpu_s, "analyzer": a.cpu_s})),
+        cpu_us_per_round_trip: Some(cpu),
+        messages_per_s: ticks_per_s.map(|t| 2.0 * t),
+        busy_polling: Some(busy),
+        bytes_per_message: Some(json!({
+            "sample": c.sample_bytes as f64 / c.samples.max(1) as f64,
+            "command": p.command_bytes as f64 / p.commands.max(1) as f64,
+        })),
         note: format!(
-            "3 processes, pipeline ports and wake-ups, no computation; {} flow wait(s), {} overrun(s); controller answered {}, analyzer took {} samples",
-            p.flow_waits, p.overruns, c.commands, a.samples
+            "3 processes, {what}, no computation; {} flow wait(s), {} overrun(s); controller answered {}, analyzer took {} samples and {} commands",
+            p.flow_waits, p.overruns, c.commands, a.samples, a.commands
         ),
     })
 }
@@ -334,6 +395,10 @@ fn timer_only(m: &Measure, pins: [Option<usize>; 3], samples: u64) -> Result<Sys
         hops,
         max_rss_kib: None,
         cpu_s: None,
+        cpu_us_per_round_trip: None,
+        messages_per_s: None,
+        busy_polling: None,
+        bytes_per_message: None,
         note: format!(
             "wake-up lateness at {rate} Hz (sleep to {} us before each deadline, then spin)",
             args.process.spin_us
@@ -395,6 +460,10 @@ fn in_process(m: &Measure, episodes: u32, period_ns: u64) -> Result<System, CliE
         hops,
         max_rss_kib: None,
         cpu_s: None,
+        cpu_us_per_round_trip: None,
+        messages_per_s: None,
+        busy_polling: None,
+        bytes_per_message: None,
         note: format!(
             "3 threads over crossbeam bounded(1) channels, unpaced, {episodes} episode(s); round trip over all, other hops of the last episode"
         ),
@@ -503,14 +572,25 @@ fn pipeline(m: &Measure, run_id: &str, episodes: u32, period_ns: u64) -> Result<
             )),
         );
     }
+    let ticks_per_s = (span > 0).then(|| steps as f64 / (span as f64 * 1e-9));
+    let cpu_of = |r: &str| j["cpu_s"][r].as_f64().unwrap_or(f64::NAN);
+    let (cpu, busy) = cpu_per_round_trip(
+        [cpu_of("plant"), cpu_of("controller"), cpu_of("analyzer")],
+        main.count,
+        j["wall_s"].as_f64().unwrap_or(0.0),
+    );
     Ok(System {
         main,
         ticks,
         missed: (args.pacing == Pacing::Realtime).then(|| j["missed"].as_u64().unwrap_or(0)),
-        ticks_per_s: (span > 0).then(|| steps as f64 / (span as f64 * 1e-9)),
+        ticks_per_s,
         hops,
         max_rss_kib: Some(j["max_rss_kib"].clone()),
         cpu_s: Some(j["cpu_s"].clone()),
+        cpu_us_per_round_trip: Some(cpu),
+        messages_per_s: ticks_per_s.map(|t| 2.0 * t),
+        busy_polling: Some(busy),
+        bytes_per_message: None,
         note: format!(
             "refspread run {run_id}: {episodes} episode(s), late {}, missed {}, overruns {}, bit-identical {}",
             j["late"], j["missed"], j["overruns"], j["bit_identical_to_in_process"]
@@ -522,6 +602,45 @@ fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_default()
+}
+
+/// The peers of `--peers`, in the order given (`none`: no peer).
+fn peers_of(names: &[String]) -> Result<Vec<Transport>, CliError> {
+    let mut out = vec![];
+    for n in names {
+        if n == "none" {
+            continue;
+        }
+        match n.parse::<Transport>() {
+            Ok(Transport::Iceoryx2) | Err(_) => {
+                return Err(CliError::bad(format!(
+                    "--peers {n}: unknown peer (expected uds, udp, zenoh, zenoh_shm or none)"
+                )));
+            }
+            Ok(t) if !out.contains(&t) => out.push(t),
+            Ok(_) => {}
+        }
+    }
+    Ok(out)
+}
+
+/// The run id suffix of a ring (at most 5 characters, see `--run-id`).
+fn ring_suffix(t: Transport) -> &'static str {
+    match t {
+        Transport::Iceoryx2 => "ring",
+        Transport::Uds => "uds",
+        Transport::Udp => "udp",
+        Transport::Zenoh => "zen",
+        Transport::ZenohShm => "zsh",
+    }
+}
+
+/// The JSON key of a ring's row.
+fn row_key(t: Transport) -> &'static str {
+    match t {
+        Transport::Iceoryx2 => "raw_ring",
+        t => t.as_str(),
+    }
 }
 
 /// What every measured system shares: the options, the rate, the
@@ -554,6 +673,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
     }
     .resolve()?;
     let rate = scenario.control.rate_hz;
+    let peers = peers_of(&args.peers)?;
     let pins = args.process.apply()?;
     let base = args.run_id.clone().unwrap_or_else(|| {
         let id = default_run_id();
@@ -567,6 +687,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
     }
     validate_run_id(&base)?;
     let (ring_id, pipe_id) = (format!("{base}-ring"), format!("{base}-pipe"));
+    let ring_ids = |t: Transport| format!("{base}-{}", ring_suffix(t));
     let out = args
         .out
         .clone()
@@ -607,8 +728,15 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         "(a) raw iceoryx2 ring, run {ring_id}, {} + {} byte messages",
         m.payload.sample_bytes, m.payload.command_bytes
     ));
-    let ring = raw_ring(&m, &ring_id, pins, samples)?;
+    let ring = ring_row(&m, Transport::Iceoryx2, &ring_id, pins, samples)?;
     check_stop()?;
+    let mut peer_rows = vec![];
+    for t in peers {
+        let id = ring_ids(t);
+        progress(&format!("(a') peer {t}, run {id}"));
+        peer_rows.push((t, ring_row(&m, t, &id, pins, samples)?));
+        check_stop()?;
+    }
     progress("(b) timer-only loop");
     let timer = timer_only(&m, pins, samples)?;
     progress(&format!(
@@ -620,7 +748,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
     ));
     let pipe = pipeline(&m, &pipe_id, episodes, period_ns)?;
 
-    let j = report_json(&m, samples, &ring, &timer, &inproc, &pipe);
+    let j = report_json(&m, samples, &ring, &peer_rows, &timer, &inproc, &pipe);
     if args.json {
         println!("{j}");
     } else {
@@ -633,6 +761,7 @@ fn report_json(
     m: &Measure,
     samples: u64,
     ring: &System,
+    peers: &[(Transport, System)],
     timer: &System,
     inproc: &System,
     pipe: &System,
@@ -656,7 +785,7 @@ fn report_json(
             "zero_missed": pipe.missed == Some(0),
         })
     };
-    json!({
+    let mut j = json!({
         "scenario": m.scenario,
         "payload": m.payload,
         "pacing": args.pacing.as_str(),
@@ -679,8 +808,39 @@ fn report_json(
         "late_fraction_pipeline_minus_timer": excess,
         "targets": targets,
         "out": m.out.display().to_string(),
-    })
+    });
+    for (t, row) in peers {
+        let key = row_key(*t);
+        j[key] = serde_json::to_value(row).expect("plain data serializes");
+        j[format!("ratio_p50_pipeline_over_{key}")] = json!(pipe.main.p50_us / row.main.p50_us);
+        j[format!("ratio_p99_pipeline_over_{key}")] = json!(pipe.main.p99_us / row.main.p99_us);
+    }
+    j["ratio_p99_pipeline_over_raw_ring"] = json!(pipe.main.p99_us / ring.main.p99_us);
+    if let Some((_, uds)) = peers.iter().find(|(t, _)| *t == Transport::Uds) {
+        let total = |s: &System| {
+            s.cpu_us_per_round_trip
+                .as_ref()
+                .and_then(|c| c["total"].as_f64())
+                .unwrap_or(f64::NAN)
+        };
+        j["targets"]["p50_and_p99_at_most_uds"] =
+            json!(pipe.main.p50_us <= uds.main.p50_us && pipe.main.p99_us <= uds.main.p99_us);
+        j["targets"]["cpu_per_round_trip_at_most_uds"] = json!(total(pipe) <= total(uds));
+    }
+    j
 }
+
+/// The rows of the text report, in order (those not measured are skipped).
+const ROWS: [&str; 8] = [
+    "raw_ring",
+    "uds",
+    "udp",
+    "zenoh",
+    "zenoh_shm",
+    "timer_only",
+    "in_process",
+    "pipeline",
+];
 
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
@@ -706,7 +866,7 @@ fn report_text(j: &Value, args: &LatencyArgs) -> String {
         "{:<11} {:<22} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}\n",
         "[us]", "hop", "count", "p50", "p90", "p99", "p99.9", "max", "late %"
     ));
-    for sys in ["raw_ring", "timer_only", "in_process", "pipeline"] {
+    for sys in ROWS {
         let hops = &j[sys]["hops"];
         let order = [
             "plant_to_controller",
@@ -742,7 +902,33 @@ fn report_text(j: &Value, args: &LatencyArgs) -> String {
         }
     }
     s.push('\n');
-    for sys in ["raw_ring", "in_process", "pipeline"] {
+    s.push_str(&format!(
+        "{:<11} {:>10} {:>10} {:>10} {:>10}  (CPU per round trip [us])\n",
+        "", "plant", "controller", "analyzer", "total"
+    ));
+    for sys in ROWS {
+        let c = &j[sys]["cpu_us_per_round_trip"];
+        if c.is_null() {
+            continue;
+        }
+        s.push_str(&format!(
+            "{sys:<11} {:>10.2} {:>10.2} {:>10.2} {:>10.2}{}\n",
+            f(&c["plant"]),
+            f(&c["controller"]),
+            f(&c["analyzer"]),
+            f(&c["total"]),
+            if j[sys]["busy_polling"] == true {
+                "  BUSY POLLING"
+            } else {
+                ""
+            }
+        ));
+    }
+    s.push('\n');
+    for sys in ROWS {
+        if sys == "timer_only" || j[sys].is_null() {
+            continue;
+        }
         if let Some(t) = j[sys]["ticks_per_s"].as_f64() {
             s.push_str(&format!(
                 "{sys:<11} {t:>10.0} ticks/s  ({})\n",
@@ -789,6 +975,23 @@ fn report_text(j: &Value, args: &LatencyArgs) -> String {
             j["raw_ring"]["missed"],
             j["timer_only"]["missed"],
             yes(&j["targets"]["zero_missed"])
+        ));
+    }
+    for key in ["raw_ring", "uds", "udp", "zenoh", "zenoh_shm"] {
+        let p50 = &j[format!("ratio_p50_pipeline_over_{key}")];
+        if !p50.is_null() {
+            s.push_str(&format!(
+                "pipeline / {key}: p50 {:.2}, p99 {:.2}\n",
+                f(p50),
+                f(&j[format!("ratio_p99_pipeline_over_{key}")])
+            ));
+        }
+    }
+    if let Some(t) = j["targets"]["p50_and_p99_at_most_uds"].as_bool() {
+        s.push_str(&format!(
+            "pipeline round trip p50 and p99 <= uds: {}; CPU per round trip <= uds: {}\n",
+            yes(&json!(t)),
+            yes(&j["targets"]["cpu_per_round_trip_at_most_uds"])
         ));
     }
     s.push_str(&format!(

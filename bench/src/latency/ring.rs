@@ -21,10 +21,12 @@
 //! the two hops and the tick counters, the analyzer its lag.
 
 use super::dist::{Dist, hist};
+use super::link::{AnalyzerLink, ControllerLink, Item, Link, PlantLink};
 use super::payload::{Payload, WithPayload, with_payload_of};
+use super::peers::{Transport, WireLink};
 use crate::error::CliError;
 use refspread::transport::{
-    AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Role, Run, TransportError, Wake,
+    AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Role, Run, TransportError,
     pin_or_say, process_usage, set_timer_slack_ns, set_wait_spin_us, stop_requested, wait_until_ns,
 };
 use refspread::wire::{Command, Report, SCHEMA_VERSION, StateSample, flags, monotonic_ns, phase};
@@ -67,6 +69,9 @@ pub struct RingNodeArgs {
     /// Seconds to wait for the other nodes (and for a silent peer).
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
+    /// What carries the messages: iceoryx2 (the pipeline's ports), uds, udp, zenoh or zenoh_shm.
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: Transport,
 }
 
 /// What the ring's plant measured.
@@ -86,6 +91,12 @@ pub struct RingPlantReport {
     pub flow_waits: u64,
     /// Tick 0 to the last sample [s].
     pub wall_s: f64,
+    /// CPU time of the tick loop, tick 0 to the last sample [s].
+    pub loop_cpu_s: f64,
+    /// Commands received for their tick, and their bytes as they came off the transport.
+    pub commands: u64,
+    /// See `commands`.
+    pub command_bytes: u64,
     /// Sample published -> its command received by the plant.
     pub round_trip: Dist,
     /// Sample published -> received by the controller.
@@ -109,6 +120,10 @@ pub struct RingPeerReport {
     pub commands: u64,
     /// Analyzer: sample published -> received by the analyzer.
     pub analyzer_lag: Dist,
+    /// CPU time from the first message taken to the last [s].
+    pub loop_cpu_s: f64,
+    /// Bytes of the samples taken, as they came off the transport.
+    pub sample_bytes: u64,
     /// CPU time [s].
     pub cpu_s: f64,
     /// Peak RSS [KiB].
@@ -121,10 +136,10 @@ fn write_report(path: &PathBuf, v: &impl serde::Serialize) -> Result<(), CliErro
         .map_err(|e| CliError::internal(format!("cannot write {}: {e}", path.display())))
 }
 
-fn silent(what: &str, run: &Run, secs: f64) -> CliError {
+fn silent(what: &str, args: &RingNodeArgs) -> CliError {
     CliError::internal(format!(
-        "latency-node: run {}: {what} for {secs:.0} s; giving up",
-        run.id()
+        "latency-node: run {} ({}): {what} for {:.0} s; giving up",
+        args.run_id, args.transport, args.connect_timeout
     ))
 }
 
@@ -158,59 +173,82 @@ impl WithPayload for Node<'_> {
     fn run<const NX: usize, const NU: usize>(self) -> Result<(), CliError> {
         let Node { args, role } = self;
         let samples = args.samples.max(2);
-        let run = Run::new(&args.run_id)?;
         let limits = Limits::new(args.pacing, args.rate, (samples - 1) as u32, 1);
+        if args.transport != Transport::Iceoryx2 {
+            let mut link = WireLink::<NX, NU>::open(
+                args.transport,
+                role,
+                &args.run_id,
+                &limits,
+                Duration::from_secs_f64(args.connect_timeout),
+            )?;
+            return match role {
+                Role::Plant => {
+                    write_report(&args.report, &plant(args, &mut link, &limits, samples)?)
+                }
+                Role::Controller => write_report(&args.report, &controller(args, &mut link)?),
+                Role::Analyzer => write_report(&args.report, &analyzer(args, &mut link)?),
+            };
+        }
+        let run = Run::new(&args.run_id)?;
         let _cleanup = run.remove_files_when_done();
         let node = run.node(role)?;
         match role {
             Role::Plant => {
-                let ports = PlantPorts::<NX, NU>::open(&node, &run, &limits)?;
-                let r = plant(args, &run, &ports, &limits, samples)?;
-                write_report(&args.report, &r)
+                let mut ports = PlantPorts::<NX, NU>::open(&node, &run, &limits)?;
+                write_report(&args.report, &plant(args, &mut ports, &limits, samples)?)
             }
             Role::Controller => {
-                let ports = ControllerPorts::<NX, NU>::open(&node, &run, &limits)?;
-                let r = controller(args, &run, &ports)?;
-                write_report(&args.report, &r)
+                let mut ports = ControllerPorts::<NX, NU>::open(&node, &run, &limits)?;
+                write_report(&args.report, &controller(args, &mut ports)?)
             }
             Role::Analyzer => {
-                let ports = AnalyzerPorts::<NX, NU>::open(&node, &run, &limits)?;
-                let r = analyzer(args, &run, &ports, args.rate)?;
-                write_report(&args.report, &r)
+                let mut ports = AnalyzerPorts::<NX, NU>::open(&node, &run, &limits)?;
+                write_report(&args.report, &analyzer(args, &mut ports)?)
             }
         }
     }
 }
 
-fn plant<const NX: usize, const NU: usize>(
-    args: &RingNodeArgs,
-    run: &Run,
-    ports: &PlantPorts<NX, NU>,
-    limits: &Limits,
-    samples: u64,
-) -> Result<RingPlantReport, CliError> {
-    let timeout = Duration::from_secs_f64(args.connect_timeout);
+/// Wait until `link` has every peer it sends to (bounded by `--connect-timeout`).
+fn connect(args: &RingNodeArgs, link: &mut dyn Link) -> Result<(), CliError> {
     let started = Instant::now();
-    while !ports.connections().missing_for_plant().is_empty() {
+    loop {
+        let missing = link.missing()?;
+        if missing.is_empty() {
+            return Ok(());
+        }
         if stop_requested() {
             return Err(TransportError::Terminated.into());
         }
-        if started.elapsed() > timeout {
+        if started.elapsed().as_secs_f64() > args.connect_timeout {
             return Err(CliError::internal(format!(
-                "latency-node: run {}: missing after {:.0} s: {}",
-                run.id(),
+                "latency-node: run {} ({}): missing after {:.0} s: {}",
+                args.run_id,
+                args.transport,
                 args.connect_timeout,
-                ports.connections().missing_for_plant().join(", ")
+                missing.join(", ")
             )));
         }
         std::thread::sleep(Duration::from_millis(1));
     }
+}
+
+fn plant<const NX: usize, const NU: usize>(
+    args: &RingNodeArgs,
+    link: &mut impl PlantLink<NX, NU>,
+    limits: &Limits,
+    samples: u64,
+) -> Result<RingPlantReport, CliError> {
+    connect(args, link)?;
+    let timeout = Duration::from_secs_f64(args.connect_timeout);
     let realtime = args.pacing == Pacing::Realtime;
     let period_ns = (1e9 / args.rate).round() as u64;
     let spin_ns = ((args.spin_us * 1e3) as u64).min(period_ns / 4);
     if realtime {
         set_timer_slack_ns(1);
     }
+    let high = link.flow_high_water(limits);
     let (mut rt, mut p2c, mut c2p, mut wake) = (hist(), hist(), hist(), hist());
     let mut r = RingPlantReport {
         payload: Payload::of::<NX, NU>(),
@@ -218,6 +256,7 @@ fn plant<const NX: usize, const NU: usize>(
     };
     let mut analyzed = 0u64;
     let mut sample = StateSample::<NX, NU>::blank(0);
+    let cpu0 = process_usage().0;
     let t0 = monotonic_ns();
     let mut base = t0 + period_ns;
     for k in 0..samples {
@@ -238,25 +277,20 @@ fn plant<const NX: usize, const NU: usize>(
         }
         // Lockstep flow control on the analyzer's progress, as the pipeline's plant does.
         if limits.flow_control && k.is_multiple_of(limits.flow_check_every()) {
-            if let Some(a) = ports.analyzer_progress()? {
+            if let Some(a) = link.analyzer_progress()? {
                 analyzed = analyzed.max(a);
             }
-            let high = limits.flow_high_water();
             if k.saturating_sub(analyzed) >= high {
                 r.flow_waits += 1;
-                ports.notify_analyzer()?;
+                link.flush_analyzer()?;
                 let waited = Instant::now();
                 while k.saturating_sub(analyzed) > high / 2 {
-                    ports.wait_analyzer(Duration::from_secs(1))?;
-                    if let Some(a) = ports.analyzer_progress()? {
+                    link.wait_analyzer(Duration::from_secs(1))?;
+                    if let Some(a) = link.analyzer_progress()? {
                         analyzed = analyzed.max(a);
                     }
                     if waited.elapsed() > timeout {
-                        return Err(silent(
-                            "the analyzer does not keep up",
-                            run,
-                            args.connect_timeout,
-                        ));
+                        return Err(silent("the analyzer does not keep up", args));
                     }
                 }
             }
@@ -265,11 +299,7 @@ fn plant<const NX: usize, const NU: usize>(
         sample.tick = k;
         sample.flags = if last { flags::FINAL } else { 0 };
         sample.sent_ns = monotonic_ns();
-        ports.publish(&sample)?;
-        ports.notify_controller()?;
-        if k.is_multiple_of(limits.wake_every) || last {
-            ports.notify_analyzer()?;
-        }
+        link.send_sample(&sample, k.is_multiple_of(limits.wake_every) || last)?;
         r.ticks += 1;
         if last {
             break;
@@ -278,29 +308,21 @@ fn plant<const NX: usize, const NU: usize>(
         let bound = sample.sent_ns + if realtime { period_ns } else { u64::MAX / 4 };
         let waited = Instant::now();
         let got = loop {
-            let mut found = None;
-            while let Some(c) = ports.receive_command()? {
-                if c.tick == k && c.phase != phase::EPISODE_END {
-                    found = Some((c, monotonic_ns()));
-                    break;
-                }
-            }
-            if found.is_some() {
-                break found;
-            }
             let now = monotonic_ns();
             if now >= bound {
                 break None;
             }
             let left = Duration::from_nanos((bound - now).min(1_000_000_000));
-            // The plant's own wait (precise under realtime's deadline).
-            if ports.wait_command_for(left, realtime)? == Wake::Quiet && waited.elapsed() > timeout
-            {
-                return Err(silent(
-                    "the controller is silent",
-                    run,
-                    args.connect_timeout,
-                ));
+            match link.next_command(left, realtime)? {
+                Some(c) if c.tick == k && c.phase != phase::EPISODE_END => {
+                    r.commands += 1;
+                    break Some((c, monotonic_ns()));
+                }
+                Some(_) => {}
+                None if waited.elapsed() > timeout => {
+                    return Err(silent("the controller is silent", args));
+                }
+                None => {}
             }
         };
         match got {
@@ -326,6 +348,10 @@ fn plant<const NX: usize, const NU: usize>(
         }
     }
     r.wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
+    r.loop_cpu_s = process_usage().0 - cpu0;
+    r.command_bytes = link
+        .received_bytes()
+        .unwrap_or(r.commands * size_of::<Command<NX, NU>>() as u64);
     r.round_trip = Dist::of(&rt, period_ns);
     r.plant_to_controller = Dist::of(&p2c, period_ns);
     r.controller_to_plant = Dist::of(&c2p, period_ns);
@@ -334,98 +360,89 @@ fn plant<const NX: usize, const NU: usize>(
     Ok(r)
 }
 
+/// The CPU time this process has used so far [s], taken at its first message.
+fn cpu_at_first(cpu0: &mut Option<f64>) {
+    if cpu0.is_none() {
+        *cpu0 = Some(process_usage().0);
+    }
+}
+
 fn controller<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
-    run: &Run,
-    ports: &ControllerPorts<NX, NU>,
+    link: &mut impl ControllerLink<NX, NU>,
 ) -> Result<RingPeerReport, CliError> {
+    connect(args, link)?;
     let mut r = RingPeerReport::default();
     let mut quiet = Instant::now();
+    let mut cpu0 = None;
     loop {
-        let mut newest = None;
-        while let Some(s) = ports.receive_state()? {
-            r.samples += 1;
-            newest = Some((s, monotonic_ns()));
-            if s.flags & flags::FINAL != 0 {
-                break;
-            }
-        }
-        let Some((s, received)) = newest else {
-            if ports.wait_state(Duration::from_secs(1))? == Wake::Notified {
-                quiet = Instant::now();
-            } else if quiet.elapsed().as_secs_f64() > args.connect_timeout {
-                return Err(silent(
-                    "no sample from the plant",
-                    run,
-                    args.connect_timeout,
-                ));
+        let Some(s) = link.next_sample(Duration::from_secs(1))? else {
+            if quiet.elapsed().as_secs_f64() > args.connect_timeout {
+                return Err(silent("no sample from the plant", args));
             }
             continue;
         };
+        let received = monotonic_ns();
+        cpu_at_first(&mut cpu0);
         quiet = Instant::now();
+        r.samples += 1;
         if s.flags & flags::FINAL != 0 {
             break;
         }
         let mut c = Command::<NX, NU>::zero(phase::MEASURABLE, s.tick, received);
         c.sent_ns = monotonic_ns();
-        ports.publish(&c)?;
-        ports.notify_plant()?;
+        link.send_command(&c)?;
         r.commands += 1;
     }
+    link.finish()?;
+    r.loop_cpu_s = process_usage().0 - cpu0.unwrap_or(0.0);
+    r.sample_bytes = link
+        .received_bytes()
+        .unwrap_or(r.samples * size_of::<StateSample<NX, NU>>() as u64);
     (r.cpu_s, r.max_rss_kib) = process_usage();
     Ok(r)
 }
 
 fn analyzer<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
-    run: &Run,
-    ports: &AnalyzerPorts<NX, NU>,
-    rate: f64,
+    link: &mut impl AnalyzerLink<NX, NU>,
 ) -> Result<RingPeerReport, CliError> {
-    let period_ns = (1e9 / rate).round() as u64;
+    connect(args, link)?;
+    let period_ns = (1e9 / args.rate).round() as u64;
     let mut lag = hist();
     let mut r = RingPeerReport::default();
     let mut quiet = Instant::now();
-    loop {
-        let mut n = 0;
-        let mut done = false;
-        while let Some(s) = ports.receive_state()? {
-            let now = monotonic_ns();
-            lag.record(now.saturating_sub(s.sent_ns).max(1)).ok();
-            r.samples += 1;
-            n += 1;
-            if s.flags & flags::FINAL != 0 {
-                done = true;
-                break;
+    let mut cpu0 = None;
+    let mut done = false;
+    while !done {
+        let n = link.next_batch(Duration::from_secs(1), &mut |item| match item {
+            Item::Sample(s) => {
+                let now = monotonic_ns();
+                lag.record(now.saturating_sub(s.sent_ns).max(1)).ok();
+                r.samples += 1;
+                done |= s.flags & flags::FINAL != 0;
             }
-        }
-        while ports.receive_command()?.is_some() {
-            r.commands += 1;
-        }
+            Item::Command(_) => r.commands += 1,
+        })?;
         if n > 0 {
-            let report = Report {
+            cpu_at_first(&mut cpu0);
+        }
+        // After the last sample the plant has gone: no report is due.
+        if n > 0 && !done {
+            link.send_report(&Report {
                 analyzed: r.samples,
                 ..report_zero()
-            };
-            ports.publish_report(&report)?;
-            let _ = ports.notify_report();
+            })?;
             quiet = Instant::now();
-        }
-        if done {
-            break;
-        }
-        if n == 0
-            && ports.wait_batch(Duration::from_secs(1))? == Wake::Quiet
-            && quiet.elapsed().as_secs_f64() > args.connect_timeout
-        {
-            return Err(silent(
-                "no sample from the plant",
-                run,
-                args.connect_timeout,
-            ));
+        } else if n == 0 && quiet.elapsed().as_secs_f64() > args.connect_timeout {
+            return Err(silent("no sample from the plant", args));
         }
     }
     r.analyzer_lag = Dist::of(&lag, period_ns);
+    r.loop_cpu_s = process_usage().0 - cpu0.unwrap_or(0.0);
+    r.sample_bytes = link
+        .received_bytes()
+        .unwrap_or(r.samples * size_of::<StateSample<NX, NU>>() as u64);
     (r.cpu_s, r.max_rss_kib) = process_usage();
     Ok(r)
 }

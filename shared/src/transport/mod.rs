@@ -39,6 +39,7 @@ mod run;
 mod service;
 mod signal;
 mod timer_floor;
+mod zenoh_link;
 
 pub use allocations::{CountingAllocator, TickAllocations, thread_allocations};
 pub use bundle::{open_bundle, scenario_from_json, scenario_of};
@@ -59,6 +60,7 @@ pub use run::{
 pub use service::Ipc;
 pub use signal::{install_signal_handlers, request_stop, stop_requested};
 pub use timer_floor::{TimerFloor, timer_floor};
+pub use zenoh_link::{ZenohConfig, ZenohPublisher, ZenohSession};
 
 /// Start-up of every pipeline process: iceoryx2 logs only errors unless
 /// `IOX2_LOG_LEVEL` says otherwise (this silences the "no config file"

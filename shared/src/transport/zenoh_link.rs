@@ -1,0 +1,166 @@
+//! zenoh for the pipeline's messages, where iceoryx2 cannot go (another
+//! host) and as a peer in `refspread latency`.
+//!
+//! One [`ZenohSession`] per process: peer mode, no router, multicast
+//! scouting off (peers find each other only through the locators given:
+//! nothing leaves the hosts named), the listen and connect locators of
+//! [`ZenohConfig`]. Every key the process subscribes to delivers into one
+//! inbox, which the process waits on with a timeout ([`ZenohSession::recv`]),
+//! as it waits on an iceoryx2 event. Publishers ([`ZenohPublisher`]) are
+//! reliable and block on congestion instead of dropping (lockstep loses
+//! nothing), and send at once instead of batching (`express`: latency over
+//! throughput); with [`ZenohConfig::shm`] each message is written into a
+//! buffer of zenoh's shared memory, which a subscriber on the same host
+//! maps instead of copying.
+//!
+//! Messages are the `#[repr(C)]` payloads of [`crate::wire`] as bytes, the
+//! same bytes iceoryx2 moves.
+
+use super::{Result, TransportError};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::time::Duration;
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::shm::{BlockOn, GarbageCollect, ShmProvider, ShmProviderBuilder};
+
+/// How a process joins the zenoh network.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ZenohConfig {
+    /// Locators to listen on, e.g. `tcp/0.0.0.0:7447`.
+    pub listen: Vec<String>,
+    /// Locators of peers to connect to, e.g. `tcp/HOST:7447`.
+    pub connect: Vec<String>,
+    /// Put every message into zenoh's shared memory (same-host peers map it).
+    pub shm: bool,
+}
+
+/// Bytes of zenoh shared memory a process allocates its messages from.
+const SHM_POOL_BYTES: usize = 4 << 20;
+
+fn zenoh_error(what: &str) -> impl FnOnce(zenoh::Error) -> TransportError + '_ {
+    move |e| TransportError::Other(format!("zenoh: {what}: {e}"))
+}
+
+fn json_list(v: &[String]) -> String {
+    serde_json::to_string(v).expect("strings serialize")
+}
+
+/// One process's zenoh session and its inbox.
+pub struct ZenohSession {
+    session: zenoh::Session,
+    inbox: Receiver<Vec<u8>>,
+    to_inbox: Sender<Vec<u8>>,
+    shm: Option<ShmProvider<zenoh::shm::PosixShmProviderBackend>>,
+}
+
+impl ZenohSession {
+    /// Open a session (peer mode, no multicast scouting) with `cfg`'s locators.
+    pub fn open(cfg: &ZenohConfig) -> Result<ZenohSession> {
+        let mut config = zenoh::Config::default();
+        let set = |config: &mut zenoh::Config, key: &str, value: &str| {
+            config
+                .insert_json5(key, value)
+                .map_err(|e| TransportError::Refused(format!("zenoh: {key} = {value}: {e}")))
+        };
+        set(&mut config, "mode", "\"peer\"")?;
+        set(&mut config, "scouting/multicast/enabled", "false")?;
+        set(&mut config, "listen/endpoints", &json_list(&cfg.listen))?;
+        set(&mut config, "connect/endpoints", &json_list(&cfg.connect))?;
+        set(
+            &mut config,
+            "transport/shared_memory/enabled",
+            if cfg.shm { "true" } else { "false" },
+        )?;
+        let session = zenoh::open(config)
+            .wait()
+            .map_err(zenoh_error("open a session"))?;
+        let shm = if cfg.shm {
+            Some(
+                ShmProviderBuilder::default_backend(SHM_POOL_BYTES)
+                    .wait()
+                    .map_err(|e| TransportError::Other(format!("zenoh: shared memory: {e:?}")))?,
+            )
+        } else {
+            None
+        };
+        let (to_inbox, inbox) = channel();
+        Ok(ZenohSession {
+            session,
+            inbox,
+            to_inbox,
+            shm,
+        })
+    }
+
+    /// Deliver every message published on `key` into this session's inbox.
+    pub fn subscribe(&self, key: &str) -> Result<()> {
+        let tx = self.to_inbox.clone();
+        self.session
+            .declare_subscriber(key.to_owned())
+            .callback(move |sample| {
+                let _ = tx.send(sample.payload().to_bytes().into_owned());
+            })
+            .background()
+            .wait()
+            .map_err(zenoh_error(key))
+    }
+
+    /// A publisher on `key`.
+    pub fn publisher(&self, key: &str) -> Result<ZenohPublisher> {
+        let publisher = self
+            .session
+            .declare_publisher(key.to_owned())
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(zenoh_error(key))?;
+        Ok(ZenohPublisher {
+            key: key.to_owned(),
+            publisher,
+        })
+    }
+
+    /// The next message of the inbox, waiting at most `wait` (`None`: not at all).
+    pub fn recv(&self, wait: Option<Duration>) -> Option<Vec<u8>> {
+        match wait {
+            None => self.inbox.try_recv().ok(),
+            Some(t) => self.inbox.recv_timeout(t).ok(),
+        }
+    }
+
+    /// Publish `bytes` through `p`, in shared memory if the session has it.
+    pub fn put(&self, p: &ZenohPublisher, bytes: &[u8]) -> Result<()> {
+        let put = match &self.shm {
+            Some(provider) => {
+                let mut buf = provider
+                    .alloc(bytes.len())
+                    .with_policy::<BlockOn<GarbageCollect>>()
+                    .wait()
+                    .map_err(|e| {
+                        TransportError::Other(format!("zenoh: {}: shared memory: {e:?}", p.key))
+                    })?;
+                buf.copy_from_slice(bytes);
+                p.publisher.put(buf).wait()
+            }
+            None => p.publisher.put(bytes.to_vec()).wait(),
+        };
+        put.map_err(zenoh_error(&p.key))
+    }
+}
+
+/// A publisher of one key.
+pub struct ZenohPublisher {
+    key: String,
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+impl ZenohPublisher {
+    /// True once a subscriber of the key is known (a message would reach it).
+    pub fn matched(&self) -> Result<bool> {
+        self.publisher
+            .matching_status()
+            .wait()
+            .map(|s| s.matching())
+            .map_err(zenoh_error(&self.key))
+    }
+}
