@@ -107,13 +107,13 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for PlantPorts<NX, NU> 
     fn next_command(
         &mut self,
         timeout: Duration,
-        deadline: bool,
+        _deadline: bool,
     ) -> Result<Option<Command<NX, NU>>> {
         if let Some(c) = self.receive_command()? {
             return Ok(Some(c));
         }
-        // The plant's own wait (precise under realtime's deadline).
-        self.wait_command_for(timeout, deadline)?;
+        // The plant's own wait (precise: realtime's deadline needs no other).
+        self.wait_command(timeout)?;
         Ok(self.receive_command()?)
     }
 

@@ -78,7 +78,7 @@ impl Loop<'_> {
                 }
                 None => poll,
             };
-            let w = self.ports.wait_command_for(timeout, bound_ns.is_some())?;
+            let w = self.ports.wait_command(timeout)?;
             if w == Wake::Quiet && bound_ns.is_none() {
                 if self.controller_dead(pid) {
                     return Ok(Got::ControllerDead);
@@ -110,7 +110,7 @@ impl Loop<'_> {
                 return Ok(None);
             }
             self.ports
-                .wait_command_precise(Duration::from_nanos(bound_ns - now))?;
+                .wait_command(Duration::from_nanos(bound_ns - now))?;
         }
     }
 

@@ -32,6 +32,7 @@ mod allocations;
 mod bundle;
 mod clock;
 mod error;
+mod futex_event;
 mod handshake;
 mod pooled_rc;
 pub mod ports;

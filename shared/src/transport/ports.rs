@@ -355,48 +355,6 @@ pub fn wait_on(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake>
     }
 }
 
-/// Block on `l` for at most `timeout` with a precise timeout, draining what
-/// is pending: `ppoll(2)` on the listener's socket (an hrtimer, which honours
-/// the process's timer slack) instead of the socket's `SO_RCVTIMEO`, which
-/// the kernel rounds up to jiffies (4 ms late at HZ = 250 on these VMs). For
-/// waits whose *timeout* matters: the plant's realtime command wait. The
-/// spin budget of [`set_wait_spin_us`] applies first, as in [`wait_on`].
-/// SIGINT or SIGTERM gives [`TransportError::Terminated`].
-pub fn wait_on_precise(l: &Listener<Ipc>, timeout: Duration, what: &str) -> Result<Wake> {
-    if stop_requested() {
-        return Err(TransportError::Terminated);
-    }
-    let (done, timeout) = spin(l, timeout, what)?;
-    if let Some(w) = done {
-        return Ok(w);
-    }
-    // SAFETY: the descriptor stays owned by the listener, which outlives the call.
-    let fd = unsafe { l.file_descriptor().native_handle() };
-    let mut pfd = libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs() as libc::time_t,
-        tv_nsec: timeout.subsec_nanos() as libc::c_long,
-    };
-    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-    let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-    if n < 0 {
-        return if stop_requested() {
-            Err(TransportError::Terminated)
-        } else {
-            Ok(Wake::Quiet)
-        };
-    }
-    match l.try_wait(|_| {}) {
-        Ok(0) => Ok(Wake::Quiet),
-        Ok(_) => Ok(Wake::Notified),
-        Err(e) => wait_error(e, what),
-    }
-}
-
 /// Every service of a run.
 pub struct Services<const NX: usize, const NU: usize> {
     state: PubSub<StateSample<NX, NU>>,
@@ -553,28 +511,11 @@ impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
         take(&self.command, "command")
     }
 
-    /// Wait for the controller's notification.
+    /// Wait for the controller's notification, at most `timeout`: precise to
+    /// the timer slack (the futex wait's timeout is an hrtimer, see
+    /// [`super::futex_event`]), so realtime's bound needs no wait of its own.
     pub fn wait_command(&self, timeout: Duration) -> Result<Wake> {
         wait_on(&self.from_controller, timeout, "command event")
-    }
-
-    /// [`PlantPorts::wait_command`] with a precise timeout ([`wait_on_precise`]).
-    pub fn wait_command_precise(&self, timeout: Duration) -> Result<Wake> {
-        wait_on_precise(&self.from_controller, timeout, "command event")
-    }
-
-    /// The plant's wait for a command, for the plant and for the raw ring
-    /// that measures its floor: precise when the timeout is a deadline
-    /// (realtime: the socket's own timeout is rounded up to jiffies, 4 ms,
-    /// which would hold a late tick for periods), the plain blocking wait
-    /// otherwise (lockstep: one syscall where ppoll and the drain after it
-    /// are two, 2-3 us of a 10 us tick; BENCHMARKS.md).
-    pub fn wait_command_for(&self, timeout: Duration, deadline: bool) -> Result<Wake> {
-        if deadline {
-            self.wait_command_precise(timeout)
-        } else {
-            self.wait_command(timeout)
-        }
     }
 }
 

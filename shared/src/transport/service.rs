@@ -1,16 +1,19 @@
 //! The iceoryx2 service variant used between the processes.
 
+use super::futex_event::FutexEvent;
 use super::pooled_rc::PooledRc;
 use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::service::{self, internal::ServiceInternal, ipc};
 use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
 use std::fmt::Debug;
 
-/// `ipc::Service` in every mechanism (POSIX shared memory, events, storage,
-/// monitoring), except that the reference-counted state of its ports and
+/// `ipc::Service` in every mechanism (POSIX shared memory, storage,
+/// monitoring), except two: the reference-counted state of its ports and
 /// loaned samples lives in [`PooledRc`] blocks, so a loan allocates nothing
-/// (`ipc::Service`'s `SingleThreaded` allocates one `Rc` per loan). Every
-/// process of a run must use it: ports of one variant cannot talk to another's.
+/// (`ipc::Service`'s `SingleThreaded` allocates one `Rc` per loan), and its
+/// events wake through a futex in shared memory ([`FutexEvent`]) instead of
+/// a Unix datagram socket (BENCHMARKS.md, "Wake-up path"). Every process of a
+/// run must use it: ports of one variant cannot talk to another's.
 #[derive(Debug, Clone)]
 pub struct Ipc;
 
@@ -28,7 +31,7 @@ impl service::Service for Ipc {
     type SharedMemory = <Base as service::Service>::SharedMemory;
     type ResizableSharedMemory = <Base as service::Service>::ResizableSharedMemory;
     type Connection = <Base as service::Service>::Connection;
-    type Event = <Base as service::Service>::Event;
+    type Event = FutexEvent;
     type Monitoring = <Base as service::Service>::Monitoring;
     type Reactor = <Base as service::Service>::Reactor;
     type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = PooledRc<T>;

@@ -336,13 +336,13 @@ fn a_spin_budget_takes_notifications_without_blocking_and_still_honours_the_time
         ctl.notify_plant().unwrap();
         assert_eq!(
             plant
-                .wait_command_for(Duration::from_secs(5), true)
+                .wait_command(Duration::from_secs(5))
                 .unwrap(),
             Wake::Notified
         );
         for timeout in [Duration::from_micros(300), Duration::from_millis(20)] {
             let t = std::time::Instant::now();
-            assert_eq!(plant.wait_command_for(timeout, true).unwrap(), Wake::Quiet);
+            assert_eq!(plant.wait_command(timeout).unwrap(), Wake::Quiet);
             let e = t.elapsed();
             assert!(
                 e >= timeout && e < timeout + Duration::from_millis(100),
@@ -354,6 +354,58 @@ fn a_spin_budget_takes_notifications_without_blocking_and_still_honours_the_time
         set_wait_spin_us(f64::NAN);
         assert_eq!(wait_spin_ns(), 0);
     }
+}
+
+/// The controller's ports opened on a thread of their own, which signals
+/// when they are open and then either waits for the plant's notification
+/// (returning what the wait gave) or ends without dropping them (`abandon`:
+/// as if the process had been killed with its listener in place).
+fn controller_thread(
+    id: String,
+    abandon: bool,
+    ready: std::sync::mpsc::Sender<()>,
+) -> std::thread::JoinHandle<Option<Wake>> {
+    std::thread::spawn(move || {
+        let run = Run::new(&id).unwrap();
+        let node = run.node(Role::Controller).unwrap();
+        let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
+        let ctl = ControllerPorts::<8, 3>::open(&node, &run, &limits).unwrap();
+        ready.send(()).unwrap();
+        if abandon {
+            std::mem::forget(ctl);
+            std::mem::forget(node);
+            return None;
+        }
+        Some(ctl.wait_state(Duration::from_secs(20)).unwrap())
+    })
+}
+
+#[test]
+fn a_sleeping_listener_is_woken_and_a_listener_whose_thread_died_is_not_counted() {
+    let (_files, id) = Files::fresh("futex");
+    let run = Run::new(&id).unwrap();
+    let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
+    let np = run.node(Role::Plant).unwrap();
+    let plant = PlantPorts::<8, 3>::open(&np, &run, &limits).unwrap();
+    // A listener asleep in its wait (given time to get there) is woken by a
+    // notifier of another thread: the notifier's FUTEX_WAKE path.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let waiting = controller_thread(id.clone(), false, tx);
+    rx.recv().unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    assert_eq!(plant.notify_controller().unwrap(), 1);
+    assert_eq!(waiting.join().unwrap(), Some(Wake::Notified));
+    // Its ports were dropped: nobody listens any more.
+    assert_eq!(plant.notify_controller().unwrap(), 0);
+    // A listener whose thread ended without dropping it (its process killed,
+    // not yet cleaned up, still in the service's registry) is seen as gone
+    // at the next notify: the plant's dead-peer detection.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let gone = controller_thread(id.clone(), true, tx);
+    rx.recv().unwrap();
+    assert_eq!(gone.join().unwrap(), None);
+    assert_eq!(plant.connections().state_listeners, 1);
+    assert_eq!(plant.notify_controller().unwrap(), 0);
 }
 
 #[test]
