@@ -353,7 +353,7 @@ fn ring_row(
         busy_polling: Some(busy),
         bytes_per_message: Some(json!({
             "sample": c.sample_bytes as f64 / c.samples.max(1) as f64,
-            "command": p.command_bytes as f64 / p.commands.max(1) as f64,
+            "command": p.command_bytes as f64 / p.commands_taken.max(1) as f64,
         })),
         note: format!(
             "3 processes, {what}, no computation; {} flow wait(s), {} overrun(s); controller answered {}, analyzer took {} samples and {} commands",

@@ -93,9 +93,12 @@ pub struct RingPlantReport {
     pub wall_s: f64,
     /// CPU time of the tick loop, tick 0 to the last sample [s].
     pub loop_cpu_s: f64,
-    /// Commands received for their tick, and their bytes as they came off the transport.
+    /// Commands received for their tick.
     pub commands: u64,
-    /// See `commands`.
+    /// Every command taken off the transport (late ones of a missed tick too),
+    /// and their bytes as they came off it.
+    pub commands_taken: u64,
+    /// See `commands_taken`.
     pub command_bytes: u64,
     /// Sample published -> its command received by the plant.
     pub round_trip: Dist,
@@ -313,7 +316,9 @@ fn plant<const NX: usize, const NU: usize>(
                 break None;
             }
             let left = Duration::from_nanos((bound - now).min(1_000_000_000));
-            match link.next_command(left, realtime)? {
+            let c = link.next_command(left, realtime)?;
+            r.commands_taken += u64::from(c.is_some());
+            match c {
                 Some(c) if c.tick == k && c.phase != phase::EPISODE_END => {
                     r.commands += 1;
                     break Some((c, monotonic_ns()));
@@ -351,7 +356,7 @@ fn plant<const NX: usize, const NU: usize>(
     r.loop_cpu_s = process_usage().0 - cpu0;
     r.command_bytes = link
         .received_bytes()
-        .unwrap_or(r.commands * size_of::<Command<NX, NU>>() as u64);
+        .unwrap_or(r.commands_taken * size_of::<Command<NX, NU>>() as u64);
     r.round_trip = Dist::of(&rt, period_ns);
     r.plant_to_controller = Dist::of(&p2c, period_ns);
     r.controller_to_plant = Dist::of(&c2p, period_ns);

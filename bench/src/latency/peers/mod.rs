@@ -219,7 +219,8 @@ pub struct WireLink<const NX: usize, const NU: usize> {
     commands: VecDeque<Command<NX, NU>>,
     /// Plant: the analyzer's progress.
     progress: Option<u64>,
-    /// Bytes of the samples (controller, analyzer) or commands (plant) taken.
+    /// Bytes of the samples (controller, analyzer) or commands (plant) taken
+    /// (the plant's: those `next_command` returned, not those still queued).
     received: u64,
 }
 
@@ -277,8 +278,8 @@ impl<const NX: usize, const NU: usize> WireLink<NX, NU> {
         };
         let m = &self.buf[..n];
         if n == size_of::<Command<NX, NU>>() {
+            // Its bytes count when the plant takes it (`next_command`).
             self.commands.push_back(read(m));
-            self.received += n as u64;
         } else if n == size_of::<Report>() {
             let r: Report = read(m);
             self.progress = Some(self.progress.unwrap_or(0).max(r.analyzed));
@@ -342,6 +343,7 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for WireLink<NX, NU> {
         let waits = Waits::new(timeout, deadline);
         loop {
             if let Some(c) = self.commands.pop_front() {
+                self.received += size_of::<Command<NX, NU>>() as u64;
                 return Ok(Some(c));
             }
             let Some(wait) = waits.next() else {
