@@ -46,16 +46,10 @@ use std::time::{Duration, Instant};
 
 /// The event of [`super::Ipc`]: iceoryx2's counting bit set of event ids in
 /// POSIX shared memory, woken through [`FutexMgmt`].
-pub type FutexEvent = EventImpl<
-    RelocatableCountingBitSet,
-    FutexMgmt,
-    Storage,
-    FutexNotifier,
-    FutexListener,
->;
+pub type FutexEvent =
+    EventImpl<RelocatableCountingBitSet, FutexMgmt, Storage, FutexNotifier, FutexListener>;
 
-type Storage =
-    posix_shared_memory::Storage<State<RelocatableCountingBitSet, FutexMgmt>>;
+type Storage = posix_shared_memory::Storage<State<RelocatableCountingBitSet, FutexMgmt>>;
 
 /// No notification pending, the listener is not asleep.
 const IDLE: u32 = 0;

@@ -335,9 +335,7 @@ fn a_spin_budget_takes_notifications_without_blocking_and_still_honours_the_time
         // The plant's precise command wait polls within the same budget.
         ctl.notify_plant().unwrap();
         assert_eq!(
-            plant
-                .wait_command(Duration::from_secs(5))
-                .unwrap(),
+            plant.wait_command(Duration::from_secs(5)).unwrap(),
             Wake::Notified
         );
         for timeout in [Duration::from_micros(300), Duration::from_millis(20)] {
