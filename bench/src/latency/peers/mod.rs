@@ -439,6 +439,11 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for WireLink<NX, NU>
     }
 
     fn send_report(&mut self, r: &Report) -> Result<()> {
-        self.wire.send(Role::Plant, bytes_of(r))
+        // The plant ends at its last sample without waiting for reports, so
+        // a report of a batch before the last may find it gone (a Unix
+        // datagram is then refused); the iceoryx2 ring likewise ignores a
+        // report notification that reaches no one.
+        let _ = self.wire.send(Role::Plant, bytes_of(r));
+        Ok(())
     }
 }
