@@ -6,7 +6,8 @@
 //!    sends its system's payload sizes ([`payload`]).
 //! 1. (a) `raw_ring`: three processes (`refspread latency-node`, [`ring`])
 //!    with the pipeline's ports, payloads, buffer sizes and event wake-ups,
-//!    but no computation.
+//!    but no computation; then its peers (`uds`, `udp`, `zenoh`, `zenoh_shm`:
+//!    [`peers`]), the same loops over other transports.
 //! 2. (b) `timer_only`: the timer-only loop at the same rate
 //!    ([`refspread::transport::timer_floor`]), the OS floor of realtime pacing.
 //! 3. (c) `in_process`: the plant, controller and analyzer components on
@@ -55,6 +56,9 @@ invocation, with the same rate, pacing and CPU placement for all:\n\n  \
 (a) raw_ring    three processes with the pipeline's iceoryx2 ports, payloads (StateSample<NX,NU>, \
 Command<NX,NU> of the scenario's system: NX = 8, NU = 3 for the plank-block), buffers and event \
 wake-ups, but no computation (the IPC floor)\n  \
+(a') peers      the same three nodes, bytes, pacing and pinning over other transports (--peers): uds (Unix \
+datagram sockets), udp (UDP on loopback), zenoh (peer mode, TCP on loopback), zenoh_shm (zenoh's \
+shared memory); each with its CPU per round trip per process, and the pipeline's p50/p99 ratios to it\n  \
 (b) timer_only  a loop that only waits for the absolute deadlines at --rate (the OS floor of \
 realtime pacing: sleep, then spin the last --spin-us)\n  \
 (c) in_process  plant, controller and analyzer on three threads over crossbeam channels\n  \
