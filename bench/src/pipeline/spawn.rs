@@ -383,6 +383,11 @@ impl Children {
                 }
                 Err(mpsc::RecvTimeoutError::Timeout) => {
                     if stop_requested() {
+                        // A stop request reaches every child at once, as
+                        // Ctrl-C in a terminal does: with the plant stopped
+                        // first, a controller or analyzer could find the plant
+                        // gone before its own SIGTERM and report that instead.
+                        self.signal(libc::SIGTERM, None);
                         self.stop_all();
                         return Waited::Interrupted(self.ended.clone());
                     }
