@@ -368,6 +368,11 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
                     let alive = eps.allocs.exclude(|| {
                         matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
                     });
+                    if !alive && stop_requested() {
+                        // The launcher stops every process at once: a plant
+                        // that went first is the stop, not a fault.
+                        break Err(TransportError::Terminated);
+                    }
                     if !alive {
                         noticed = Some(monotonic_ns());
                         // Remove what the dead plant left, so the next start finds a clean run.

@@ -23,7 +23,7 @@ use refspread::bundle::LoadedBundle;
 use refspread::control::ControllerKind;
 use refspread::transport::{
     ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TickAllocations, TransportError, Wake, open_bundle, pin_or_say, process_usage,
+    TickAllocations, TransportError, Wake, open_bundle, pin_or_say, process_usage, stop_requested,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -207,6 +207,11 @@ fn serve<'b>(
                 })
             {
                 report.ended_ns = monotonic_ns();
+                if stop_requested() {
+                    // The launcher stops every process at once: a plant that
+                    // went first is the stop, not a fault.
+                    return Err(TransportError::Terminated);
+                }
                 // Remove what the dead plant left, so the next start finds a clean run.
                 run.cleanup_dead_nodes_logged("controller");
                 let at = last.map_or("before its first sample".to_owned(), |(e, t)| {
