@@ -39,11 +39,7 @@ impl<'b, const NX: usize, const NU: usize> ClassicController<'b, NX, NU> {
         s: &StateSample<NX, NU>,
         received_ns: u64,
     ) -> Result<Command<NX, NU>, WireError> {
-        if let Err(e) = crate::check_order(self.bundle, self.last_tick, s) {
-            self.rejected += 1;
-            return Err(e);
-        }
-        self.last_tick = Some(s.tick);
+        crate::admit(self.bundle, &mut self.last_tick, &mut self.rejected, s)?;
         let seg = self.bundle.nominal_segment(s.t);
         let x = SVector::<f64, NX>::from_row_slice(&s.x);
         let e = x - self.bundle.alpha(seg, s.tick);

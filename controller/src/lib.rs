@@ -64,11 +64,7 @@ impl<'b, const NX: usize, const NU: usize> Controller<'b, NX, NU> {
         s: &StateSample<NX, NU>,
         received_ns: u64,
     ) -> Result<Command<NX, NU>, WireError> {
-        if let Err(e) = check_order(self.bundle, self.last_tick, s) {
-            self.rejected += 1;
-            return Err(e);
-        }
-        self.last_tick = Some(s.tick);
+        admit(self.bundle, &mut self.last_tick, &mut self.rejected, s)?;
         let x = SVector::<f64, NX>::from_row_slice(&s.x);
         let (phase, key, e_r, feedback) =
             match HybridClock::phase_of(self.bundle.events(), s.macro_index, Mode(s.mode)) {
@@ -108,6 +104,22 @@ impl<'b, const NX: usize, const NU: usize> Controller<'b, NX, NU> {
         cmd.e_r.copy_from_slice(e_r.as_slice());
         Ok(cmd)
     }
+}
+
+/// Admit sample `s` to a controller that last answered `last_tick`: a
+/// refused sample is counted in `rejected`, an admitted one becomes the last.
+fn admit<const NX: usize, const NU: usize>(
+    bundle: &LoadedBundle<NX, NU>,
+    last_tick: &mut Option<u64>,
+    rejected: &mut u64,
+    s: &StateSample<NX, NU>,
+) -> Result<(), WireError> {
+    if let Err(e) = check_order(bundle, *last_tick, s) {
+        *rejected += 1;
+        return Err(e);
+    }
+    *last_tick = Some(s.tick);
+    Ok(())
 }
 
 /// A sample a controller may answer: well-formed, after the last one it
