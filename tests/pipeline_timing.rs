@@ -7,35 +7,32 @@ use crate::pipeline_support::{EXE, Guard, bundle_in, in_process_digests, plant_t
 use crate::util::scenario_file;
 use std::time::Duration;
 
+/// `refspread run --json` of the thesis scenario cut to tf = 1.5 s, with
+/// `extra`, under `g`: its output directory and its JSON.
+fn short_run(g: &mut Guard, tag: &str, extra: &[&str]) -> (std::path::PathBuf, serde_json::Value) {
+    let id = g.run_id(tag);
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let sc = scenario_file(&g.dir, "short", &[("tf = ", "tf = 1.5")]);
+    let mut args = vec!["run", "--run-id", &id, "--out", &out_s, "--scenario", &sc];
+    args.extend_from_slice(extra);
+    let j = g
+        .run("launcher", &args, Duration::from_secs(120))
+        .ok()
+        .json();
+    (out, j)
+}
+
 /// A realtime run of 1.5 s (the impacts at 1.05 / 1.12 s are inside), replayed.
 #[test]
 fn a_realtime_run_feels_its_measured_latency_and_replays_bit_for_bit() {
     let mut g = Guard::new("tm-rt");
-    let id = g.run_id("tmrt");
-    let out = g.dir.join("out");
+    let (out, j) = short_run(
+        &mut g,
+        "tmrt",
+        &["--pacing", "realtime", "--inject", "200us", "--json"],
+    );
     let out_s = out.to_string_lossy().into_owned();
-    let sc = scenario_file(&g.dir, "short", &[("tf = ", "tf = 1.5")]);
-    let j = g
-        .run(
-            "launcher",
-            &[
-                "run",
-                "--run-id",
-                &id,
-                "--out",
-                &out_s,
-                "--scenario",
-                &sc,
-                "--pacing",
-                "realtime",
-                "--inject",
-                "200us",
-                "--json",
-            ],
-            Duration::from_secs(120),
-        )
-        .ok()
-        .json();
     assert_eq!(j["apply_at"], "arrival", "{j}");
     assert_eq!(j["inject"], "200us");
     // Every command acted at its measured arrival plus the injected 200 us.
@@ -100,39 +97,26 @@ fn a_realtime_run_feels_its_measured_latency_and_replays_bit_for_bit() {
 #[test]
 fn lockstep_with_injected_jitter_loss_and_the_classic_controller_matches_in_process() {
     let mut g = Guard::new("tm-ls");
-    let id = g.run_id("tmls");
-    let out = g.dir.join("out");
+    let (out, j) = short_run(
+        &mut g,
+        "tmls",
+        &[
+            "--eps",
+            "0.1",
+            "--controller",
+            "classic",
+            "--inject",
+            "1ms+exp:500us",
+            "--loss",
+            "0.1",
+            "--timing-seed",
+            "7",
+            "--episodes",
+            "2",
+            "--json",
+        ],
+    );
     let out_s = out.to_string_lossy().into_owned();
-    let sc = scenario_file(&g.dir, "short", &[("tf = ", "tf = 1.5")]);
-    let j = g
-        .run(
-            "launcher",
-            &[
-                "run",
-                "--run-id",
-                &id,
-                "--out",
-                &out_s,
-                "--scenario",
-                &sc,
-                "--eps",
-                "0.1",
-                "--controller",
-                "classic",
-                "--inject",
-                "1ms+exp:500us",
-                "--loss",
-                "0.1",
-                "--timing-seed",
-                "7",
-                "--episodes",
-                "2",
-                "--json",
-            ],
-            Duration::from_secs(120),
-        )
-        .ok()
-        .json();
     assert_eq!(j["bit_identical_to_in_process"], true, "{j}");
     assert_eq!(j["controller"], "classic");
     let lost = j["lost_commands"].as_u64().unwrap();
