@@ -43,21 +43,7 @@ pub(super) fn validate(s: &Scenario, origin: &str) -> Result<(), ScenarioError> 
     }
 
     let r = &s.reference;
-    c.finite("reference.t0", r.t0)?;
-    c.finite("reference.tau", r.tau)?;
-    c.finite("reference.tf", r.tf)?;
-    if r.tau <= r.t0 {
-        return Err(c.fail(
-            "reference.tau",
-            format!("must be > reference.t0 = {} (got {})", r.t0, r.tau),
-        ));
-    }
-    if r.tf <= r.tau {
-        return Err(c.fail(
-            "reference.tf",
-            format!("must be > reference.tau = {} (got {})", r.tau, r.tf),
-        ));
-    }
+    c.timeline(r.t0, r.tau, r.tf)?;
 
     // Contact height of the block's centre over the plank's axis, and the
     // stretch of plank the block's centre can be on.
@@ -126,6 +112,27 @@ impl Checker<'_> {
         } else {
             Err(self.fail(key, format!("must be a finite number (got {v})")))
         }
+    }
+
+    /// `reference.t0 < reference.tau < reference.tf`, all finite: one
+    /// nominal event inside the horizon (Section 3.1).
+    pub(super) fn timeline(&self, t0: f64, tau: f64, tf: f64) -> Result<(), ScenarioError> {
+        self.finite("reference.t0", t0)?;
+        self.finite("reference.tau", tau)?;
+        self.finite("reference.tf", tf)?;
+        if tau <= t0 {
+            return Err(self.fail(
+                "reference.tau",
+                format!("must be > reference.t0 = {t0} (got {tau})"),
+            ));
+        }
+        if tf <= tau {
+            return Err(self.fail(
+                "reference.tf",
+                format!("must be > reference.tau = {tau} (got {tf})"),
+            ));
+        }
+        Ok(())
     }
 
     pub(super) fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {

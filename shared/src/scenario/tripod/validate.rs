@@ -39,21 +39,7 @@ pub(super) fn validate(s: &TripodScenario, origin: &str) -> Result<(), ScenarioE
     principal_inertia(&c, "plank.inertia", &p.inertia)?;
 
     let r = &s.reference;
-    c.finite("reference.t0", r.t0)?;
-    c.finite("reference.tau", r.tau)?;
-    c.finite("reference.tf", r.tf)?;
-    if r.tau <= r.t0 {
-        return Err(c.fail(
-            "reference.tau",
-            format!("must be > reference.t0 = {} (got {})", r.t0, r.tau),
-        ));
-    }
-    if r.tf <= r.tau {
-        return Err(c.fail(
-            "reference.tf",
-            format!("must be > reference.tau = {} (got {})", r.tau, r.tf),
-        ));
-    }
+    c.timeline(r.t0, r.tau, r.tf)?;
     let tripod = Tripod::from_scenario(s);
     let st = &r.start;
     for (key, v) in [
