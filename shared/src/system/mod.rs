@@ -135,6 +135,10 @@ pub trait System<const NQ: usize, const NX: usize, const NC: usize, const NU: us
     fn control(s: &Self::Scenario) -> ControlSettings;
     /// The perturbation direction and `eps` of `[perturbation]`.
     fn perturbation(s: &Self::Scenario) -> ([f64; NX], f64);
+    /// The two built-in perturbation directions `(d_1, d_2)` that a seeded
+    /// perturbation (`--perturb-seed`: soak and timing-study episodes)
+    /// blends, `a d_1 + (1 - a) d_2`.
+    fn seeded_directions() -> [[f64; NX]; 2];
     /// The scenario's canonical JSON (parses back into the same scenario).
     fn canonical_json(s: &Self::Scenario) -> String;
     /// Its hash (names and validates Bundles).

@@ -5,7 +5,7 @@ use super::{ControlSettings, SetupError, System, SystemId};
 use crate::model::PlankBlock;
 use crate::reference::ExtendedReference;
 use crate::reference::plank_block::{ImpactSummary, PlankBlockGains, PlankBlockModel, design};
-use crate::scenario::{ModelVariant, Scenario, SystemScenario};
+use crate::scenario::{Case, ModelVariant, Scenario, SystemScenario};
 
 /// The plank-block (`system = "plank-block"`, `model = "plank-block"`).
 #[derive(Debug, Clone, Copy)]
@@ -53,6 +53,11 @@ impl System<4, 8, 2, 3> for PlankBlockSystem {
 
     fn perturbation(s: &Scenario) -> ([f64; 8], f64) {
         (s.perturbation.direction, s.perturbation.eps)
+    }
+
+    /// (5.27) and (5.32).
+    fn seeded_directions() -> [[f64; 8]; 2] {
+        [Case::Case1.direction(), Case::Case3.direction()]
     }
 
     fn canonical_json(s: &Scenario) -> String {

@@ -4,7 +4,7 @@ use super::{ControlSettings, SetupError, System, SystemId};
 use crate::model::Tripod;
 use crate::reference::ExtendedReference;
 use crate::reference::tripod::{TripodGains, TripodImpact, TripodModel, design};
-use crate::scenario::{SystemScenario, TripodScenario};
+use crate::scenario::{SystemScenario, TripodCase, TripodScenario};
 
 /// The tripod on a plank (`system = "tripod"`).
 #[derive(Debug, Clone, Copy)]
@@ -48,6 +48,14 @@ impl System<7, 14, 3, 6> for TripodSystem {
 
     fn perturbation(s: &TripodScenario) -> ([f64; 14], f64) {
         (s.perturbation.direction, s.perturbation.eps)
+    }
+
+    /// `tcase1` (rolled) and `tcase3` (mixed).
+    fn seeded_directions() -> [[f64; 14]; 2] {
+        [
+            TripodCase::TCase1.direction(),
+            TripodCase::TCase3.direction(),
+        ]
     }
 
     fn canonical_json(s: &TripodScenario) -> String {
