@@ -27,7 +27,7 @@ mod view;
 pub use build::{BuildOptions, build};
 pub use error::BundleError;
 pub use file::{TRAILER_LEN, TRAILER_MAGIC, bundle_file_name, content_hash};
-pub use view::{LoadedBundle, LocalTick, RELEASE_EVERY};
+pub use view::{BundleFile, BundleHeader, LoadedBundle, LocalTick, RELEASE_EVERY};
 
 use rkyv::{Archive, Deserialize, Serialize};
 

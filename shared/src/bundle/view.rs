@@ -87,33 +87,33 @@ pub struct LocalTick<const NX: usize, const NU: usize> {
     pub b: TickTransition<NX, NU>,
 }
 
-/// A validated Bundle for a system with `NX` states and `NU` inputs.
-pub struct LoadedBundle<const NX: usize, const NU: usize> {
+/// A Bundle file whose checksum matched, not yet validated for a system:
+/// its header ([`BundleFile::header`]) names the system and its sizes, so
+/// that a process can choose the system before it reads the tables
+/// ([`BundleFile::load`]).
+pub struct BundleFile {
     backing: Backing,
     path: String,
     hash: u64,
-    keys: Vec<SegmentKey>,
-    /// Row length of each segment's tick table.
-    rows: Vec<usize>,
-    events: Vec<NominalEvent>,
-    jumps: Vec<EventGains<NX>>,
-    ticks: u32,
-    t0: f64,
-    h: f64,
-    ff_dt: f64,
-    ff_knots: u32,
 }
 
-fn read<const N: usize>(v: &[f64_le], at: usize) -> SVector<f64, N> {
-    SVector::from_fn(|i, _| v[at + i].to_native())
+/// What a Bundle's header says about the system it was built for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BundleHeader {
+    /// The registered system's name (`Bundle::model`).
+    pub model: String,
+    /// State dimension.
+    pub nx: u32,
+    /// Input dimension.
+    pub nu: u32,
+    /// Number of guards.
+    pub nc: u32,
+    /// Hash of the scenario it was built from.
+    pub scenario_hash: u64,
 }
 
-fn read_matrix<const R: usize, const C: usize>(v: &[f64_le], at: usize) -> SMatrix<f64, R, C> {
-    SMatrix::from_fn(|r, c| v[at + r * C + c].to_native())
-}
-
-impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
-    /// Memory-map and validate a Bundle file, through a sealed copy.
+impl BundleFile {
+    /// Memory-map a Bundle file through a sealed copy, and check its checksum.
     ///
     /// A mapping of the file itself would see every later write to it, and
     /// a truncation would turn reads of the validated bytes into SIGBUS:
@@ -150,9 +150,80 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
         })?;
         // SAFETY: the mapping is read-only and shared, of a file sealed
         // against writing, shrinking and growing: its bytes, validated
-        // below, cannot change while mapped.
+        // in `header` and `load`, cannot change while mapped.
         let map = unsafe { memmap2::Mmap::map(&sealed) }.map_err(io)?;
-        Self::validate(Backing::Map(map), name, hash)
+        Ok(Self {
+            backing: Backing::Map(map),
+            path: name,
+            hash,
+        })
+    }
+
+    /// The system it was built for (rkyv-validated; nothing else is read).
+    pub fn header(&self) -> Result<BundleHeader, BundleError> {
+        let b = access(&self.backing, &self.path)?;
+        Ok(BundleHeader {
+            model: b.model.as_str().to_owned(),
+            nx: b.nx.to_native(),
+            nu: b.nu.to_native(),
+            nc: b.nc.to_native(),
+            scenario_hash: b.scenario_hash.to_native(),
+        })
+    }
+
+    /// Where it came from.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// Validate it as the Bundle of a system with `NX` states and `NU` inputs.
+    pub fn load<const NX: usize, const NU: usize>(
+        self,
+    ) -> Result<LoadedBundle<NX, NU>, BundleError> {
+        LoadedBundle::validate(self.backing, self.path, self.hash)
+    }
+}
+
+/// The archive of `backing` (without its checksum trailer), rkyv-validated.
+fn access<'a>(backing: &'a Backing, path: &str) -> Result<&'a ArchivedBundle, BundleError> {
+    let all = backing.bytes();
+    let bytes = &all[..all.len() - super::file::TRAILER_LEN];
+    rkyv::access::<ArchivedBundle, rkyv::rancor::Error>(bytes).map_err(|e| BundleError::Corrupt {
+        path: path.to_owned(),
+        reason: e.to_string(),
+    })
+}
+
+/// A validated Bundle for a system with `NX` states and `NU` inputs.
+pub struct LoadedBundle<const NX: usize, const NU: usize> {
+    backing: Backing,
+    path: String,
+    hash: u64,
+    keys: Vec<SegmentKey>,
+    /// Row length of each segment's tick table.
+    rows: Vec<usize>,
+    events: Vec<NominalEvent>,
+    jumps: Vec<EventGains<NX>>,
+    ticks: u32,
+    t0: f64,
+    h: f64,
+    ff_dt: f64,
+    ff_knots: u32,
+}
+
+fn read<const N: usize>(v: &[f64_le], at: usize) -> SVector<f64, N> {
+    SVector::from_fn(|i, _| v[at + i].to_native())
+}
+
+fn read_matrix<const R: usize, const C: usize>(v: &[f64_le], at: usize) -> SMatrix<f64, R, C> {
+    SMatrix::from_fn(|r, c| v[at + r * C + c].to_native())
+}
+
+impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
+    /// Memory-map and validate a Bundle file ([`BundleFile::open`], then
+    /// [`BundleFile::load`]).
+    pub fn open(path: &Path) -> Result<Self, BundleError> {
+        BundleFile::open(path)?.load()
     }
 
     /// Validate an in-memory Bundle (the in-process runner's path).
@@ -178,14 +249,7 @@ impl<const NX: usize, const NU: usize> LoadedBundle<NX, NU> {
 
     /// Validate bytes whose checksum trailer matched `hash`.
     fn validate(backing: Backing, path: String, hash: u64) -> Result<Self, BundleError> {
-        let all = backing.bytes();
-        let bytes = &all[..all.len() - super::file::TRAILER_LEN];
-        let b = rkyv::access::<ArchivedBundle, rkyv::rancor::Error>(bytes).map_err(|e| {
-            BundleError::Corrupt {
-                path: path.clone(),
-                reason: e.to_string(),
-            }
-        })?;
+        let b = access(&backing, &path)?;
         let bad = |what: String| BundleError::Inconsistent {
             path: path.clone(),
             what,

@@ -43,6 +43,7 @@
 //!   sign error). Default `"corrected"`.
 
 mod case;
+mod overrides;
 mod raw;
 mod system;
 mod tripod;

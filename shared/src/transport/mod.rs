@@ -43,7 +43,10 @@ mod timer_floor;
 mod zenoh_link;
 
 pub use allocations::{CountingAllocator, TickAllocations, thread_allocations};
-pub use bundle::{open_bundle, scenario_from_json, scenario_of};
+pub use bundle::{
+    BundleVisitor, open_bundle, scenario_from_json, scenario_of, system_of,
+    system_scenario_from_json, with_bundle,
+};
 pub use clock::{
     allowed_cpus, pin_or_say, pin_to_cpu, set_timer_slack_ns, sleep_until_ns, wait_until_ns,
 };

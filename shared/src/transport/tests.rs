@@ -435,3 +435,52 @@ fn pinning_to_a_cpu_beyond_the_cpu_set_is_an_error_not_a_panic() {
     assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput, "{e}");
     assert!(pin_to_cpu(usize::MAX).is_err());
 }
+
+/// A system chooser that reports what it was handed.
+struct Which;
+
+impl BundleVisitor for Which {
+    type Output = (&'static str, usize, usize);
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        _: crate::bundle::LoadedBundle<NX, NU>,
+        _: Y::Scenario,
+    ) -> Result<Self::Output>
+    where
+        Y: crate::system::System<NQ, NX, NC, NU>,
+    {
+        Ok((Y::ID.name(), NX, NU))
+    }
+}
+
+#[test]
+fn a_bundle_header_chooses_its_system_and_a_foreign_or_missized_one_is_refused() {
+    let dir = std::env::temp_dir().join(unique("header"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = crate::scenario::Scenario::builtin("thesis").unwrap();
+    let bundle = crate::system::PlankBlockSetup::new(&scenario)
+        .unwrap()
+        .bundle();
+    let write = |name: &str, b: &crate::bundle::Bundle| {
+        let p = dir.join(name);
+        b.write(&p).unwrap();
+        p
+    };
+    let good = write("good.rkyv", &bundle);
+    assert_eq!(with_bundle(&good, Which).unwrap(), ("plank-block", 8, 3));
+    let mut foreign = bundle.clone();
+    foreign.model = "unicycle".into();
+    let e = with_bundle(&write("foreign.rkyv", &foreign), Which).unwrap_err();
+    assert!(e.to_string().contains("\"unicycle\""), "{e}");
+    assert!(
+        e.to_string().contains("tripod"),
+        "names the known systems: {e}"
+    );
+    // A plank-block Bundle relabelled as the tripod: its sizes are not the tripod's.
+    let mut relabelled = bundle;
+    relabelled.model = "tripod".into();
+    let e = with_bundle(&write("relabelled.rkyv", &relabelled), Which).unwrap_err();
+    assert!(e.to_string().contains("nx=14"), "{e}");
+    assert!(e.to_string().contains("nx=8"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
