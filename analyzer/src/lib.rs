@@ -76,9 +76,6 @@ pub struct Analyzer<'b, const NX: usize, const NU: usize> {
     reinitialized: u32,
 }
 
-/// The plank-block analyzer.
-pub type PlankBlockAnalyzer<'b> = Analyzer<'b, 8, 3>;
-
 impl<'b, const NX: usize, const NU: usize> Analyzer<'b, NX, NU> {
     /// An analyzer; `period_ns` enables coordinated-omission correction of
     /// the round trip (realtime pacing).

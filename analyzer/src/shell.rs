@@ -1,7 +1,9 @@
-//! The analyzer process: the [`PlankBlockAnalyzer`] component behind iceoryx2.
+//! The analyzer process: the [`crate::Analyzer`] component behind
+//! iceoryx2, for the system its Bundle's header names.
 //!
 //! How it works:
-//! 1. Load the Bundle, announce the Hello, wait for the plant's and refuse a
+//! 1. Load the Bundle (choosing the registered system its header names),
+//!    announce the Hello, wait for the plant's and refuse a
 //!    mismatch; the plant's Hello gives the pacing (realtime enables
 //!    coordinated-omission correction of the round trip at the control
 //!    period) and the number of episodes.
@@ -18,12 +20,14 @@
 //!    `trace.csv` ([`TraceFile`]) gets each episode's rows when it ends.
 
 use crate::output::{latency_plot, latency_table, write_hgrm_files};
-use crate::{Counters, Hop, Percentiles, PlankBlockAnalyzer, Summary, TraceFile};
+use crate::{Analyzer, Counters, Hop, Percentiles, Summary, TraceFile};
 use refspread::bundle::LoadedBundle;
+use refspread::scenario::UnspecifiedStrategy;
+use refspread::system::System;
 use refspread::transport::{
-    AnalyzerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TickAllocations, TransportError, Wake, default_out_dir, open_bundle, pin_or_say, process_usage,
-    stop_requested, thread_allocations,
+    AnalyzerPorts, BundleVisitor, Handshake, Identity, Limits, Pacing, PeerState, Result, Role,
+    Run, TickAllocations, TransportError, Wake, default_out_dir, pin_or_say, process_usage,
+    stop_requested, thread_allocations, with_bundle,
 };
 use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
 use std::collections::BTreeMap;
@@ -118,12 +122,12 @@ pub struct AnalyzerReport {
     pub files: Vec<String>,
 }
 
-struct Episodes<'b> {
-    bundle: &'b LoadedBundle<8, 3>,
-    an: PlankBlockAnalyzer<'b>,
+struct Episodes<'b, const NX: usize, const NU: usize> {
+    bundle: &'b LoadedBundle<NX, NU>,
+    an: Analyzer<'b, NX, NU>,
     sample_episode: u32,
     cmd_episode: u32,
-    peek: Option<Command<8, 3>>,
+    peek: Option<Command<NX, NU>>,
     finished: Vec<(Summary, Counters)>,
     /// Where `trace.csv` goes, and the file once the first episode ended.
     out: PathBuf,
@@ -135,9 +139,9 @@ struct Episodes<'b> {
     allocs: TickAllocations,
 }
 
-impl<'b> Episodes<'b> {
+impl<'b, const NX: usize, const NU: usize> Episodes<'b, NX, NU> {
     /// Feed queued commands of the current episode with tick below `upto`.
-    fn feed_commands(&mut self, ports: &AnalyzerPorts<8, 3>, upto: Option<u64>) -> Result<()> {
+    fn feed_commands(&mut self, ports: &AnalyzerPorts<NX, NU>, upto: Option<u64>) -> Result<()> {
         loop {
             let c = match self.peek.take() {
                 Some(c) => c,
@@ -194,7 +198,7 @@ impl<'b> Episodes<'b> {
     /// Drain both streams; returns (samples processed, run over).
     fn pump(
         &mut self,
-        ports: &AnalyzerPorts<8, 3>,
+        ports: &AnalyzerPorts<NX, NU>,
         episodes: u32,
         run: &str,
     ) -> Result<(usize, bool)> {
@@ -304,8 +308,40 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
         .out
         .clone()
         .unwrap_or_else(|| default_out_dir(run.id()));
-    let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
-    let id = Identity::of(&bundle);
+    with_bundle(&args.bundle, Serve { args, run, out })
+}
+
+/// The analyzer's work once the system is known.
+struct Serve<'a> {
+    args: &'a AnalyzerArgs,
+    run: Run,
+    out: PathBuf,
+}
+
+impl BundleVisitor for Serve<'_> {
+    type Output = AnalyzerReport;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        bundle: LoadedBundle<NX, NU>,
+        scenario: Y::Scenario,
+    ) -> Result<AnalyzerReport>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        let strategy = Y::control(&scenario).unspecified;
+        serve(self.args, &self.run, &self.out, &bundle, strategy)
+    }
+}
+
+/// Analyze one connection's samples and commands on the Bundle.
+fn serve<const NX: usize, const NU: usize>(
+    args: &AnalyzerArgs,
+    run: &Run,
+    out: &Path,
+    bundle: &LoadedBundle<NX, NU>,
+    strategy: UnspecifiedStrategy,
+) -> Result<AnalyzerReport> {
+    let id = Identity::of(bundle);
     std::fs::create_dir_all(&out).map_err(io_err(&out))?;
     let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Analyzer)?;
@@ -318,19 +354,18 @@ fn session(args: &AnalyzerArgs) -> Result<AnalyzerReport> {
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
-    let ports = AnalyzerPorts::<8, 3>::open(&node, &run, &limits)?;
+    let ports = AnalyzerPorts::<NX, NU>::open(&node, run, &limits)?;
     hs.announce(hello_state::READY)?;
 
     let period = (pacing == Pacing::Realtime).then(|| (1e9 / id.rate_hz).round() as u64);
-    let strategy = scenario.control.unspecified;
     let mut eps = Episodes {
-        bundle: &bundle,
-        an: PlankBlockAnalyzer::new(&bundle, period, strategy),
+        bundle,
+        an: Analyzer::new(bundle, period, strategy),
         sample_episode: 1,
         cmd_episode: 1,
         peek: None,
         finished: vec![],
-        out: out.clone(),
+        out: out.to_path_buf(),
         trace: None,
         stray: 0,
         samples: 0,

@@ -43,9 +43,6 @@ pub struct Controller<'b, const NX: usize, const NU: usize> {
     pub rejected: u64,
 }
 
-/// The plank-block controller.
-pub type PlankBlockController<'b> = Controller<'b, 8, 3>;
-
 impl<'b, const NX: usize, const NU: usize> Controller<'b, NX, NU> {
     /// A controller reading `bundle`.
     pub fn new(bundle: &'b LoadedBundle<NX, NU>, strategy: UnspecifiedStrategy) -> Self {

@@ -1,7 +1,9 @@
-//! The controller process: the [`PlankBlockController`] component behind iceoryx2.
+//! The controller process: the [`crate::Controller`] component behind
+//! iceoryx2, for the system its Bundle's header names.
 //!
 //! How it works:
-//! 1. Load the Bundle, announce the Hello and wait for the plant's; refuse a
+//! 1. Load the Bundle (choosing the registered system its header names),
+//!    announce the Hello and wait for the plant's; refuse a
 //!    plant whose scenario, Bundle, schema or version differ (exit code 2).
 //! 2. Open the data ports with the limits the plant's Hello implies and
 //!    announce READY.
@@ -21,9 +23,12 @@
 use crate::AnyController;
 use refspread::bundle::LoadedBundle;
 use refspread::control::ControllerKind;
+use refspread::scenario::UnspecifiedStrategy;
+use refspread::system::System;
 use refspread::transport::{
-    ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role, Run,
-    TickAllocations, TransportError, Wake, open_bundle, pin_or_say, process_usage, stop_requested,
+    BundleVisitor, ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role,
+    Run, TickAllocations, TransportError, Wake, pin_or_say, process_usage, stop_requested,
+    with_bundle,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -106,9 +111,9 @@ pub struct ControllerReport {
     pub error: Option<String>,
 }
 
-fn refusal(tick: u64, received: u64) -> Command<8, 3> {
+fn refusal<const NX: usize, const NU: usize>(tick: u64, received: u64) -> Command<NX, NU> {
     Command {
-        e_r: [f64::NAN; 8],
+        e_r: [f64::NAN; NX],
         ..Command::zero(phase::REFUSED, tick, received)
     }
 }
@@ -118,16 +123,16 @@ fn refusal(tick: u64, received: u64) -> Command<8, 3> {
 const PLANT_CHECK: Duration = Duration::from_millis(30);
 
 /// The sample's place in the run: (episode, tick).
-fn key(s: &StateSample<8, 3>) -> (u32, u64) {
+fn key<const NX: usize, const NU: usize>(s: &StateSample<NX, NU>) -> (u32, u64) {
     (s.episode, s.tick)
 }
 
-fn inject(
-    ports: &ControllerPorts<8, 3>,
+fn inject<const NX: usize, const NU: usize>(
+    ports: &ControllerPorts<NX, NU>,
     plan: &InjectPlan,
     episode: u32,
-    cmd: &Command<8, 3>,
-    previous: &Option<Command<8, 3>>,
+    cmd: &Command<NX, NU>,
+    previous: &Option<Command<NX, NU>>,
 ) -> Result<()> {
     for kind in plan.at(episode, cmd.tick) {
         let mut bad = *cmd;
@@ -144,11 +149,11 @@ fn inject(
 }
 
 /// Answer samples until the plant's episodes are over (or it is gone).
-fn serve<'b>(
+fn serve<'b, const NX: usize, const NU: usize>(
     run: &Run,
-    ports: &ControllerPorts<8, 3>,
-    bundle: &'b LoadedBundle<8, 3>,
-    fresh: impl Fn() -> AnyController<'b, 8, 3>,
+    ports: &ControllerPorts<NX, NU>,
+    bundle: &'b LoadedBundle<NX, NU>,
+    fresh: impl Fn() -> AnyController<'b, NX, NU>,
     plant: &Hello,
     plan: &InjectPlan,
     report: &mut ControllerReport,
@@ -157,11 +162,11 @@ fn serve<'b>(
     // One line each for the first sample refused on the wire and by the controller.
     let (mut warned, mut warned_refused) = (false, false);
     let mut last: Option<(u32, u64)> = None;
-    let mut previous: Option<Command<8, 3>> = None;
+    let mut previous: Option<Command<NX, NU>> = None;
     loop {
         // The newest valid queued sample, stopping at an episode's last one;
         // malformed, duplicate and out-of-order samples are refused and counted.
-        let mut newest: Option<(StateSample<8, 3>, u64)> = None;
+        let mut newest: Option<(StateSample<NX, NU>, u64)> = None;
         let mut skipped_now = 0u64;
         while let Some(s) = ports.receive_state()? {
             let newest_key = newest.as_ref().map(|(n, _)| key(n)).or(last);
@@ -295,28 +300,49 @@ pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     refspread::transport::set_wait_spin_us(args.wait_spin_us);
     pin_or_say("controller", args.cpu);
     let run = Run::new(&args.run_id)?;
-    let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
-    let id = Identity::of(&bundle);
-    let plan = InjectPlan::from_env("REFSPREAD_TEST_INJECT_COMMANDS")
-        .map_err(|e| TransportError::Refused(format!("controller: {e}")))?;
-    loop {
-        let (report, outcome) = session(args, &run, &bundle, &scenario, &id, &plan)?;
-        match outcome {
-            Err(TransportError::PeerGone(msg)) if args.wait => {
-                refspread::say!("{msg}; waiting for a new plant (--wait)");
+    with_bundle(&args.bundle, Serve { args, run })
+}
+
+/// The controller's work once the system is known.
+struct Serve<'a> {
+    args: &'a ControllerArgs,
+    run: Run,
+}
+
+impl BundleVisitor for Serve<'_> {
+    type Output = ControllerReport;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        bundle: LoadedBundle<NX, NU>,
+        scenario: Y::Scenario,
+    ) -> Result<ControllerReport>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        let (args, run) = (self.args, &self.run);
+        let strategy = Y::control(&scenario).unspecified;
+        let id = Identity::of(&bundle);
+        let plan = InjectPlan::from_env("REFSPREAD_TEST_INJECT_COMMANDS")
+            .map_err(|e| TransportError::Refused(format!("controller: {e}")))?;
+        loop {
+            let (report, outcome) = session(args, run, &bundle, strategy, &id, &plan)?;
+            match outcome {
+                Err(TransportError::PeerGone(msg)) if args.wait => {
+                    refspread::say!("{msg}; waiting for a new plant (--wait)");
+                }
+                Err(e) => return Err(e),
+                Ok(()) => return Ok(finish(args, run, report)),
             }
-            Err(e) => return Err(e),
-            Ok(()) => return Ok(finish(args, &run, report)),
         }
     }
 }
 
 /// One connection to a plant: handshake, serve, write `controller.json`.
-fn session(
+fn session<const NX: usize, const NU: usize>(
     args: &ControllerArgs,
     run: &Run,
-    bundle: &LoadedBundle<8, 3>,
-    scenario: &refspread::scenario::Scenario,
+    bundle: &LoadedBundle<NX, NU>,
+    strategy: UnspecifiedStrategy,
     id: &Identity,
     plan: &InjectPlan,
 ) -> Result<(ControllerReport, Result<()>)> {
@@ -331,7 +357,7 @@ fn session(
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
-    let ports = ControllerPorts::<8, 3>::open(&node, run, &limits)?;
+    let ports = ControllerPorts::<NX, NU>::open(&node, run, &limits)?;
     hs.announce(hello_state::READY)?;
 
     let mut report = ControllerReport {
@@ -342,7 +368,7 @@ fn session(
         run,
         &ports,
         bundle,
-        || AnyController::new(args.controller, bundle, scenario.control.unspecified),
+        || AnyController::new(args.controller, bundle, strategy),
         &plant,
         plan,
         &mut report,

@@ -29,7 +29,7 @@ pub mod timing;
 
 pub use drive::{Drive, check_limits, feedforward_peak};
 pub use perturbation::Perturbation;
-pub use plant::{Actuation, PlankBlockPlant, Plant, PlantError};
+pub use plant::{Actuation, Plant, PlantError};
 
 /// The plank-block world the component tests run on (one place names its dimensions).
 #[cfg(test)]

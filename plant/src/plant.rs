@@ -6,7 +6,7 @@ use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
 use refspread::control::ControllerKind;
 use refspread::hybrid::HybridModel;
-use refspread::model::{MechanicalSystem, PlankBlock};
+use refspread::model::MechanicalSystem;
 use refspread::sim::{EventSimulator, HybridState, Observer, SimError, SimOptions};
 use refspread::wire::{
     Command, MAX_EVENTS_PER_TICK, SCHEMA_VERSION, StateSample, WireError, flags,
@@ -57,9 +57,6 @@ pub struct Plant<'b, S, const NQ: usize, const NX: usize, const NC: usize, const
     /// What every tick experienced ([`Plant::keep_timing_log`]).
     log: Option<Vec<TickTiming>>,
 }
-
-/// The thesis's plank-block plant.
-pub type PlankBlockPlant<'b> = Plant<'b, PlankBlock, 4, 8, 2, 3>;
 
 impl<'b, S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
     Plant<'b, S, NQ, NX, NC, NU>

@@ -1,7 +1,9 @@
-//! The plant process: the [`PlankBlockPlant`] component behind iceoryx2.
+//! The plant process: the [`Plant`] component behind iceoryx2, for the
+//! system its Bundle's header names.
 //!
 //! How it works:
-//! 1. Load the Bundle (`--bundle`), recover its scenario, build the model
+//! 1. Load the Bundle (`--bundle`), choose the registered system its header
+//!    names ([`with_bundle`]), recover its scenario, build the model
 //!    (not its reference: `alpha(t0)` is the Bundle's) and the initial state
 //!    `alpha(t0) + eps * direction`, bit for bit the in-process runner's.
 //! 2. Open the run's data ports, announce the Hello (pacing, episodes) and
@@ -15,7 +17,7 @@
 //!      `D_k = D_0 + k h` (sleep to ~`--spin-us` before it, then spin);
 //!      command k counts as late after 0.2 h and as missed after h from the
 //!      publication; a missed tick holds the last command's feedback
-//!      ([`PlankBlockPlant::step_on_bus`]). A plant more than one period
+//!      ([`Plant::step_on_bus`]). A plant more than one period
 //!      behind (a VM stall) re-anchors its schedule and counts an overrun:
 //!      ticks are never skipped, the plant's trace has every tick once.
 //!    - A dead controller (its pid gone when a wait times out, or the
@@ -45,15 +47,18 @@ mod tick;
 mod timing;
 
 pub use crate::Perturbation;
-pub use report::{Fault, Micros, PlantReport, TRACE_HEADER, trace_row};
+pub use report::{Fault, Micros, PlantReport, is_trace_header, trace_header, trace_row};
 pub use timing::{Timing, TimingArgs};
 
-use crate::PlankBlockPlant;
+use crate::Plant;
+use refspread::bundle::LoadedBundle;
+use refspread::model::MechanicalSystem;
 use refspread::sim::SimOptions;
-use refspread::study::{PlankBlockSetup, perturbed_state};
+use refspread::system::{System, perturbed_state};
 use refspread::transport::{
-    Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run, TickAllocations,
-    TransportError, default_out_dir, open_bundle, pin_or_say, process_usage, set_timer_slack_ns,
+    BundleVisitor, Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run,
+    TickAllocations, TransportError, default_out_dir, pin_or_say, process_usage,
+    set_timer_slack_ns, with_bundle,
 };
 use refspread::wire::Rejects;
 use refspread::wire::inject::InjectPlan;
@@ -121,24 +126,54 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         .out
         .clone()
         .unwrap_or_else(|| default_out_dir(run.id()));
-    let (bundle, scenario) = open_bundle::<8, 3>(&args.bundle)?;
+    with_bundle(&args.bundle, Serve { args, run, out })
+}
+
+/// The plant's work once the system is known.
+struct Serve<'a> {
+    args: &'a PlantArgs,
+    run: Run,
+    out: PathBuf,
+}
+
+impl BundleVisitor for Serve<'_> {
+    type Output = PlantReport;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        bundle: LoadedBundle<NX, NU>,
+        scenario: Y::Scenario,
+    ) -> Result<PlantReport>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        serve::<Y, NQ, NX, NC, NU>(self.args, &self.run, &self.out, &bundle, &scenario)
+    }
+}
+
+/// Run the plant of system `Y` on its Bundle.
+fn serve<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    args: &PlantArgs,
+    run: &Run,
+    out: &std::path::Path,
+    bundle: &LoadedBundle<NX, NU>,
+    scenario: &Y::Scenario,
+) -> Result<PlantReport>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     // The model alone: the reference is the Bundle's (designing it again
     // would cost 15 ms and some megabytes that the plant never reads).
-    let model = PlankBlockSetup::model_of(&scenario)
-        .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
+    let model = Y::model(scenario).map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
     let alpha0 = bundle.initial_reference_state();
-    let x0 = perturbed_state(
-        &alpha0,
-        scenario.perturbation.eps,
-        &scenario.perturbation.direction,
-    );
-    let id = Identity::of(&bundle);
+    let (direction, eps) = Y::perturbation(scenario);
+    let x0 = perturbed_state(&alpha0, eps, &direction);
+    let id = Identity::of(bundle);
     let limits = Limits::new(args.pacing, id.rate_hz, id.ticks, args.episodes);
     let timing = args
         .timing
-        .resolve(&bundle, args.pacing)
+        .resolve(bundle, args.pacing)
         .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
-    std::fs::create_dir_all(&out).map_err(|e| {
+    std::fs::create_dir_all(out).map_err(|e| {
         TransportError::Other(format!("plant: cannot create {}: {e}", out.display()))
     })?;
 
@@ -146,10 +181,10 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
     let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Plant)?;
-    let ports = PlantPorts::<8, 3>::open(&node, &run, &limits)?;
+    let ports = PlantPorts::<NX, NU>::open(&node, run, &limits)?;
     let mut hs = Handshake::open(
         &node,
-        &run,
+        run,
         id.hello(Role::Plant, args.pacing, args.episodes),
         &id.bundle_path,
     )?;
@@ -175,8 +210,8 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     }
     let mut lp = Loop {
         args,
-        bundle: &bundle,
-        run: &run,
+        bundle,
+        run,
         ports: &ports,
         limits,
         period_ns,
@@ -215,7 +250,8 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
         late_commands: Vec::with_capacity(64),
     };
 
-    let mut records = Records::create(&out)?;
+    let header = trace_header(&model.system.coordinate_names(), NU);
+    let mut records = Records::create(out, &header)?;
     let started = Instant::now();
     let (mut held, mut fallback, mut rejected, mut saturated, mut stale) = (0, 0, 0, 0, 0);
     let mut k_global = 0u64;
@@ -225,17 +261,17 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     for ep in 1..=args.episodes {
         let x0 = match args.perturb_seed {
             Some(seed) => {
-                let p = Perturbation::draw(seed, ep);
-                perturbations.push(p);
+                let p = Perturbation::draw(seed, ep, &Y::seeded_directions());
+                allocs.exclude(|| perturbations.push(serde_json::json!(p)));
                 perturbed_state(&alpha0, p.eps, &p.direction)
             }
             None => x0,
         };
         let mut plant = allocs.exclude(|| {
-            PlankBlockPlant::with(
+            Plant::with(
                 model.clone(),
                 SimOptions::default(),
-                &bundle,
+                bundle,
                 x0,
                 timing.actuation,
             )

@@ -6,12 +6,12 @@ use refspread::transport::{Result, TransportError, Wake, stop_requested, wait_un
 use refspread::wire::{Command, WireError, flags, monotonic_ns, phase};
 use std::time::{Duration, Instant};
 
-impl Loop<'_> {
+impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     /// The queued command for tick `k`; refuses (and counts) malformed,
     /// duplicate and out-of-order commands and skips episode markers. A
     /// command for a tick that is over (realtime) is kept to act late at its
     /// arrival (`--apply-at arrival`), or dropped as stale (`tick-start`).
-    pub(super) fn take_command(&mut self, k: u64) -> Result<Option<Command<8, 3>>> {
+    pub(super) fn take_command(&mut self, k: u64) -> Result<Option<Command<NX, NU>>> {
         while let Some(c) = self.ports.receive_command()? {
             if c.phase == phase::EPISODE_END {
                 continue;
@@ -48,7 +48,12 @@ impl Loop<'_> {
     /// Wait for command `k`: lockstep as long as the controller lives
     /// (checking it every period, so its death is seen within about one
     /// period, not after a long liveness poll), realtime until `bound_ns`.
-    pub(super) fn wait_command(&mut self, k: u64, pid: u32, bound_ns: Option<u64>) -> Result<Got> {
+    pub(super) fn wait_command(
+        &mut self,
+        k: u64,
+        pid: u32,
+        bound_ns: Option<u64>,
+    ) -> Result<Got<NX, NU>> {
         let started = Instant::now();
         let poll = Duration::from_nanos(self.period_ns.max(100_000));
         loop {
@@ -100,7 +105,7 @@ impl Loop<'_> {
         &mut self,
         k: u64,
         bound_ns: u64,
-    ) -> Result<Option<(Command<8, 3>, u64)>> {
+    ) -> Result<Option<(Command<NX, NU>, u64)>> {
         loop {
             if let Some(c) = self.take_command(k)? {
                 return Ok(Some((c, monotonic_ns())));
@@ -141,7 +146,7 @@ impl Loop<'_> {
         k: u64,
         sent_ns: u64,
         realtime: bool,
-    ) -> Result<(Got, u32)> {
+    ) -> Result<(Got<NX, NU>, u32)> {
         let mut extra = 0;
         let got = match self.controller {
             // No controller: wait for a restarted one's answer, else

@@ -6,7 +6,7 @@ use super::tick::Loop;
 use refspread::transport::{Result, process_alive};
 use refspread::wire::{hello_state, monotonic_ns, role};
 
-impl Loop<'_> {
+impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     pub(super) fn fault(&mut self, event: &str, pid: u32, tick: u64) {
         self.faults.push(Fault {
             event: event.into(),

@@ -8,7 +8,7 @@ use refspread::wire::inject::Inject;
 use refspread::wire::{SCHEMA_VERSION, StateSample, monotonic_ns};
 use std::time::{Duration, Instant};
 
-impl Loop<'_> {
+impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     /// Lockstep runs longer than the analyzer's buffer: wait until the
     /// analyzer has caught up enough that the next samples fit.
     pub(super) fn pace_on_analyzer(&mut self) -> Result<()> {
@@ -50,7 +50,7 @@ impl Loop<'_> {
         }
     }
 
-    pub(super) fn inject(&self, sample: &StateSample<8, 3>) -> Result<()> {
+    pub(super) fn inject(&self, sample: &StateSample<NX, NU>) -> Result<()> {
         for kind in self.inject.at(self.episode, sample.tick) {
             let mut bad = *sample;
             match kind {
@@ -66,7 +66,7 @@ impl Loop<'_> {
 
     pub(super) fn publish(
         &mut self,
-        sample: &mut StateSample<8, 3>,
+        sample: &mut StateSample<NX, NU>,
         k_global: u64,
         last: bool,
     ) -> Result<()> {

@@ -7,7 +7,6 @@ use refspread::wire::{Rejects, StateSample};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::Perturbation;
 use crate::timing::{TIMING_HEADER, TickTiming, timing_row};
 
 /// Percentiles in microseconds.
@@ -120,15 +119,40 @@ pub struct PlantReport {
     pub files: Vec<String>,
     /// `--perturb-seed`: every episode's initial perturbation.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub perturbations: Vec<Perturbation>,
+    pub perturbations: Vec<serde_json::Value>,
 }
 
 pub(super) fn hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
 }
 
-/// The trace file's header.
-pub const TRACE_HEADER: &str = "episode,tick,t,flags,mode,macro_index,micro_index,n_events,command_tick,digest,sent_ns,command_received_ns,x_l,y_l,theta_l,phi,xdot_l,ydot_l,thetadot_l,phidot,u1,u2,u3";
+/// The trace file's columns before the state.
+const TRACE_COLUMNS: &str = "episode,tick,t,flags,mode,macro_index,micro_index,n_events,command_tick,digest,sent_ns,command_received_ns";
+
+/// The trace file's header for a system with these generalized
+/// coordinates and `nu` inputs: [`TRACE_COLUMNS`], the state `(q, qdot)`
+/// by the coordinates' names (`x_l`, then its rate `xdot_l`; `phi`,
+/// `phidot`), then the inputs `u1..`.
+pub fn trace_header(coordinates: &[&str], nu: usize) -> String {
+    let rate = |c: &&str| match c.split_once('_') {
+        Some((name, sub)) => format!("{name}dot_{sub}"),
+        None => format!("{c}dot"),
+    };
+    let mut h = TRACE_COLUMNS.to_owned();
+    let names = coordinates.iter().map(|c| c.to_string());
+    let rates = coordinates.iter().map(rate);
+    for c in names.chain(rates).chain((1..=nu).map(|i| format!("u{i}"))) {
+        h.push(',');
+        h.push_str(&c);
+    }
+    h
+}
+
+/// Whether `line` is a trace file's header (of any system).
+pub fn is_trace_header(line: &str) -> bool {
+    line.strip_prefix(TRACE_COLUMNS)
+        .is_some_and(|rest| rest.starts_with(','))
+}
 
 /// One `plant-trace.csv` row (`refspread replay` formats its own samples
 /// with it to name the first field that differs).
@@ -193,7 +217,7 @@ pub(super) struct Records {
 
 impl Records {
     /// Create both files in `out` with their headers.
-    pub(super) fn create(out: &Path) -> Result<Records> {
+    pub(super) fn create(out: &Path, header: &str) -> Result<Records> {
         let paths = [out.join("plant-trace.csv"), out.join("timing.csv")];
         let open = |p: &Path, header: &str| -> Result<BufWriter<std::fs::File>> {
             let mut w = BufWriter::new(std::fs::File::create(p).map_err(|e| {
@@ -203,7 +227,7 @@ impl Records {
             Ok(w)
         };
         Ok(Records {
-            trace: open(&paths[0], TRACE_HEADER)?,
+            trace: open(&paths[0], header)?,
             timing: open(&paths[1], TIMING_HEADER)?,
             paths,
         })
@@ -214,10 +238,10 @@ impl Records {
     }
 
     /// Append episode `ep`'s samples and tick timings.
-    pub(super) fn episode(
+    pub(super) fn episode<const NX: usize, const NU: usize>(
         &mut self,
         ep: u32,
-        samples: &[StateSample<8, 3>],
+        samples: &[StateSample<NX, NU>],
         timing: &[TickTiming],
     ) -> Result<()> {
         for s in samples {

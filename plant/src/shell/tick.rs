@@ -6,9 +6,10 @@ use super::PlantArgs;
 use super::report::Fault;
 use super::timing::Timing;
 use crate::timing::{ApplyAt, EpisodeSchedule, Fate};
-use crate::{PlankBlockPlant, PlantError};
+use crate::{Plant, PlantError};
 use hdrhistogram::Histogram;
 use refspread::bundle::LoadedBundle;
+use refspread::model::MechanicalSystem;
 use refspread::transport::{
     Handshake, Limits, Pacing, PlantPorts, Result, Run, TransportError, stop_requested,
 };
@@ -33,9 +34,9 @@ pub(super) struct Counters {
 }
 
 /// What waiting for command k gave.
-pub(super) enum Got {
+pub(super) enum Got<const NX: usize, const NU: usize> {
     /// The command and when it arrived.
-    Command(Command<8, 3>, u64),
+    Command(Command<NX, NU>, u64),
     /// Realtime: no command within the period (the controller lives).
     Missed,
     /// The controller process is gone.
@@ -43,11 +44,11 @@ pub(super) enum Got {
 }
 
 /// Everything the tick loop needs.
-pub(super) struct Loop<'a> {
+pub(super) struct Loop<'a, const NX: usize, const NU: usize> {
     pub(super) args: &'a PlantArgs,
-    pub(super) bundle: &'a LoadedBundle<8, 3>,
+    pub(super) bundle: &'a LoadedBundle<NX, NU>,
     pub(super) run: &'a Run,
-    pub(super) ports: &'a PlantPorts<8, 3>,
+    pub(super) ports: &'a PlantPorts<NX, NU>,
     pub(super) hs: Handshake,
     pub(super) limits: Limits,
     pub(super) period_ns: u64,
@@ -64,7 +65,7 @@ pub(super) struct Loop<'a> {
     pub(super) c: Counters,
     pub(super) rt: Histogram<u64>,
     pub(super) lateness: Histogram<u64>,
-    pub(super) trace: Vec<StateSample<8, 3>>,
+    pub(super) trace: Vec<StateSample<NX, NU>>,
     pub(super) faults: Vec<Fault>,
     /// A controller rejoined: the next command it sends resumes closed-loop control.
     pub(super) resume_pending: bool,
@@ -75,19 +76,19 @@ pub(super) struct Loop<'a> {
     /// Look for restarted peers every this many ticks while one is missing.
     pub(super) pump_every: u64,
     /// The run's timing options.
-    pub(super) timing: &'a Timing<3>,
+    pub(super) timing: &'a Timing<NU>,
     /// This episode's simulated delays and losses.
     pub(super) fates: EpisodeSchedule<'a>,
     /// Realtime, commands at their arrival: commands that came after their
     /// tick was over, with when they came (delivered at once).
-    pub(super) late_commands: Vec<(Command<8, 3>, u64)>,
+    pub(super) late_commands: Vec<(Command<NX, NU>, u64)>,
 }
 
-impl Loop<'_> {
+impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     /// One episode; returns the plant error that ended it early, if any.
-    pub(super) fn episode(
+    pub(super) fn episode<S: MechanicalSystem<NQ, NC, NU>, const NQ: usize, const NC: usize>(
         &mut self,
-        plant: &mut PlankBlockPlant<'_>,
+        plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
         k_global: &mut u64,
     ) -> Result<Option<PlantError>> {
         let realtime = self.args.pacing == Pacing::Realtime;
@@ -180,7 +181,12 @@ impl Loop<'_> {
     /// Put command `c` (received at `received_ns`) on the plant's bus: its
     /// simulated fate (--inject, --loss), plus in realtime its measured
     /// arrival after its sample was published (--apply-at arrival).
-    fn deliver(&mut self, plant: &mut PlankBlockPlant<'_>, c: &Command<8, 3>, received_ns: u64) {
+    fn deliver<S: MechanicalSystem<NQ, NC, NU>, const NQ: usize, const NC: usize>(
+        &mut self,
+        plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+        c: &Command<NX, NU>,
+        received_ns: u64,
+    ) {
         let injected = match self.fates.fate(c.tick) {
             Fate::Lost => {
                 self.c.lost += 1;
@@ -200,7 +206,10 @@ impl Loop<'_> {
     }
 
     /// Deliver the commands that came after their tick (realtime, at their arrival).
-    fn deliver_late(&mut self, plant: &mut PlankBlockPlant<'_>) {
+    fn deliver_late<S: MechanicalSystem<NQ, NC, NU>, const NQ: usize, const NC: usize>(
+        &mut self,
+        plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+    ) {
         let late = std::mem::take(&mut self.late_commands);
         for (c, received) in &late {
             self.deliver(plant, c, *received);
