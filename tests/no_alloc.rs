@@ -3,15 +3,15 @@
 //! `Plant::step`, `Controller::on_sample` and `Analyzer::on_sample` /
 //! `on_command` over a whole closed-loop episode, impacts included, and
 //! over a second episode after `Analyzer::next_episode`, which must start
-//! over on the same trace buffer.
+//! over on the same trace buffer; for every registered system.
 
 use refspread::bundle::LoadedBundle;
-use refspread::scenario::{Case, Scenario, UnspecifiedStrategy};
+use refspread::scenario::{SystemScenario, UnspecifiedStrategy};
 use refspread::sim::SimOptions;
-use refspread::study::PlankBlockSetup;
-use refspread_analyzer::PlankBlockAnalyzer;
-use refspread_controller::PlankBlockController;
-use refspread_plant::PlankBlockPlant;
+use refspread::system::{Setup, SetupVisitor, prepare};
+use refspread_analyzer::Analyzer;
+use refspread_controller::Controller;
+use refspread_plant::Plant;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -50,16 +50,21 @@ fn the_counter_sees_allocations() {
     assert!(allocations() > before && v.len() == 64);
 }
 
-/// One closed-loop episode from `x0`: (ticks, heap allocations in the tick loop).
-fn episode(
-    setup: &PlankBlockSetup,
-    bundle: &LoadedBundle<8, 3>,
+/// One closed-loop episode from the scenario's perturbed initial state:
+/// (ticks, heap allocations in the tick loop).
+fn episode<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    bundle: &LoadedBundle<NX, NU>,
     strategy: UnspecifiedStrategy,
-    analyzer: &mut PlankBlockAnalyzer<'_>,
-) -> (u64, u64) {
-    let x0 = setup.initial_state(1.0, &Case::Case3.direction());
-    let mut plant = PlankBlockPlant::new(setup.model.clone(), SimOptions::default(), bundle, x0);
-    let mut controller = PlankBlockController::new(bundle, strategy);
+    analyzer: &mut Analyzer<'_, NX, NU>,
+) -> (u64, u64)
+where
+    Y: refspread::system::System<NQ, NX, NC, NU>,
+{
+    let (direction, eps) = setup.perturbation();
+    let x0 = setup.initial_state(eps, &direction);
+    let mut plant = Plant::new(setup.model.clone(), SimOptions::default(), bundle, x0);
+    let mut controller = Controller::new(bundle, strategy);
     let mut sample = plant.initial_sample();
     let before = allocations();
     let mut ticks = 0;
@@ -73,29 +78,37 @@ fn episode(
     (ticks, allocations() - before)
 }
 
-#[test]
-fn components_allocate_nothing_per_tick() {
-    for strategy in [
-        UnspecifiedStrategy::Feedforward,
-        UnspecifiedStrategy::HoldFeedback,
-    ] {
-        let mut scenario = Scenario::builtin("thesis").unwrap();
-        scenario.control.unspecified = strategy;
-        let setup = PlankBlockSetup::new(&scenario).unwrap();
-        let bundle = LoadedBundle::<8, 3>::from_bundle(&setup.bundle()).unwrap();
-        let mut analyzer = PlankBlockAnalyzer::new(&bundle, Some(1_000_000), strategy);
+/// Two closed-loop episodes of the system's Bundle, the analyzer reused.
+struct TwoEpisodes(UnspecifiedStrategy);
+
+impl SetupVisitor for TwoEpisodes {
+    type Output = ();
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        setup: Setup<Y, NQ, NX, NC, NU>,
+    ) where
+        Y: refspread::system::System<NQ, NX, NC, NU>,
+    {
+        let strategy = self.0;
+        let name = Y::ID.name();
+        let bundle = LoadedBundle::<NX, NU>::from_bundle(&setup.bundle()).unwrap();
+        let mut analyzer = Analyzer::new(&bundle, Some(1_000_000), strategy);
         let (ticks, during) = episode(&setup, &bundle, strategy, &mut analyzer);
-        assert_eq!(ticks, 3000);
+        assert_eq!(ticks, 3000, "{name}");
         assert_eq!(
             during, 0,
-            "{during} heap allocations in {ticks} ticks ({strategy:?})"
+            "{name}: {during} heap allocations in {ticks} ticks ({strategy:?})"
         );
         let first = analyzer.summary();
         let buffer = analyzer.trace().as_ptr();
         analyzer.next_episode();
         assert!(analyzer.trace().is_empty());
         let (ticks, during) = episode(&setup, &bundle, strategy, &mut analyzer);
-        assert_eq!((ticks, during), (3000, 0), "second episode ({strategy:?})");
+        assert_eq!(
+            (ticks, during),
+            (3000, 0),
+            "{name}: second episode ({strategy:?})"
+        );
         assert_eq!(
             analyzer.trace().as_ptr(),
             buffer,
@@ -117,5 +130,41 @@ fn components_allocate_nothing_per_tick() {
             )
         };
         assert_eq!(science(&analyzer.summary()), science(&first));
+    }
+}
+
+/// The built-in scenario `name` with the input `strategy` in the unspecified modes.
+fn scenario(name: &str, strategy: UnspecifiedStrategy) -> SystemScenario {
+    let mut s = SystemScenario::builtin(name).unwrap();
+    match &mut s {
+        SystemScenario::PlankBlock(s) => {
+            // (5.32) at eps = 1: both corners' impacts, the unspecified mode in between.
+            s.perturbation.direction = refspread::scenario::Case::Case3.direction();
+            s.perturbation.eps = 1.0;
+            s.control.unspecified = strategy;
+        }
+        SystemScenario::Tripod(s) => s.control.unspecified = strategy,
+    }
+    s
+}
+
+#[test]
+fn components_allocate_nothing_per_tick() {
+    for strategy in [
+        UnspecifiedStrategy::Feedforward,
+        UnspecifiedStrategy::HoldFeedback,
+    ] {
+        prepare(&scenario("thesis", strategy), TwoEpisodes(strategy)).unwrap();
+    }
+}
+
+#[test]
+fn the_tripods_components_allocate_nothing_per_tick() {
+    // The built-in perturbation: the three feet close one after another.
+    for strategy in [
+        UnspecifiedStrategy::Feedforward,
+        UnspecifiedStrategy::HoldFeedback,
+    ] {
+        prepare(&scenario("tripod", strategy), TwoEpisodes(strategy)).unwrap();
     }
 }

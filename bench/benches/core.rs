@@ -6,13 +6,15 @@ use nalgebra::{SVector, Vector3};
 use refspread::bundle::LoadedBundle;
 use refspread::control::RsLaw;
 use refspread::hybrid::Mode;
+use refspread::model::PlankBlock;
 use refspread::scenario::{Case, Scenario, UnspecifiedStrategy};
 use refspread::sim::{Dopri5, EventSimulator, SimOptions};
 use refspread::study::{PlankBlockSetup, run_episode};
-use refspread_analyzer::PlankBlockAnalyzer;
+use refspread::system::TripodSetup;
+use refspread_analyzer::Analyzer;
 use refspread_bench::inprocess::InProcess;
-use refspread_controller::PlankBlockController;
-use refspread_plant::PlankBlockPlant;
+use refspread_controller::Controller;
+use refspread_plant::Plant;
 use std::hint::black_box;
 
 struct World {
@@ -53,14 +55,13 @@ fn plant_at(
     w: &World,
     tick: u64,
 ) -> (
-    PlankBlockPlant<'_>,
-    PlankBlockController<'_>,
+    Plant<'_, PlankBlock, 4, 8, 2, 3>,
+    Controller<'_, 8, 3>,
     refspread::wire::StateSample<8, 3>,
 ) {
     let x0 = w.setup.initial_state(1.0, &Case::Case3.direction());
-    let mut plant =
-        PlankBlockPlant::new(w.setup.model.clone(), SimOptions::default(), &w.bundle, x0);
-    let mut controller = PlankBlockController::new(&w.bundle, UnspecifiedStrategy::Feedforward);
+    let mut plant = Plant::new(w.setup.model.clone(), SimOptions::default(), &w.bundle, x0);
+    let mut controller = Controller::new(&w.bundle, UnspecifiedStrategy::Feedforward);
     let mut s = plant.initial_sample();
     while s.tick < tick {
         let cmd = controller.on_sample(&s, 0).unwrap();
@@ -103,14 +104,14 @@ fn components(c: &mut Criterion, w: &World) {
     let (_, _, s) = plant_at(w, 1500);
     c.bench_function("controller tick", |b| {
         b.iter_batched(
-            || PlankBlockController::new(&w.bundle, UnspecifiedStrategy::Feedforward),
+            || Controller::new(&w.bundle, UnspecifiedStrategy::Feedforward),
             |mut ctl| black_box(ctl.on_sample(&s, 0).unwrap()),
             BatchSize::SmallInput,
         )
     });
-    let mut analyzer = PlankBlockAnalyzer::new(&w.bundle, None, UnspecifiedStrategy::Feedforward);
+    let mut analyzer = Analyzer::new(&w.bundle, None, UnspecifiedStrategy::Feedforward);
     let (_, mut controller, mut s) = plant_at(w, 0);
-    let mut plant = PlankBlockPlant::new(
+    let mut plant = Plant::new(
         w.setup.model.clone(),
         SimOptions::default(),
         &w.bundle,
@@ -126,8 +127,7 @@ fn components(c: &mut Criterion, w: &World) {
     c.bench_function("analyzer tick", |b| {
         b.iter(|| {
             if k == samples.len() {
-                analyzer =
-                    PlankBlockAnalyzer::new(&w.bundle, None, UnspecifiedStrategy::Feedforward);
+                analyzer = Analyzer::new(&w.bundle, None, UnspecifiedStrategy::Feedforward);
                 k = 0;
             }
             let r = analyzer.on_sample(&samples[k], 0);
@@ -144,6 +144,11 @@ fn episodes(c: &mut Criterion, w: &World) {
     g.bench_function(
         "bundle preparation (design + jump gains + tables + archive, 1 kHz)",
         |b| b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap().bundle().to_bytes())),
+    );
+    let tripod = refspread::scenario::TripodScenario::builtin();
+    g.bench_function(
+        "tripod bundle preparation (design + jump gains + tables + archive, 1 kHz)",
+        |b| b.iter(|| black_box(TripodSetup::new(&tripod).unwrap().bundle().to_bytes())),
     );
     g.bench_function("bundle preparation: design + jump gains only", |b| {
         b.iter(|| black_box(PlankBlockSetup::new(&sc).unwrap()))
@@ -255,7 +260,7 @@ fn timed_episodes(c: &mut Criterion, w: &World) {
         };
         g.bench_function(format!("closed loop 3 s at 1 kHz, {name}"), |b| {
             b.iter(|| {
-                let mut plant = PlankBlockPlant::with(
+                let mut plant = Plant::with(
                     w.setup.model.clone(),
                     SimOptions::default(),
                     &w.bundle,

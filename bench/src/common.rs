@@ -7,10 +7,10 @@ use refspread::control::RsLaw;
 use refspread::homogenization::{LocalModel, LocalTrajectory};
 use refspread::hybrid::Mode;
 use refspread::model::MechanicalSystem;
-use refspread::reference::plank_block::PlankBlockModel;
 use refspread::scenario::{Case, Scenario};
 use refspread::sim::{SimOptions, Tolerances};
 use refspread::study::PlankBlockSetup;
+use refspread::system::{Setup, System};
 
 use crate::error::CliError;
 
@@ -124,9 +124,16 @@ pub fn default_times(t0: f64, tf: f64) -> Vec<f64> {
 }
 
 /// `x(t0) = alpha(t0) + eps * direction`, refused when outside the validity domain.
-pub fn initial_state(setup: &PlankBlockSetup, eps: f64) -> Result<SVector<f64, 8>, CliError> {
-    let x0 = setup.initial_state(eps, &setup.scenario.perturbation.direction);
-    let (q, v) = PlankBlockModel::split(&x0);
+pub fn initial_state<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    eps: f64,
+) -> Result<SVector<f64, NX>, CliError>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    let x0 = setup.initial_state(eps, &setup.perturbation().0);
+    let q: SVector<f64, NQ> = x0.fixed_rows::<NQ>(0).into();
+    let v: SVector<f64, NQ> = x0.fixed_rows::<NQ>(NQ).into();
     setup
         .model
         .system
@@ -138,9 +145,10 @@ pub fn initial_state(setup: &PlankBlockSetup, eps: f64) -> Result<SVector<f64, 8
         })?;
     let gap = setup.model.guard_values(&x0);
     if gap.iter().any(|&h| h <= 0.0) {
+        let h: Vec<String> = gap.iter().map(|h| format!("{h:.4}")).collect();
         return Err(CliError::bad(format!(
-            "the perturbed initial state (eps = {eps}) starts with a corner on or below the plank (h = ({:.4}, {:.4})); use a smaller eps",
-            gap[0], gap[1]
+            "the perturbed initial state (eps = {eps}) starts with a contact on or below the plank (h = ({})); use a smaller eps",
+            h.join(", ")
         )));
     }
     Ok(x0)

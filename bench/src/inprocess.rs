@@ -16,12 +16,12 @@ use refspread::bundle::LoadedBundle;
 use refspread::model::MechanicalSystem;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::sim::SimOptions;
-use refspread::study::PlankBlockSetup;
+use refspread::system::{Setup, System};
 use refspread::wire::{Command, StateSample, flags, monotonic_ns};
-use refspread_analyzer::{PlankBlockAnalyzer, Summary, TraceRow};
-use refspread_controller::{AnyController, PlankBlockController};
+use refspread_analyzer::{Analyzer, Summary, TraceRow};
+use refspread_controller::{AnyController, Controller};
 use refspread_plant::timing::{EpisodeSchedule, Fate, Schedule, TickTiming};
-use refspread_plant::{Actuation, PlankBlockPlant, Plant, PlantError};
+use refspread_plant::{Actuation, Plant, PlantError};
 use std::ops::ControlFlow;
 
 /// What an episode runs under: the controller and the actuators
@@ -127,9 +127,9 @@ where
 
 /// What one episode produced.
 #[derive(Debug, Clone)]
-pub struct Outcome {
+pub struct Outcome<const NX: usize, const NU: usize> {
     /// The plant trace: one sample per tick, the record of truth.
-    pub samples: Vec<StateSample<8, 3>>,
+    pub samples: Vec<StateSample<NX, NU>>,
     /// The analyzer's per-tick trace.
     pub trace: Vec<TraceRow>,
     /// The analyzer's summary.
@@ -138,43 +138,54 @@ pub struct Outcome {
     pub error: Option<PlantError>,
 }
 
-impl Outcome {
+impl<const NX: usize, const NU: usize> Outcome<NX, NU> {
     /// Digests of every plant sample, without timestamps.
     pub fn digests(&self) -> Vec<u64> {
         self.samples.iter().map(|s| s.science_digest()).collect()
     }
 }
 
-/// Everything an in-process episode needs.
-pub struct InProcess<'a> {
+/// Everything an in-process episode of system `Y` needs.
+pub struct InProcess<'a, Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     /// The prepared scenario.
-    pub setup: &'a PlankBlockSetup,
+    pub setup: &'a Setup<Y, NQ, NX, NC, NU>,
     /// The Bundle all components read.
-    pub bundle: &'a LoadedBundle<8, 3>,
+    pub bundle: &'a LoadedBundle<NX, NU>,
     /// Plant integration settings.
     pub sim: SimOptions,
     /// (3.18) or (3.19).
     pub strategy: UnspecifiedStrategy,
 }
 
-impl InProcess<'_> {
+/// The plant of an in-process episode of system `Y`.
+type PlantOf<'b, Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> =
+    Plant<'b, <Y as System<NQ, NX, NC, NU>>::Mechanics, NQ, NX, NC, NU>;
+
+impl<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+    InProcess<'_, Y, NQ, NX, NC, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     fn parts(
         &self,
-        x0: SVector<f64, 8>,
+        x0: SVector<f64, NX>,
     ) -> (
-        PlankBlockPlant<'_>,
-        PlankBlockController<'_>,
-        PlankBlockAnalyzer<'_>,
+        PlantOf<'_, Y, NQ, NX, NC, NU>,
+        Controller<'_, NX, NU>,
+        Analyzer<'_, NX, NU>,
     ) {
         (
-            PlankBlockPlant::new(self.setup.model.clone(), self.sim, self.bundle, x0),
-            PlankBlockController::new(self.bundle, self.strategy),
-            PlankBlockAnalyzer::new(self.bundle, None, self.strategy),
+            Plant::new(self.setup.model.clone(), self.sim, self.bundle, x0),
+            Controller::new(self.bundle, self.strategy),
+            Analyzer::new(self.bundle, None, self.strategy),
         )
     }
 
     /// All three components called in turn on one thread.
-    pub fn run_direct(&self, x0: SVector<f64, 8>) -> Outcome {
+    pub fn run_direct(&self, x0: SVector<f64, NX>) -> Outcome<NX, NU> {
         self.run_direct_under(x0, &Conditions::default(), 1)
     }
 
@@ -182,11 +193,11 @@ impl InProcess<'_> {
     /// of `episode` (1-based).
     pub fn run_direct_under(
         &self,
-        x0: SVector<f64, 8>,
-        conditions: &Conditions<3>,
+        x0: SVector<f64, NX>,
+        conditions: &Conditions<NU>,
         episode: u32,
-    ) -> Outcome {
-        let mut plant = PlankBlockPlant::with(
+    ) -> Outcome<NX, NU> {
+        let mut plant = Plant::with(
             self.setup.model.clone(),
             self.sim,
             self.bundle,
@@ -195,7 +206,7 @@ impl InProcess<'_> {
         );
         let mut controller =
             AnyController::new(conditions.actuation.controller, self.bundle, self.strategy);
-        let mut analyzer = PlankBlockAnalyzer::new(self.bundle, None, self.strategy);
+        let mut analyzer = Analyzer::new(self.bundle, None, self.strategy);
         let mut samples = Vec::with_capacity(self.bundle.ticks() as usize + 1);
         let mut feed = Feed::Schedule(conditions.schedule.episode(episode));
         let error = drive_episode(&mut plant, &mut controller, &mut feed, |s, c| {
@@ -216,13 +227,13 @@ impl InProcess<'_> {
 
     /// One thread per component, connected by crossbeam channels, stamped
     /// with `CLOCK_MONOTONIC` like the multi-process pipeline.
-    pub fn run_threaded(&self, x0: SVector<f64, 8>) -> Outcome {
+    pub fn run_threaded(&self, x0: SVector<f64, NX>) -> Outcome<NX, NU> {
         let (mut plant, mut controller, mut analyzer) = self.parts(x0);
-        let (to_ctl, ctl_in) = bounded::<StateSample<8, 3>>(1);
-        let (to_plant, plant_in) = bounded::<Option<Command<8, 3>>>(1);
+        let (to_ctl, ctl_in) = bounded::<StateSample<NX, NU>>(1);
+        let (to_plant, plant_in) = bounded::<Option<Command<NX, NU>>>(1);
         let n = self.bundle.ticks() as usize + 2;
-        let (to_an_s, an_s) = bounded::<StateSample<8, 3>>(n);
-        let (to_an_c, an_c) = bounded::<Command<8, 3>>(n);
+        let (to_an_s, an_s) = bounded::<StateSample<NX, NU>>(n);
+        let (to_an_c, an_c) = bounded::<Command<NX, NU>>(n);
         std::thread::scope(|scope| {
             let plant_thread = scope.spawn(move || {
                 let mut samples = Vec::with_capacity(n);
@@ -271,7 +282,7 @@ impl InProcess<'_> {
                 // more than the latency ring's 64 ticks apart, and lose
                 // round trips.) Command k is sent to the analyzer before the
                 // plant can integrate tick k, so it is queued by then.
-                let mut pending: Option<Command<8, 3>> = None;
+                let mut pending: Option<Command<NX, NU>> = None;
                 for s in an_s.iter() {
                     loop {
                         let c = match pending.take() {
@@ -311,7 +322,10 @@ mod tests {
     use super::*;
     use refspread::scenario::{Case, Scenario};
     use refspread::sim::Tolerances;
+    use refspread::system::{PlankBlockSetup, PlankBlockSystem};
     use std::sync::OnceLock;
+
+    type Runner<'a> = InProcess<'a, PlankBlockSystem, 4, 8, 2, 3>;
 
     fn world(contact: f64) -> &'static (PlankBlockSetup, LoadedBundle<8, 3>) {
         static A: OnceLock<(PlankBlockSetup, LoadedBundle<8, 3>)> = OnceLock::new();
@@ -327,7 +341,7 @@ mod tests {
         })
     }
 
-    fn runner(w: &(PlankBlockSetup, LoadedBundle<8, 3>)) -> InProcess<'_> {
+    fn runner(w: &(PlankBlockSetup, LoadedBundle<8, 3>)) -> Runner<'_> {
         InProcess {
             setup: &w.0,
             bundle: &w.1,
@@ -373,7 +387,7 @@ mod tests {
     }
 
     /// The legacy loop: the plant's `step` with each tick's own command.
-    fn stepped(r: &InProcess<'_>, x0: SVector<f64, 8>) -> Vec<StateSample<8, 3>> {
+    fn stepped(r: &Runner<'_>, x0: SVector<f64, 8>) -> Vec<StateSample<8, 3>> {
         let (mut plant, mut controller, _) = r.parts(x0);
         let mut out = vec![plant.initial_sample()];
         while !plant.finished() {

@@ -29,7 +29,7 @@ use refspread::study::{PlankBlockSetup, perturbed_state};
 use refspread::transport::open_bundle;
 use refspread::wire::StateSample;
 use refspread_controller::AnyController;
-use refspread_plant::shell::{TRACE_HEADER, trace_row};
+use refspread_plant::shell::{is_trace_header, trace_row};
 use refspread_plant::timing::Recorded;
 use refspread_plant::{Actuation, Plant};
 use serde_json::{Value, json};
@@ -84,6 +84,8 @@ struct RunDir {
     /// Initial states' perturbations (eps, direction) per episode, when seeded.
     perturbations: Vec<(f64, [f64; 8])>,
     timing: Recorded,
+    /// The trace's header (its column names).
+    header: String,
     /// Trace rows (the CSV text) per episode.
     trace: Vec<Vec<String>>,
 }
@@ -141,7 +143,8 @@ fn read_run_dir(dir: &Path) -> Result<RunDir, CliError> {
     let text = std::fs::read_to_string(dir.join("plant-trace.csv"))
         .map_err(|e| missing("plant-trace.csv", e))?;
     let mut lines = text.lines();
-    if lines.next() != Some(TRACE_HEADER) {
+    let header = lines.next().unwrap_or("").to_owned();
+    if !is_trace_header(&header) {
         return Err(CliError::bad(format!(
             "{}: line 1 is not the plant trace header",
             dir.join("plant-trace.csv").display()
@@ -170,6 +173,7 @@ fn read_run_dir(dir: &Path) -> Result<RunDir, CliError> {
         saturation,
         perturbations,
         timing,
+        header,
         trace,
     })
 }
@@ -194,8 +198,12 @@ fn find_bundle(dir: &Path) -> Result<PathBuf, CliError> {
 /// The first column in which `replayed` (a trace row) differs from
 /// `recorded`, the wall-clock stamps aside (the digest last: it also covers
 /// the fields the trace does not print).
-fn first_difference(recorded: &str, replayed: &str) -> Option<(String, String, String)> {
-    let names: Vec<&str> = TRACE_HEADER.split(',').collect();
+fn first_difference(
+    header: &str,
+    recorded: &str,
+    replayed: &str,
+) -> Option<(String, String, String)> {
+    let names: Vec<&str> = header.split(',').collect();
     let (a, b): (Vec<&str>, Vec<&str>) =
         (recorded.split(',').collect(), replayed.split(',').collect());
     let differs = |i: usize| a.get(i) != b.get(i);
@@ -233,6 +241,7 @@ fn replay_episode<S, const NQ: usize, const NX: usize, const NC: usize, const NU
     plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
     controller: &mut AnyController<'_, NX, NU>,
     timing: &Recorded,
+    header: &str,
     episode: u32,
     recorded: &[String],
 ) -> (Option<Difference>, u64)
@@ -258,7 +267,7 @@ where
             return ControlFlow::Break(());
         };
         compared += 1;
-        let Some((field, recorded, replayed)) = first_difference(theirs, &ours) else {
+        let Some((field, recorded, replayed)) = first_difference(header, theirs, &ours) else {
             return ControlFlow::Continue(());
         };
         diff = Some(Difference {
@@ -318,7 +327,14 @@ pub fn main(args: &ReplayArgs) -> Result<(), CliError> {
         let mut plant = Plant::with(model.clone(), SimOptions::default(), &bundle, x0, actuation);
         let mut controller =
             AnyController::new(run.controller, &bundle, scenario.control.unspecified);
-        let (diff, n) = replay_episode(&mut plant, &mut controller, &run.timing, episode, recorded);
+        let (diff, n) = replay_episode(
+            &mut plant,
+            &mut controller,
+            &run.timing,
+            &run.header,
+            episode,
+            recorded,
+        );
         ticks += n;
         if diff.is_some() {
             first = diff;

@@ -676,7 +676,11 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         ..ScenarioArgs::default()
     }
     .resolve()?;
-    let rate = scenario.control.rate_hz;
+    // The raw ring and the in-process loop are the plank-block's (issue 14).
+    scenario
+        .clone()
+        .into_plank_block(args.scenario.as_deref().unwrap_or("thesis"))?;
+    let rate = scenario.rate_hz();
     let peers = peers_of(&args.peers)?;
     let pins = args.process.apply()?;
     let base = args.run_id.clone().unwrap_or_else(|| {
@@ -705,7 +709,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
 
     progress(&format!(
         "scenario {}, {} at {rate} Hz, {samples} ticks per loop, pin {}, wait spin {} us, {}; load average {}",
-        scenario.name,
+        scenario.name(),
         args.pacing,
         args.process.pin,
         args.process.wait_spin_us,
@@ -720,7 +724,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
     let m = Measure {
         args,
         rate,
-        scenario: scenario.name.clone(),
+        scenario: scenario.name().to_owned(),
         payload: payload_of(&bundle)?,
         bundle,
         out,

@@ -3,23 +3,24 @@
 
 use crate::error::CliError;
 use refspread::bundle::{LoadedBundle, bundle_file_name};
-use refspread::scenario::{Case, Scenario};
-use refspread::study::PlankBlockSetup;
-use refspread::transport::scenario_from_json;
+use refspread::scenario::SystemScenario;
+use refspread::system::{Setup, SetupVisitor, System, prepare};
+use refspread::transport::system_scenario_from_json;
 use std::path::{Path, PathBuf};
 
 /// Which scenario, perturbation and rate (shared by `prepare` and `run`).
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ScenarioArgs {
-    /// Built-in scenario (thesis, ground) or a scenario TOML file [default: thesis].
+    /// Built-in scenario (thesis, ground, tripod) or a scenario TOML file [default: thesis].
     #[arg(long)]
     pub scenario: Option<String>,
     /// Perturbation direction, overriding perturbation.direction: case1 (5.27), case2 (5.28),
-    /// case3 (5.32) [default: case3].
+    /// case3 (5.32) for the plank-block [default: case3]; tcase1, tcase2, tcase3 for the tripod
+    /// [default: the scenario's].
     #[arg(long)]
-    pub case: Option<Case>,
+    pub case: Option<String>,
     /// Perturbation size eps, overriding perturbation.eps: x(t0) = alpha(t0) + eps * direction
-    /// [default: 1].
+    /// [default: 1 for the plank-block, the scenario's for the tripod].
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
     /// Control rate [Hz], overriding control.rate_hz (the Bundle's tick grid) [default: the
@@ -35,27 +36,28 @@ impl ScenarioArgs {
     }
 
     /// The resolved, validated scenario.
-    pub fn resolve(&self) -> Result<Scenario, CliError> {
+    pub fn resolve(&self) -> Result<SystemScenario, CliError> {
         let name = self.scenario.as_deref().unwrap_or("thesis");
-        let mut s = Scenario::load(name).map_err(|e| CliError::bad(e.to_string()))?;
-        s = s.with_case(self.case.unwrap_or(Case::Case3));
-        let eps = self.eps.unwrap_or(1.0);
-        if !(eps.is_finite() && eps >= 0.0) {
+        let s = SystemScenario::load(name).map_err(|e| CliError::bad(e.to_string()))?;
+        if let Some(eps) = self.eps
+            && !(eps.is_finite() && eps >= 0.0)
+        {
             return Err(CliError::bad(format!(
                 "--eps {eps}: must be a finite number >= 0"
             )));
         }
-        s.perturbation.eps = eps;
-        if let Some(rate) = self.rate {
-            if !(rate.is_finite() && (1.0..=1e6).contains(&rate)) {
-                return Err(CliError::bad(format!(
-                    "--rate {rate}: must be a control rate in [1, 1e6] Hz"
-                )));
-            }
-            s.control.rate_hz = rate;
+        if let Some(rate) = self.rate
+            && !(rate.is_finite() && (1.0..=1e6).contains(&rate))
+        {
+            return Err(CliError::bad(format!(
+                "--rate {rate}: must be a control rate in [1, 1e6] Hz"
+            )));
         }
+        let s = s
+            .with_overrides(self.case.as_deref(), self.eps, self.rate)
+            .map_err(|e| CliError::bad(format!("--case: {e} for scenario {name}")))?;
         // Validate the modified scenario like a file.
-        scenario_from_json(&s.canonical_json(), name)
+        system_scenario_from_json(&s.canonical_json(), name)
             .map_err(|e| CliError::bad(format!("{e} (after applying --case/--eps/--rate)")))
     }
 }
@@ -91,22 +93,36 @@ pub struct Prepared {
 }
 
 /// Design everything for `scenario` and write its Bundle into `dir`.
-pub fn prepare_bundle(scenario: &Scenario, dir: &Path) -> Result<Prepared, CliError> {
-    let setup = PlankBlockSetup::new(scenario).map_err(|e| CliError::bad(e.to_string()))?;
-    let path = dir.join(bundle_file_name(scenario.hash64()));
-    setup
-        .bundle()
-        .write(&path)
-        .map_err(|e| CliError::internal(e.to_string()))?;
-    let b = LoadedBundle::<8, 3>::open(&path).map_err(|e| CliError::internal(e.to_string()))?;
-    Ok(Prepared {
-        path: path.display().to_string(),
-        scenario_hash: format!("{:016x}", b.scenario_hash()),
-        content_hash: format!("{:016x}", b.content_hash()),
-        ticks: b.ticks(),
-        rate_hz: b.rate_hz(),
-        scenario: scenario.name.clone(),
-    })
+pub fn prepare_bundle(scenario: &SystemScenario, dir: &Path) -> Result<Prepared, CliError> {
+    struct Write<'a>(&'a Path, String);
+    impl SetupVisitor for Write<'_> {
+        type Output = Result<Prepared, CliError>;
+        fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+            self,
+            setup: Setup<Y, NQ, NX, NC, NU>,
+        ) -> Self::Output
+        where
+            Y: System<NQ, NX, NC, NU>,
+        {
+            let path = self.0.join(bundle_file_name(Y::hash64(&setup.scenario)));
+            setup
+                .bundle()
+                .write(&path)
+                .map_err(|e| CliError::internal(e.to_string()))?;
+            let b = LoadedBundle::<NX, NU>::open(&path)
+                .map_err(|e| CliError::internal(e.to_string()))?;
+            Ok(Prepared {
+                path: path.display().to_string(),
+                scenario_hash: format!("{:016x}", b.scenario_hash()),
+                content_hash: format!("{:016x}", b.content_hash()),
+                ticks: b.ticks(),
+                rate_hz: b.rate_hz(),
+                scenario: self.1,
+            })
+        }
+    }
+    prepare(scenario, Write(dir, scenario.name().to_owned()))
+        .map_err(|e| CliError::bad(e.to_string()))?
 }
 
 /// `refspread prepare`: write the Bundle, print its path and hashes.

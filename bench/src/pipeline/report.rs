@@ -5,9 +5,8 @@
 use crate::error::CliError;
 use crate::inprocess::{Conditions, InProcess};
 use refspread::bundle::LoadedBundle;
-use refspread::scenario::Scenario;
 use refspread::sim::SimOptions;
-use refspread::study::PlankBlockSetup;
+use refspread::system::{Setup, System};
 use refspread_plant::shell::Timing;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -135,20 +134,29 @@ pub fn add_reliability(
 
 /// Compare every episode of the plant's trace with an in-process direct run
 /// under the same timing (episode e draws the schedule of episode e).
-pub fn compare_with_in_process(
-    scenario: &Scenario,
-    bundle: &LoadedBundle<8, 3>,
+pub fn compare_with_in_process<
+    Y,
+    const NQ: usize,
+    const NX: usize,
+    const NC: usize,
+    const NU: usize,
+>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    bundle: &LoadedBundle<NX, NU>,
     trace: &PlantTrace,
-    timing: &Timing<3>,
-) -> Result<bool, CliError> {
-    let setup = PlankBlockSetup::new(scenario).map_err(|e| CliError::bad(e.to_string()))?;
+    timing: &Timing<NU>,
+) -> Result<bool, CliError>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     let runner = InProcess {
-        setup: &setup,
+        setup,
         bundle,
         sim: SimOptions::default(),
-        strategy: scenario.control.unspecified,
+        strategy: setup.control().unspecified,
     };
-    let x0 = setup.initial_state(scenario.perturbation.eps, &scenario.perturbation.direction);
+    let (direction, eps) = setup.perturbation();
+    let x0 = setup.initial_state(eps, &direction);
     let conditions = Conditions {
         actuation: timing.actuation,
         schedule: timing.schedule.clone(),
@@ -197,12 +205,47 @@ fn pick(v: &Value, keys: &[&str]) -> Value {
     Value::Object(o)
 }
 
+/// What the reports say about the scenario of a run.
+pub struct ScenarioSummary {
+    /// Its name.
+    pub name: String,
+    /// The registered system it is a scenario of.
+    pub system: &'static str,
+    /// Its hash.
+    pub hash: u64,
+    /// The perturbation direction (the system's state order).
+    pub direction: Vec<f64>,
+    /// The perturbation size.
+    pub eps: f64,
+}
+
+impl ScenarioSummary {
+    /// The summary of the scenario of system `Y` that the Bundle was built from.
+    pub fn of<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        s: &Y::Scenario,
+        bundle: &LoadedBundle<NX, NU>,
+    ) -> Self
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        let (direction, eps) = Y::perturbation(s);
+        let json: Value = serde_json::from_str(bundle.scenario_json()).unwrap_or(Value::Null);
+        ScenarioSummary {
+            name: json["name"].as_str().unwrap_or("?").to_owned(),
+            system: Y::ID.name(),
+            hash: Y::hash64(s),
+            direction: direction.to_vec(),
+            eps,
+        }
+    }
+}
+
 /// The `run --json` object.
 pub fn run_json(
     files: &RunFiles,
     out: &Path,
     bit_identical: Option<bool>,
-    scenario: &Scenario,
+    scenario: &ScenarioSummary,
     run_id: &str,
 ) -> Value {
     let p = &files.plant;
@@ -231,8 +274,9 @@ pub fn run_json(
     json!({
         "run_id": run_id,
         "scenario": scenario.name,
-        "scenario_hash": format!("{:016x}", scenario.hash64()),
-        "perturbation": { "direction": scenario.perturbation.direction, "eps": scenario.perturbation.eps },
+        "system": scenario.system,
+        "scenario_hash": format!("{:016x}", scenario.hash),
+        "perturbation": { "direction": scenario.direction, "eps": scenario.eps },
         "pacing": p["pacing"],
         "rate_hz": p["rate_hz"],
         "episodes": p["episodes_completed"],

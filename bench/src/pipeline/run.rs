@@ -19,13 +19,16 @@
 
 use super::prepare::{ScenarioArgs, prepare_bundle};
 use super::report::{
-    add_reliability, compare_with_in_process, read_plant_trace, read_run_files, run_json, run_text,
+    ScenarioSummary, add_reliability, compare_with_in_process, read_plant_trace, read_run_files,
+    run_json, run_text,
 };
 use super::spawn::{Children, Restart, Waited};
 use crate::error::CliError;
+use refspread::bundle::{BundleFile, LoadedBundle};
+use refspread::system::{Setup, System};
 use refspread::transport::{
-    Pacing, Role, Run, allowed_cpus, default_out_dir, install_signal_handlers, open_bundle,
-    remove_run_files, validate_run_id,
+    BundleVisitor, Pacing, Role, Run, allowed_cpus, default_out_dir, install_signal_handlers,
+    remove_run_files, validate_run_id, with_bundle,
 };
 use refspread_plant::shell::TimingArgs;
 use std::path::{Path, PathBuf};
@@ -231,14 +234,15 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     let bundle_path = match &args.bundle {
         Some(p) => {
             if args.scenario.any() {
-                let wanted = args.scenario.resolve()?;
-                let (b, _) = open_bundle::<8, 3>(p)?;
-                if b.scenario_hash() != wanted.hash64() {
+                let wanted = args.scenario.resolve()?.hash64();
+                let got = BundleFile::open(p)
+                    .and_then(|f| f.header())
+                    .map(|h| h.scenario_hash)
+                    .map_err(|e| CliError::bad(e.to_string()))?;
+                if got != wanted {
                     return Err(CliError::bad(format!(
-                        "--bundle {} was built for scenario hash {:016x}, but --scenario/--case/--eps/--rate give {:016x}; drop those options or rebuild the Bundle with `refspread prepare`",
+                        "--bundle {} was built for scenario hash {got:016x}, but --scenario/--case/--eps/--rate give {wanted:016x}; drop those options or rebuild the Bundle with `refspread prepare`",
                         p.display(),
-                        b.scenario_hash(),
-                        wanted.hash64()
                     )));
                 }
             }
@@ -249,31 +253,82 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
             PathBuf::from(prepare_bundle(&scenario, &out)?.path)
         }
     };
-    let (bundle, scenario) = open_bundle::<8, 3>(&bundle_path)?;
-    // Timing options checked here too, so that a bad one is one line before any process.
-    let timing = args
-        .timing
-        .resolve(&bundle, args.pacing)
-        .map_err(CliError::bad)?;
-    // A perturbation that starts outside the validity domain: one line, before any process.
-    let setup = refspread::study::PlankBlockSetup::new(&scenario)
-        .map_err(|e| CliError::bad(e.to_string()))?;
-    crate::common::initial_state(&setup, scenario.perturbation.eps)?;
+    with_bundle(
+        &bundle_path,
+        Launch {
+            args,
+            run_id: &run_id,
+            bundle_path: &bundle_path,
+            out: &out,
+            pins,
+        },
+    )?
+}
 
-    let restarts = launch(args, &run_id, &bundle_path, &out, pins, &[])?;
+/// The launcher's work once the Bundle's system is known.
+struct Launch<'a> {
+    args: &'a RunArgs,
+    run_id: &'a str,
+    bundle_path: &'a Path,
+    out: &'a Path,
+    pins: [Option<usize>; 3],
+}
 
-    let files = read_run_files(&out)?;
-    let trace = read_plant_trace(&out.join("plant-trace.csv"))?;
-    let bit_identical = if args.pacing == Pacing::Lockstep {
-        Some(compare_with_in_process(
-            &scenario, &bundle, &trace, &timing,
-        )?)
-    } else {
-        None
-    };
-    let mut j = run_json(&files, &out, bit_identical, &scenario, &run_id);
-    add_reliability(&mut j, &files, &trace, &restarts);
-    Ok(j)
+impl BundleVisitor for Launch<'_> {
+    type Output = Result<serde_json::Value, CliError>;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        bundle: LoadedBundle<NX, NU>,
+        scenario: Y::Scenario,
+    ) -> refspread::transport::Result<Self::Output>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        Ok(self.run::<Y, NQ, NX, NC, NU>(&bundle, &scenario))
+    }
+}
+
+impl Launch<'_> {
+    fn run<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        &self,
+        bundle: &LoadedBundle<NX, NU>,
+        scenario: &Y::Scenario,
+    ) -> Result<serde_json::Value, CliError>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        let args = self.args;
+        // Timing options checked here too, so that a bad one is one line before any process.
+        let timing = args
+            .timing
+            .resolve(bundle, args.pacing)
+            .map_err(CliError::bad)?;
+        // A perturbation that starts outside the validity domain: one line, before any process.
+        let setup =
+            Setup::<Y, NQ, NX, NC, NU>::new(scenario).map_err(|e| CliError::bad(e.to_string()))?;
+        crate::common::initial_state(&setup, setup.perturbation().1)?;
+
+        let restarts = launch(
+            args,
+            self.run_id,
+            self.bundle_path,
+            self.out,
+            self.pins,
+            &[],
+        )?;
+
+        let files = read_run_files(self.out)?;
+        let trace = read_plant_trace(&self.out.join("plant-trace.csv"))?;
+        let bit_identical = if args.pacing == Pacing::Lockstep {
+            Some(compare_with_in_process(&setup, bundle, &trace, &timing)?)
+        } else {
+            None
+        };
+        let summary = ScenarioSummary::of::<Y, NQ, NX, NC, NU>(scenario, bundle);
+        let mut j = run_json(&files, self.out, bit_identical, &summary, self.run_id);
+        add_reliability(&mut j, &files, &trace, &restarts);
+        Ok(j)
+    }
 }
 
 /// Start the run's three processes (refusing a run id in use, removing

@@ -288,6 +288,10 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         ..Default::default()
     }
     .resolve()?;
+    // The soak's loop is the plank-block's (issue 14).
+    scenario
+        .clone()
+        .into_plank_block(args.scenario.as_deref().unwrap_or("thesis"))?;
     let bundle_path = PathBuf::from(prepare_bundle(&scenario, &out)?.path);
     let (bundle, _) = open_bundle::<8, 3>(&bundle_path)?;
     let rate_hz = bundle.rate_hz();

@@ -43,7 +43,7 @@ pub struct EpisodeMetrics {
 
 impl EpisodeMetrics {
     /// Measure one episode.
-    pub fn of(out: &Outcome) -> Self {
+    pub fn of(out: &Outcome<8, 3>) -> Self {
         let left_domain = matches!(
             out.error,
             Some(PlantError::Simulation(SimError::Domain { .. }))

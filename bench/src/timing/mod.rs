@@ -38,6 +38,7 @@ use refspread::control::ControllerKind;
 use refspread::scenario::Scenario;
 use refspread::sim::SimOptions;
 use refspread::study::{PlankBlockSetup, perturbed_state};
+use refspread::system::{PlankBlockSystem, System};
 use refspread_plant::timing::{DelaySource, Schedule};
 use refspread_plant::{Actuation, Perturbation, check_limits};
 use std::io::IsTerminal;
@@ -266,7 +267,7 @@ impl Study {
     }
 
     /// The in-process runner of a rate.
-    pub fn runner(&self, rate: usize) -> InProcess<'_> {
+    pub fn runner(&self, rate: usize) -> InProcess<'_, PlankBlockSystem, 4, 8, 2, 3> {
         let w = &self.worlds[rate];
         InProcess {
             setup: &w.setup,
@@ -283,7 +284,7 @@ impl Study {
         let alpha0 = w.bundle.initial_reference_state();
         match self.start {
             Start::Seeded(seed) => {
-                let p = Perturbation::draw(seed, episode);
+                let p = Perturbation::draw(seed, episode, &PlankBlockSystem::seeded_directions());
                 perturbed_state(&alpha0, p.eps, &p.direction)
             }
             Start::Scenario => perturbed_state(
@@ -310,7 +311,7 @@ impl Study {
     }
 
     /// One episode of one cell, in-process.
-    pub fn episode(&self, cell: &Cell, episode: u32) -> Outcome {
+    pub fn episode(&self, cell: &Cell, episode: u32) -> Outcome<8, 3> {
         self.runner(cell.rate).run_direct_under(
             self.initial_state(cell.rate, episode),
             &self.conditions(cell),

@@ -10,6 +10,7 @@ use crate::error::{CliError, io_error};
 use crate::output::{Csv, f, g, num, table};
 use refspread::control::ControllerKind;
 use refspread::plot::{Figure, Heatmap, Marker, Style, palette};
+use refspread::system::{PlankBlockSystem, System};
 use refspread_plant::Perturbation;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -54,7 +55,8 @@ pub fn write(study: &Study, found: &Findings, dir: &Path) -> Result<Files, CliEr
             let episode = i as u32 + 1;
             let (eps_size, a) = match study.start {
                 Start::Seeded(seed) => {
-                    let p = Perturbation::draw(seed, episode);
+                    let p =
+                        Perturbation::draw(seed, episode, &PlankBlockSystem::seeded_directions());
                     (p.eps, f(p.a))
                 }
                 Start::Scenario => (study.worlds[cell.rate].scenario.perturbation.eps, "".into()),
