@@ -138,14 +138,13 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
             "--out",
             out,
         ],
-        &["run", "--scenario", "tripod"],
         &["latency", "--scenario", "tripod"],
         &["soak", "--scenario", "tripod"],
     ] {
         refspread(args).refused(&[
             "key system:",
             "plank-block",
-            "only `reference` and `jump-gains`",
+            "only `reference`, `jump-gains`, `prepare` and `run`",
             "phase B",
         ]);
     }

@@ -124,8 +124,8 @@ impl SystemScenario {
                 Some("system"),
                 format!(
                     "this command takes a plank-block scenario (system = \"plank-block\"), not system = {:?}: \
-                     for it only `reference` and `jump-gains` exist yet (simulate, compare-timestep, \
-                     reproduce, sweep, run, latency and soak are issue 14's phase B)",
+                     for it only `reference`, `jump-gains`, `prepare` and `run` exist yet (simulate, \
+                     compare-timestep, reproduce, sweep, latency, soak, replay and timing are issue 14's phase B)",
                     other.system().name()
                 ),
             )),
