@@ -1,8 +1,8 @@
 //! Lockstep three-process runs reproduce the in-process runner bit for bit.
 
 use crate::pipeline_support::{
-    Guard, assert_bit_identical, assert_latency_complete, assert_run_gone,
-    scenario_with_contact_gains,
+    Guard, assert_bit_identical, assert_latency_complete, assert_no_tick_allocations,
+    assert_run_gone, scenario_with_contact_gains,
 };
 use crate::util::{nums, refspread};
 use serde_json::Value;
@@ -175,9 +175,6 @@ fn the_tick_loops_of_all_three_processes_allocate_nothing() {
     // allocation in 6000 ticks fails here.
     let mut g = Guard::new("allocs");
     let (id, _, j) = run_json(&mut g, "allocs", &["--episodes", "3"]);
-    for role in ["plant", "controller", "analyzer"] {
-        let per_tick = j["allocations_per_tick"][role].as_f64();
-        assert_eq!(per_tick, Some(0.0), "{role}: allocations per tick ({j})");
-    }
+    assert_no_tick_allocations(&j);
     assert_run_gone(&id);
 }

@@ -4,10 +4,9 @@
 //! the scratch directory.
 
 use refspread::bundle::LoadedBundle;
-use refspread::scenario::Scenario;
 use refspread::sim::SimOptions;
-use refspread::study::PlankBlockSetup;
-use refspread::transport::{open_bundle, remove_run_files, run_files};
+use refspread::system::{Setup, System};
+use refspread::transport::{BundleVisitor, remove_run_files, run_files, with_bundle};
 use refspread_bench::inprocess::InProcess;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -345,19 +344,34 @@ pub fn bundle_in(dir: &Path) -> PathBuf {
     b.pop().expect("one")
 }
 
-/// The science digests of an in-process direct run of the Bundle's scenario.
+/// The science digests of an in-process direct run of the Bundle's
+/// scenario, for whichever system its header names.
 pub fn in_process_digests(bundle: &Path) -> Vec<u64> {
-    let (b, scenario): (LoadedBundle<8, 3>, Scenario) = open_bundle(bundle).expect("bundle");
-    let setup = PlankBlockSetup::new(&scenario).expect("setup");
-    let x0 = setup.initial_state(scenario.perturbation.eps, &scenario.perturbation.direction);
-    InProcess {
-        setup: &setup,
-        bundle: &b,
-        sim: SimOptions::default(),
-        strategy: scenario.control.unspecified,
+    struct Digests;
+    impl BundleVisitor for Digests {
+        type Output = Vec<u64>;
+        fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+            self,
+            b: LoadedBundle<NX, NU>,
+            scenario: Y::Scenario,
+        ) -> refspread::transport::Result<Vec<u64>>
+        where
+            Y: System<NQ, NX, NC, NU>,
+        {
+            let setup = Setup::<Y, NQ, NX, NC, NU>::new(&scenario).expect("setup");
+            let (direction, eps) = setup.perturbation();
+            let x0 = setup.initial_state(eps, &direction);
+            Ok(InProcess {
+                setup: &setup,
+                bundle: &b,
+                sim: SimOptions::default(),
+                strategy: setup.control().unspecified,
+            }
+            .run_direct(x0)
+            .digests())
+        }
     }
-    .run_direct(x0)
-    .digests()
+    with_bundle(bundle, Digests).expect("bundle")
 }
 
 /// Assert that the plant's trace in `out` holds `episodes` episodes, each
@@ -392,6 +406,17 @@ pub fn scenario_with_contact_gains(dir: &Path, k: f64) -> PathBuf {
     let path = dir.join(format!("contact-{k}.toml"));
     std::fs::write(&path, text).expect("scenario file");
     path
+}
+
+/// The tick loops of all three processes allocated nothing: counted by the
+/// binaries' counting allocator from episode 2 on (episode 1 grows the
+/// buffers), iceoryx2's loans and sends included; a run of at least two
+/// episodes (`run --json`).
+pub fn assert_no_tick_allocations(j: &Value) {
+    for role in ["plant", "controller", "analyzer"] {
+        let per_tick = j["allocations_per_tick"][role].as_f64();
+        assert_eq!(per_tick, Some(0.0), "{role}: allocations per tick ({j})");
+    }
 }
 
 /// The `latency_us` hops every report must have.

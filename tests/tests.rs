@@ -32,6 +32,8 @@
 //! * [`pipeline_faults`]    — SIGKILL of the controller, analyzer or plant mid-run: noticed, survived, restarted, flushed
 //! * [`pipeline_bad_input`] — injected NaN / duplicate / out-of-order / foreign-schema messages refused and
 //!   counted, another version refused, truncated / corrupted / foreign Bundles refused in one line
+//! * [`pipeline_tripod`]    — the tripod through the three processes (`StateSample<14, 6>`): lockstep
+//!   bit-identical to in-process through the three-foot impact; a plank-block `--case` refused
 //! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a stalled
 //!   analyzer makes a long lockstep run wait, not lose samples; a mismatching
 //!   Bundle is refused naming both hashes
@@ -55,4 +57,5 @@ mod pipeline_lockstep;
 mod pipeline_realtime;
 mod pipeline_support;
 mod pipeline_timing;
+mod pipeline_tripod;
 mod util;
