@@ -342,12 +342,12 @@ fn serve<const NX: usize, const NU: usize>(
     strategy: UnspecifiedStrategy,
 ) -> Result<AnalyzerReport> {
     let id = Identity::of(bundle);
-    std::fs::create_dir_all(&out).map_err(io_err(&out))?;
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
     let _cleanup = run.remove_files_when_done();
     let node = run.node(Role::Analyzer)?;
     let mut hs = Handshake::open(
         &node,
-        &run,
+        run,
         id.hello(Role::Analyzer, Pacing::Lockstep, 0),
         &id.bundle_path,
     )?;
@@ -446,7 +446,7 @@ fn serve<const NX: usize, const NU: usize>(
         add(&mut total, counters);
     }
     let latency = &eps.an.latency;
-    files.extend(write_hgrm_files(latency, &out.join("latency")).map_err(io_err(&out))?);
+    files.extend(write_hgrm_files(latency, &out.join("latency")).map_err(io_err(out))?);
     if !args.no_plot {
         let png = out.join("latency.png");
         let title = format!(
