@@ -110,9 +110,11 @@ pub trait System<const NQ: usize, const NX: usize, const NC: usize, const NU: us
     /// Its resolved scenario.
     type Scenario: Clone + std::fmt::Debug + Send + Sync + 'static;
     /// Its RS feedback gains `K(t, i, 1)`.
-    type Gains: GainSchedule<NX, NU> + 'static;
+    type Gains: GainSchedule<NX, NU> + Send + Sync + 'static;
     /// What its reference design reports about the nominal event.
-    type Impact: Clone + std::fmt::Debug;
+    type Impact: Clone + std::fmt::Debug + Send + Sync;
+    /// The names of the inputs `u`, in order (CSV columns, text reports).
+    const INPUT_NAMES: [&'static str; NU];
 
     /// The scenario, if `s` is one of this system's.
     fn scenario(s: &SystemScenario) -> Option<&Self::Scenario>;
@@ -139,6 +141,8 @@ pub trait System<const NQ: usize, const NX: usize, const NC: usize, const NU: us
     /// perturbation (`--perturb-seed`: soak and timing-study episodes)
     /// blends, `a d_1 + (1 - a) d_2`.
     fn seeded_directions() -> [[f64; NX]; 2];
+    /// The scenario's `name`.
+    fn name(s: &Self::Scenario) -> &str;
     /// The scenario's canonical JSON (parses back into the same scenario).
     fn canonical_json(s: &Self::Scenario) -> String;
     /// Its hash (names and validates Bundles).

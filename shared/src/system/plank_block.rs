@@ -17,6 +17,8 @@ impl System<4, 8, 2, 3> for PlankBlockSystem {
     type Scenario = Scenario;
     type Gains = PlankBlockGains;
     type Impact = ImpactSummary;
+    /// (5.19): the two actuator forces and the torque on the block.
+    const INPUT_NAMES: [&'static str; 3] = ["F_1", "F_2", "tau_rot"];
 
     fn scenario(s: &SystemScenario) -> Option<&Scenario> {
         match s {
@@ -58,6 +60,10 @@ impl System<4, 8, 2, 3> for PlankBlockSystem {
     /// (5.27) and (5.32).
     fn seeded_directions() -> [[f64; 8]; 2] {
         [Case::Case1.direction(), Case::Case3.direction()]
+    }
+
+    fn name(s: &Scenario) -> &str {
+        &s.name
     }
 
     fn canonical_json(s: &Scenario) -> String {

@@ -16,6 +16,8 @@ impl System<7, 14, 3, 6> for TripodSystem {
     type Scenario = TripodScenario;
     type Gains = TripodGains;
     type Impact = TripodImpact;
+    /// TRIPOD.md: force and torque on the body, world axes.
+    const INPUT_NAMES: [&'static str; 6] = ["F_x", "F_y", "F_z", "tau_x", "tau_y", "tau_z"];
 
     fn scenario(s: &SystemScenario) -> Option<&TripodScenario> {
         match s {
@@ -56,6 +58,10 @@ impl System<7, 14, 3, 6> for TripodSystem {
             TripodCase::TCase1.direction(),
             TripodCase::TCase3.direction(),
         ]
+    }
+
+    fn name(s: &TripodScenario) -> &str {
+        &s.name
     }
 
     fn canonical_json(s: &TripodScenario) -> String {
