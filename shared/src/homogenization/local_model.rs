@@ -99,13 +99,7 @@ where
         let (mut t_start, mut z_start) = (t0, *z0);
         for (i, gains) in self.gains.iter().enumerate() {
             let mut f = |t: f64, z: &SVector<f64, NX>| self.rate(key, t, z);
-            let piece = match DenseTrajectory::integrate(&mut f, t_start, &z_start, tf, tol, 0.01) {
-                Err(e) if failure_time(&e) - gains.tau > TRUNCATION_MIN => {
-                    let end = gains.tau + TRUNCATION_KEEP * (failure_time(&e) - gains.tau);
-                    DenseTrajectory::integrate(&mut f, t_start, &z_start, end, tol, 0.01)?
-                }
-                result => result?,
-            };
+            let piece = Self::continued_past(&mut f, (t_start, z_start), gains.tau, tf, tol)?;
             let z_pre = piece.eval(gains.tau);
             let (z_post, sel) = gains.jump(&z_pre);
             pieces.push((key, piece));
@@ -119,7 +113,7 @@ where
             z_start = z_post;
         }
         let mut f = |t: f64, z: &SVector<f64, NX>| self.rate(key, t, z);
-        let fwd = DenseTrajectory::integrate(&mut f, t_start, &z_start, tf, tol, 0.01)?;
+        let fwd = DenseTrajectory::integrate(&mut f, t_start, &z_start, tf, tol, STEP_MAX)?;
         pieces.push((key, fwd));
         Ok(LocalTrajectory {
             pieces,
@@ -127,4 +121,43 @@ where
             breaks,
         })
     }
+
+    /// The piece of a segment from `(t_start, z_start)` through its event
+    /// at `tau` (which it must reach) and continued to `tf`. A continuation
+    /// whose flow fails ends short of the failure ([`TRUNCATION_KEEP`]). It
+    /// may take at most [`CONTINUATION_DENSITY`] times the steps per second
+    /// of the piece before `tau`: more means it is creeping towards a
+    /// singularity, and the full step cap would be spent there (for the
+    /// tripod, 200 000 steps, 95 % of the local model's cost).
+    fn continued_past<F: crate::sim::Ode<NX>>(
+        f: &mut F,
+        (t_start, z_start): (f64, SVector<f64, NX>),
+        tau: f64,
+        tf: f64,
+        tol: Tolerances,
+    ) -> Result<DenseTrajectory<NX>, IntegrationError> {
+        let before = DenseTrajectory::integrate(f, t_start, &z_start, tau, tol, STEP_MAX)?;
+        if tf <= tau {
+            return Ok(before);
+        }
+        let z_tau = before.eval(tau);
+        let density = before.step_count() as f64 / (tau - t_start).max(STEP_MAX);
+        let budget = (CONTINUATION_DENSITY * density * (tf - tau)).ceil() as u64 + 1000;
+        let after = match DenseTrajectory::integrate_capped(f, tau, &z_tau, tf, tol, STEP_MAX, budget)
+        {
+            Err(e) if failure_time(&e) - tau > TRUNCATION_MIN => {
+                let end = tau + TRUNCATION_KEEP * (failure_time(&e) - tau);
+                DenseTrajectory::integrate(f, tau, &z_tau, end, tol, STEP_MAX)?
+            }
+            result => result?,
+        };
+        Ok(DenseTrajectory::join(before, after))
+    }
 }
+
+/// The local model's largest step [s].
+const STEP_MAX: f64 = 0.01;
+
+/// How many times the step density of the piece before its event a
+/// continuation past the event may use before it counts as failing.
+pub const CONTINUATION_DENSITY: f64 = 20.0;

@@ -3,7 +3,7 @@
 //! decisively, the first-order prediction of the hybrid plant.
 
 use super::tests::{TIGHT, assert_first_order, first_order_residuals};
-use super::{EventGains, LocalModel};
+use super::{EventGains, LocalModel, LocalTrajectory};
 use crate::hybrid::{Mode, mode_sequences};
 use crate::math::samples;
 use crate::scenario::{TripodCase, TripodScenario};
@@ -16,6 +16,26 @@ use std::sync::OnceLock;
 fn setup() -> &'static TripodSetup {
     static SETUP: OnceLock<TripodSetup> = OnceLock::new();
     SETUP.get_or_init(|| TripodSetup::new(&TripodScenario::builtin()).unwrap())
+}
+
+/// The local model from `z(t0) = direction` of `case`, open or closed
+/// loop, computed once for the whole module (the first-order tests and
+/// tcase2's order share it).
+fn local(case: TripodCase, closed: bool) -> &'static LocalTrajectory<14> {
+    static CELLS: [[OnceLock<LocalTrajectory<14>>; 3]; 2] = [
+        [OnceLock::new(), OnceLock::new(), OnceLock::new()],
+        [OnceLock::new(), OnceLock::new(), OnceLock::new()],
+    ];
+    let i = TripodCase::ALL.iter().position(|c| *c == case).unwrap();
+    CELLS[usize::from(closed)][i].get_or_init(|| {
+        let s = setup();
+        let lm = LocalModel {
+            feedback: if closed { Some(&s.gains) } else { None },
+            ..s.local_model(false)
+        };
+        lm.simulate(&SVector::from(case.direction()), TIGHT)
+            .unwrap()
+    })
 }
 
 fn random_z(seed: u64, n: usize) -> Vec<SVector<f64, 14>> {
@@ -155,17 +175,11 @@ const EPS: [f64; 3] = [1e-2, 1e-3, 1e-4];
 
 fn first_order(closed: bool) {
     let s = setup();
-    let lm = LocalModel {
-        feedback: if closed { Some(&s.gains) } else { None },
-        ..s.local_model(false)
-    };
     for case in TripodCase::ALL {
-        let traj = lm
-            .simulate(&SVector::from(case.direction()), TIGHT)
-            .unwrap();
+        let traj = local(case, closed);
         let errs: Vec<Vec<f64>> = EPS
             .iter()
-            .map(|&e| first_order_residuals(s, &traj, &case.direction(), closed, e, &TIMES))
+            .map(|&e| first_order_residuals(s, traj, &case.direction(), closed, e, &TIMES))
             .collect();
         eprintln!("{case} closed={closed}: |e_R/eps - z| = {errs:?}");
         assert_first_order(&format!("{case} closed={closed}"), &EPS, &errs, &TIMES);
@@ -193,11 +207,7 @@ impl Observer<14> for Events {
 #[test]
 fn tcase2_closes_foot_3_first_and_feet_1_and_2_in_a_near_tie() {
     let s = setup();
-    let z = s
-        .local_model(false)
-        .simulate(&SVector::from(TripodCase::TCase2.direction()), TIGHT)
-        .unwrap();
-    let (z_pre, _, sel) = z.jumps[0];
+    let (z_pre, _, sel) = local(TripodCase::TCase2, false).jumps[0];
     let modes = s.jump_gains.sequences[sel.sequence].sequence.labels(3);
     eprintln!(
         "tcase2: {modes:?}, margin {:.3e} s, tightest {:.3e} s",

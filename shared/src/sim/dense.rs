@@ -22,12 +22,28 @@ impl<const N: usize> DenseTrajectory<N> {
         tol: Tolerances,
         h_max: f64,
     ) -> Result<Self, IntegrationError> {
+        Self::integrate_capped(f, t_from, x_from, t_to, tol, h_max, MAX_STEPS)
+    }
+
+    /// [`DenseTrajectory::integrate`] giving up after `max_steps` accepted
+    /// steps ([`IntegrationError::TooManySteps`]): for continuations that
+    /// may run into a singularity, where the full cap would be spent
+    /// creeping towards it.
+    pub fn integrate_capped<F: Ode<N>>(
+        f: &mut F,
+        t_from: f64,
+        x_from: &SVector<f64, N>,
+        t_to: f64,
+        tol: Tolerances,
+        h_max: f64,
+        max_steps: u64,
+    ) -> Result<Self, IntegrationError> {
         let mut solver = Dopri5::new(tol);
         solver.h_max = h_max;
         let (mut t, mut x) = (t_from, *x_from);
         let mut steps = Vec::new();
         while t != t_to {
-            if solver.stats.accepted >= MAX_STEPS {
+            if solver.stats.accepted >= max_steps {
                 return Err(IntegrationError::TooManySteps {
                     t,
                     steps: solver.stats.accepted,
@@ -52,6 +68,11 @@ impl<const N: usize> DenseTrajectory<N> {
         let mut steps = backward.steps;
         steps.extend(forward.steps);
         Self { steps }
+    }
+
+    /// The number of accepted steps it is made of.
+    pub fn step_count(&self) -> usize {
+        self.steps.len()
     }
 
     /// The covered interval.
