@@ -120,32 +120,51 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
     );
     refspread(&["reference", "--scenario", &pulling])
         .refused(&["turns negative at t = 1.065", "reference.end"]);
-    // A command the tripod has not got yet names `system` and what exists.
+    // Every command the refusal lists as missing refuses the tripod naming
+    // `system`; every command it lists as existing gets past the system
+    // check (probed with one bad flag it checks after loading the scenario).
     let out = dir.join("out");
     let out = out.to_str().unwrap();
-    for args in [
-        &["simulate", "--scenario", "tripod"][..],
-        &["compare-timestep", "--scenario", "tripod"],
-        &["reproduce", "--scenario", "tripod", "--out", out],
-        &[
+    let refusal = refspread(&["compare-timestep", "--scenario", "tripod"])
+        .refused(&["key system:", "plank-block"])
+        .stderr;
+    let (exist, missing) = refusal
+        .split_once("not yet")
+        .unwrap_or_else(|| panic!("names what is missing: {refusal}"));
+    let quoted = |s: &str| -> Vec<String> {
+        s.split('`').skip(1).step_by(2).map(str::to_owned).collect()
+    };
+    let probes: Vec<(&str, Vec<&str>)> = vec![
+        ("reference", vec!["reference", "--scenario", "tripod", "--json"]),
+        ("jump-gains", vec!["jump-gains", "--scenario", "tripod", "--json"]),
+        ("simulate", vec!["simulate", "--scenario", "tripod", "--eps", "-1"]),
+        (
             "sweep",
-            "--scenario",
-            "tripod",
-            "--case",
-            "case1",
-            "--eps-range",
-            "0.01:0.1:2",
-            "--out",
-            out,
-        ],
-        &["latency", "--scenario", "tripod"],
-        &["soak", "--scenario", "tripod"],
-    ] {
-        refspread(args).refused(&[
-            "key system:",
-            "plank-block",
-            "only `reference`, `jump-gains`, `prepare` and `run`",
-            "phase B",
-        ]);
+            vec![
+                "sweep", "--scenario", "tripod", "--case", "tcase1", "--eps-range",
+                "0.01:0.1:2", "--times", "9", "--out", out,
+            ],
+        ),
+        ("reproduce", vec!["reproduce", "--scenario", "tripod", "--out", out, "--only", "5.10"]),
+        ("compare-timestep", vec!["compare-timestep", "--scenario", "tripod"]),
+        ("run", vec!["run", "--scenario", "tripod", "--case", "case1"]),
+        ("prepare", vec!["prepare", "--scenario", "tripod", "--case", "case1"]),
+        ("latency", vec!["latency", "--scenario", "tripod"]),
+        ("soak", vec!["soak", "--scenario", "tripod"]),
+        ("timing", vec!["timing", "--scenario", "tripod"]),
+    ];
+    let (exist, missing) = (quoted(exist), quoted(missing));
+    for (name, args) in &probes {
+        let r = refspread(args);
+        let system_refused = r.code == 2 && r.stderr.contains("key system:");
+        if missing.iter().any(|m| m == name) {
+            assert!(system_refused, "{name} is listed as missing: {}", r.stderr);
+        } else {
+            assert!(
+                exist.iter().any(|e| e == name),
+                "{name} is in neither list: {refusal}"
+            );
+            assert!(!system_refused, "{name} is listed as existing: {}", r.stderr);
+        }
     }
 }

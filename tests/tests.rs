@@ -14,6 +14,8 @@
 //! * [`cli_timestep`]  — `--engine timestep` and `compare-timestep` (Moreau-Jean (F.2), (F.5))
 //! * [`cli_jump_gains`] — `jump-gains`: keys, shaping (5.26), the (E.5)/(E.6) comparison
 //! * [`cli_sweep`]     — `sweep`: CSV + PNG on a tiny range, breakdown report
+//! * [`cli_tripod`]    — the tripod through `simulate` and `sweep`: tcase2's order and times against
+//!   the cone, closed-loop decay, cases of the wrong system refused
 //! * [`cli_errors`]    — bad input as a new user would type it: one line on stderr, exit 2, no panic
 //! * [`cli_reproduce`] — `reproduce --only`: PNG + CSV + report.md sections; `simulate --control sampled`
 //! * [`cli_soak`]      — `soak`: short soaks (also `--stress`, Ctrl-C) write soak.json/md/png, lose
@@ -49,6 +51,7 @@ mod cli_soak;
 mod cli_sweep;
 mod cli_timestep;
 mod cli_timing;
+mod cli_tripod;
 mod pipeline_bad_input;
 mod pipeline_by_hand;
 mod pipeline_faults;

@@ -4,10 +4,10 @@
 use clap::{Args, ValueEnum};
 use nalgebra::SVector;
 use refspread::control::RsLaw;
-use refspread::homogenization::{LocalModel, LocalTrajectory};
-use refspread::hybrid::Mode;
+use refspread::homogenization::LocalTrajectory;
+use refspread::hybrid::{HybridModel, Mode};
 use refspread::model::MechanicalSystem;
-use refspread::scenario::{Case, Scenario};
+use refspread::scenario::{Case, Scenario, SystemScenario, TripodCase};
 use refspread::sim::{SimOptions, Tolerances};
 use refspread::study::PlankBlockSetup;
 use refspread::system::{Setup, System};
@@ -20,8 +20,9 @@ pub const THESIS_TIMES: [f64; 4] = [0.8, 1.2, 1.8, 3.0];
 /// `--scenario`.
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArg {
-    /// Scenario: a built-in name (`thesis` = Tables 5.1-5.3, `ground`) or a
-    /// path to a TOML file following SCENARIO.md.
+    /// Scenario: a built-in name (`thesis` = Tables 5.1-5.3, `ground`,
+    /// `tripod` = TRIPOD.md) or a path to a TOML file following SCENARIO.md
+    /// (or TRIPOD.md, with `system = "tripod"`).
     #[arg(long, short = 's', value_name = "NAME|PATH", default_value = "thesis")]
     pub scenario: String,
 }
@@ -36,14 +37,41 @@ pub enum CaseArg {
     Case2,
     /// (5.32): (0.1, 0.2, 0.3, 0, 0.05, 0.1, 0.2, 0); left corner first.
     Case3,
+    /// Tripod (TRIPOD.md): gamma = 0.2, rolled; the feet at y < 0 first.
+    Tcase1,
+    /// Tripod: beta = 0.2, pitched; foot 3 first, feet 1 and 2 microseconds apart.
+    Tcase2,
+    /// Tripod: the mixed direction of TRIPOD.md's table.
+    Tcase3,
 }
 
-impl From<CaseArg> for Case {
-    fn from(c: CaseArg) -> Case {
-        match c {
-            CaseArg::Case1 => Case::Case1,
-            CaseArg::Case2 => Case::Case2,
-            CaseArg::Case3 => Case::Case3,
+impl CaseArg {
+    /// The plank-block case, if it is one.
+    pub fn plank_block(self) -> Option<Case> {
+        match self {
+            CaseArg::Case1 => Some(Case::Case1),
+            CaseArg::Case2 => Some(Case::Case2),
+            CaseArg::Case3 => Some(Case::Case3),
+            _ => None,
+        }
+    }
+
+    /// The tripod case, if it is one.
+    pub fn tripod(self) -> Option<TripodCase> {
+        match self {
+            CaseArg::Tcase1 => Some(TripodCase::TCase1),
+            CaseArg::Tcase2 => Some(TripodCase::TCase2),
+            CaseArg::Tcase3 => Some(TripodCase::TCase3),
+            _ => None,
+        }
+    }
+
+    /// `"case1"`, ..., `"tcase3"`.
+    pub fn as_str(self) -> &'static str {
+        match (self.plank_block(), self.tripod()) {
+            (Some(c), _) => c.as_str(),
+            (_, Some(c)) => c.as_str(),
+            (None, None) => unreachable!("every case belongs to a system"),
         }
     }
 }
@@ -69,13 +97,38 @@ impl LoopArg {
     }
 }
 
-/// Load a scenario and apply `--case`.
+/// Load a scenario of any registered system and apply `--case`, which
+/// must be one of that system's cases.
+pub fn load_system_scenario(
+    name: &str,
+    case: Option<CaseArg>,
+) -> Result<SystemScenario, CliError> {
+    let s = SystemScenario::load(name)?;
+    let Some(c) = case else { return Ok(s) };
+    match (s, c.plank_block(), c.tripod()) {
+        (SystemScenario::PlankBlock(s), Some(c), _) => {
+            Ok(SystemScenario::PlankBlock(Box::new(s.with_case(c))))
+        }
+        (SystemScenario::Tripod(s), _, Some(c)) => {
+            Ok(SystemScenario::Tripod(Box::new(s.with_case(c))))
+        }
+        (s, _, _) => Err(CliError::bad(format!(
+            "--case {}: not a case of scenario `{}` (system {:?}); its cases are {}",
+            c.as_str(),
+            s.name(),
+            s.system().name(),
+            match s {
+                SystemScenario::PlankBlock(_) => "case1, case2, case3",
+                SystemScenario::Tripod(_) => "tcase1, tcase2, tcase3",
+            }
+        ))),
+    }
+}
+
+/// Load a plank-block scenario and apply `--case` (commands the other
+/// systems do not have yet refuse theirs, naming `system`).
 pub fn load_scenario(name: &str, case: Option<CaseArg>) -> Result<Scenario, CliError> {
-    let s = Scenario::load(name)?;
-    Ok(match case {
-        Some(c) => s.with_case(c.into()),
-        None => s,
-    })
+    Ok(load_system_scenario(name, case)?.into_plank_block(name)?)
 }
 
 /// Design everything (reference, gains, jump gains) for a scenario.
@@ -123,7 +176,8 @@ pub fn default_times(t0: f64, tf: f64) -> Vec<f64> {
         .collect()
 }
 
-/// `x(t0) = alpha(t0) + eps * direction`, refused when outside the validity domain.
+/// `x(t0) = alpha(t0) + eps * direction`, refused when outside the validity
+/// domain or with a contact already closed.
 pub fn initial_state<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
     setup: &Setup<Y, NQ, NX, NC, NU>,
     eps: f64,
@@ -132,8 +186,7 @@ where
     Y: System<NQ, NX, NC, NU>,
 {
     let x0 = setup.initial_state(eps, &setup.perturbation().0);
-    let q: SVector<f64, NQ> = x0.fixed_rows::<NQ>(0).into();
-    let v: SVector<f64, NQ> = x0.fixed_rows::<NQ>(NQ).into();
+    let (q, v) = HybridModel::<Y::Mechanics, NQ, NX, NC, NU>::split(&x0);
     setup
         .model
         .system
@@ -145,10 +198,14 @@ where
         })?;
     let gap = setup.model.guard_values(&x0);
     if gap.iter().any(|&h| h <= 0.0) {
-        let h: Vec<String> = gap.iter().map(|h| format!("{h:.4}")).collect();
+        let names = setup.model.system.contact_names();
+        let closed: Vec<String> = (0..NC)
+            .filter(|&i| gap[i] <= 0.0)
+            .map(|i| format!("{} (h = {:.4})", names[i], gap[i]))
+            .collect();
         return Err(CliError::bad(format!(
-            "the perturbed initial state (eps = {eps}) starts with a contact on or below the plank (h = ({})); use a smaller eps",
-            h.join(", ")
+            "the perturbed initial state (eps = {eps}) starts with a contact on or below the plank: {}; use a smaller eps",
+            closed.join(", ")
         )));
     }
     Ok(x0)
@@ -185,42 +242,37 @@ pub const LOCAL_TOL: Tolerances = Tolerances {
 
 /// The local model z of the positive homogenization (4.31) started from
 /// `z(t0) = direction`, open loop (`v = 0`) or closed loop (`v = -K z`).
-pub fn local_trajectory(
-    setup: &PlankBlockSetup,
+pub fn local_trajectory<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
     closed: bool,
-) -> Result<LocalTrajectory<8>, CliError> {
-    let lm = LocalModel {
-        model: &setup.model,
-        reference: &setup.reference,
-        gains: std::slice::from_ref(&setup.jump_gains),
-        feedback: if closed { Some(&setup.gains) } else { None },
-    };
-    Ok(lm.simulate(
-        &SVector::from(setup.scenario.perturbation.direction),
-        LOCAL_TOL,
-    )?)
+) -> Result<LocalTrajectory<NX>, CliError>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    Ok(setup
+        .local_model(closed)
+        .simulate(&SVector::from(setup.perturbation().0), LOCAL_TOL)?)
 }
 
 /// The control law of `--loop`.
-pub fn law(setup: &PlankBlockSetup, l: LoopArg) -> RsLaw<'_, 8, 3> {
-    match l {
-        LoopArg::Open => RsLaw::open_loop(&setup.reference),
-        LoopArg::Closed => RsLaw::new(
-            &setup.reference,
-            &setup.gains,
-            setup.scenario.control.unspecified,
-        ),
-    }
+pub fn law<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    l: LoopArg,
+) -> RsLaw<'_, NX, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    setup.law(l == LoopArg::Closed)
 }
 
 /// `eps z` matched to the plant's segment: the local model's extended
 /// `z̄` of the same segment when it has one, else `z(t)`.
-pub fn eps_z(
-    traj: &LocalTrajectory<8>,
+pub fn eps_z<const NX: usize>(
+    traj: &LocalTrajectory<NX>,
     key: refspread::reference::SegmentKey,
     t: f64,
     eps: f64,
-) -> SVector<f64, 8> {
+) -> SVector<f64, NX> {
     traj.extended(key, t).unwrap_or_else(|| traj.z(t)) * eps
 }
 
@@ -231,5 +283,22 @@ pub fn label(m: Mode) -> String {
 
 /// `"case1"` etc.
 pub fn case_name(c: CaseArg) -> &'static str {
-    Case::from(c).as_str()
+    c.as_str()
+}
+
+/// The state names `(q, qdot)` of a system: each coordinate, then its rate
+/// (`x_l` -> `xdot_l`, `phi` -> `phidot`).
+pub fn state_names<S, const NQ: usize, const NC: usize, const NU: usize>(system: &S) -> Vec<String>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    let q = system.coordinate_names();
+    let rate = |n: &str| match n.strip_suffix("_l") {
+        Some(stem) => format!("{stem}dot_l"),
+        None => format!("{n}dot"),
+    };
+    q.iter()
+        .map(|n| (*n).to_owned())
+        .chain(q.iter().map(|n| rate(n)))
+        .collect()
 }

@@ -90,7 +90,7 @@ impl CompareTimestepCmd {
         if let Some(e) = &event_based.stopped {
             return Err(sim_error(e));
         }
-        let runs: Vec<(f64, free::FreeRun)> = self
+        let runs: Vec<(f64, free::FreeRun<8>)> = self
             .dt
             .iter()
             .map(|&h| {
@@ -113,14 +113,14 @@ impl CompareTimestepCmd {
             })
             .collect();
         let events = &event_based.events;
-        let rows = crate::simulate::event_rows(events);
+        let rows = crate::simulate::event_rows(events, 2);
         if self.json {
             return print_json(&json!({
                 "scenario": scenario.name,
                 "x0": F5_X0,
                 "t_end": F5_T_END,
                 "contacts": self.contacts.as_str(),
-                "events": free::events_json(events),
+                "events": free::events_json(events, 2),
                 "errors": errors.iter().map(|&(h, e)| json!({"h": h, "max_position_error": num(e)})).collect::<Vec<_>>(),
                 "event_based": free::run_json(&event_based, F5_T_END),
                 "moreau_jean": runs.iter().map(|(h, run)| {

@@ -1,6 +1,8 @@
-//! `refspread simulate`: one perturbed run of the plank-block under the
-//! open-loop feedforward or the RS law, compared with the local model of
-//! the positive homogenization (Sections 5.2-5.4).
+//! `refspread simulate`: one perturbed run of any registered system (the
+//! plank-block, the tripod) under the open-loop feedforward or the RS law,
+//! compared with the local model of the positive homogenization (Sections
+//! 5.2-5.4). The scenario's system is chosen once ([`prepare`]); everything
+//! below it is generic in the system's sizes.
 
 use std::path::PathBuf;
 
@@ -8,20 +10,21 @@ use clap::{Args, ValueEnum};
 use nalgebra::SVector;
 use refspread::control::{ControllerKind, RsLaw};
 use refspread::homogenization::Selection;
-use refspread::hybrid::Mode;
+use refspread::hybrid::{HybridModel, Mode};
 use refspread::model::{DomainViolation, MechanicalSystem};
-use refspread::reference::plank_block::PlankBlockModel;
+use refspread::reference::ExtendedReference;
 use refspread::sim::{
     ContactForceLog, Contacts, Event, EventSimulator, InputLaw, IntegrationError, MoreauJean,
     SimError, SimOptions, Tolerances,
 };
-use refspread::study::{Episode, PlankBlockSetup, Sample, run_episode};
+use refspread::study::{Episode, Sample, run_episode};
+use refspread::system::{Setup, SetupVisitor, System, prepare};
 use refspread::thesis::{IMPACT_TIMES_CASE2, IMPACT_TIMES_CASE3};
 use serde_json::{Value, json};
 
 use crate::common::{
     CaseArg, LoopArg, ScenarioArg, check_eps, check_times, default_times, eps_z, initial_state,
-    label, law, load_scenario, local_trajectory, prepare, sim_options,
+    law, load_system_scenario, local_trajectory, sim_options, state_names,
 };
 use crate::error::{CliError, sim_error};
 use crate::output::{Csv, ensure_dir, f, g, num, print_json, table, vec_json};
@@ -187,10 +190,11 @@ pub struct SimulateCmd {
 const TRACE_DT: f64 = 1e-3;
 
 /// What one run produced.
-struct Run {
-    episode: Episode<8, 3>,
+/// What one run produced.
+struct Run<const NX: usize, const NU: usize> {
+    episode: Episode<NX, NU>,
     /// `eps z` at every sample, mode-matched.
-    eps_z: Vec<SVector<f64, 8>>,
+    eps_z: Vec<SVector<f64, NX>>,
     /// Whether contact forces were tracked (event-based engine).
     forces_tracked: bool,
     /// Indices of the reported samples (the sample times, or the ticks nearest to them).
@@ -201,11 +205,11 @@ struct Run {
     rate_hz: Option<f64>,
 }
 
-impl Run {
+impl<const NX: usize, const NU: usize> Run<NX, NU> {
     /// A continuous-time run: samples at exactly the requested times.
     fn continuous(
-        episode: Episode<8, 3>,
-        eps_z: Vec<SVector<f64, 8>>,
+        episode: Episode<NX, NU>,
+        eps_z: Vec<SVector<f64, NX>>,
         forces_tracked: bool,
         samples_at: &[f64],
         tf: f64,
@@ -225,12 +229,32 @@ impl Run {
     }
 }
 
+/// The generic part of `simulate`, run on the scenario's prepared system.
+struct Simulate<'a> {
+    cmd: &'a SimulateCmd,
+    eps: f64,
+}
+
+impl SetupVisitor for Simulate<'_> {
+    type Output = Result<(), CliError>;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        setup: Setup<Y, NQ, NX, NC, NU>,
+    ) -> Self::Output
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        self.cmd.simulate(&setup, self.eps)
+    }
+}
+
 impl SimulateCmd {
     /// Run the command.
     pub fn run(&self) -> Result<(), CliError> {
-        let scenario = load_scenario(&self.scenario.scenario, self.case)?;
-        let eps = self.eps.unwrap_or(scenario.perturbation.eps);
+        let mut scenario = load_system_scenario(&self.scenario.scenario, self.case)?;
+        let eps = self.eps.unwrap_or(scenario.eps());
         check_eps("--eps", eps)?;
+        let (t0, tf) = scenario.horizon();
         if self.x0.is_some() && self.loop_ != SimLoop::None {
             return Err(CliError::bad(
                 "--x0 sets the whole initial state, but the local model's prediction needs x(t0) = alpha(t0) + eps * direction: add --loop none, or use --eps/--case",
@@ -252,7 +276,7 @@ impl SimulateCmd {
                     "--engine timestep runs open loop only (the thesis's cross-check (F.5)); drop --loop closed or use --engine event",
                 ));
             }
-            check_dt(self.dt, scenario.reference.tf - scenario.reference.t0)?;
+            check_dt(self.dt, tf - t0)?;
         }
         if !(self.tol.is_finite() && (1e-14..=1e-2).contains(&self.tol)) {
             return Err(CliError::bad(format!(
@@ -266,22 +290,20 @@ impl SimulateCmd {
                 self.simultaneity
             )));
         }
-        let mut scenario = scenario;
         if self.control == ControlArg::Sampled {
             if self.engine == EngineArg::Timestep {
                 return Err(CliError::bad(
                     "--control sampled runs the event-based plant component; drop --engine timestep",
                 ));
             }
-            let rate = self.rate.unwrap_or(scenario.control.rate_hz);
-            check_rate(rate, scenario.reference.tf - scenario.reference.t0)?;
-            scenario.control.rate_hz = rate;
+            let control = scenario.control_mut();
+            let rate = self.rate.unwrap_or(*control.rate_hz);
+            check_rate(rate, tf - t0)?;
+            *control.rate_hz = rate;
             if self.loop_ == SimLoop::Open {
                 // Open loop: the controller's feedback is zero, the plant runs the feedforward.
-                scenario.control.free.kp = 0.0;
-                scenario.control.free.kd = 0.0;
-                scenario.control.contact.kp = 0.0;
-                scenario.control.contact.kd = 0.0;
+                *control.free = refspread::scenario::Gains { kp: 0.0, kd: 0.0 };
+                *control.contact = refspread::scenario::Gains { kp: 0.0, kd: 0.0 };
             }
         } else if self.rate.is_some() {
             return Err(CliError::bad(
@@ -292,7 +314,18 @@ impl SimulateCmd {
                 "--controller classic runs the pipeline's components: add --control sampled (the continuous law is the thesis's RS law)",
             ));
         }
-        let setup = prepare(&scenario)?;
+        prepare(&scenario, Simulate { cmd: self, eps })?
+    }
+
+    /// The run on the prepared system.
+    fn simulate<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        &self,
+        setup: &Setup<Y, NQ, NX, NC, NU>,
+        eps: f64,
+    ) -> Result<(), CliError>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
         let (t0, tf) = (setup.reference.t0, setup.reference.tf);
         let samples_at = match &self.times {
             Some(t) => check_times(t, t0, tf)?,
@@ -300,7 +333,7 @@ impl SimulateCmd {
         };
         let x0 = match &self.x0 {
             Some(v) => free::parse_x0(v, &setup.model, !self.ignore_domain)?,
-            None => initial_state(&setup, eps)?,
+            None => initial_state(setup, eps)?,
         };
         if let Some(dir) = &self.out {
             ensure_dir(dir)?;
@@ -323,16 +356,17 @@ impl SimulateCmd {
             ..sim_options(!self.ignore_domain, self.simultaneity)
         };
         let Some(loop_) = self.loop_.law() else {
-            return self.free_drop(&scenario.name, &setup, &x0, options, &samples_at);
+            return self.free_drop(setup, &x0, options, &samples_at);
         };
         let closed = loop_ == LoopArg::Closed;
         // The local model's cone at tau: which impact sequence it predicts and
         // when (tau + eps Delta, (4.36)-(4.41)).
-        let cone = local_trajectory(&setup, closed)?.jumps.first().map(|j| j.2);
+        let traj = local_trajectory(setup, closed)?;
+        let cone = traj.jumps.first().map(|j| j.2);
         let run = match (self.control, self.engine) {
             (ControlArg::Sampled, _) => {
-                let bundle = sampled::bundle_of(&setup)?;
-                let r = sampled::run_with(&setup, &bundle, options, &x0, self.controller);
+                let bundle = sampled::bundle_of(setup)?;
+                let r = sampled::run_with(setup, &bundle, options, &x0, self.controller);
                 let mut picked: Vec<usize> =
                     samples_at.iter().filter_map(|&t| r.nearest(t)).collect();
                 picked.dedup();
@@ -348,9 +382,8 @@ impl SimulateCmd {
                 }
             }
             (ControlArg::Continuous, EngineArg::Event) => {
-                let traj = local_trajectory(&setup, closed)?;
                 let mut sim = EventSimulator::new(setup.model.clone(), options);
-                let mut law = law(&setup, loop_);
+                let mut law = law(setup, loop_);
                 let episode = run_episode(&mut sim, &setup.reference, &mut law, &x0, &times);
                 let ez = episode
                     .samples
@@ -360,8 +393,7 @@ impl SimulateCmd {
                 Run::continuous(episode, ez, true, &samples_at, tf)
             }
             (ControlArg::Continuous, EngineArg::Timestep) => {
-                let traj = local_trajectory(&setup, closed)?;
-                let episode = timestep_episode(&setup, &x0, self.dt, &times, !self.ignore_domain);
+                let episode = timestep_episode(setup, &x0, self.dt, &times, !self.ignore_domain);
                 let ez = episode
                     .samples
                     .iter()
@@ -371,16 +403,16 @@ impl SimulateCmd {
             }
         };
 
-        if let Some(dir) = &self.out {
-            write_trace(dir, &run)?;
-        }
         let report = Report {
             cmd: self,
-            setup: &setup,
+            setup,
             eps,
             run: &run,
             cone,
         };
+        if let Some(dir) = &self.out {
+            report.write_trace(dir)?;
+        }
         if self.json {
             print_json(&report.json())?;
         } else {
@@ -431,13 +463,19 @@ fn check_dt(dt: f64, horizon: f64) -> Result<(), CliError> {
 /// Moreau-Jean (F.2) under the open-loop law; an event is the first step in
 /// which a contact transmits an impulse (reported at the step's midpoint,
 /// where the scheme evaluates the contact distances).
-fn timestep_episode(
-    setup: &PlankBlockSetup,
-    x0: &SVector<f64, 8>,
+/// Moreau-Jean (F.2) under the open-loop law; an event is the first step in
+/// which a contact transmits an impulse (reported at the step's midpoint,
+/// where the scheme evaluates the contact distances).
+fn timestep_episode<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    x0: &SVector<f64, NX>,
     h: f64,
     times: &[f64],
     check_domain: bool,
-) -> Episode<8, 3> {
+) -> Episode<NX, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     let mj = MoreauJean {
         model: setup.model.clone(),
         h,
@@ -482,7 +520,7 @@ fn timestep_episode(
         }
         x = xn;
         if check_domain {
-            let (q, v) = PlankBlockModel::split(&x);
+            let (q, v) = HybridModel::<Y::Mechanics, NQ, NX, NC, NU>::split(&x);
             if let Err(violation) = setup.model.system.validity(&q, &v, seen) {
                 stopped = Some(SimError::Domain {
                     t: t + h,
@@ -495,18 +533,18 @@ fn timestep_episode(
     Episode {
         samples,
         events,
-        forces: ContactForceLog::new(2),
+        forces: ContactForceLog::new(NC),
         stopped,
     }
 }
 
-fn sample(
-    law: &RsLaw<'_, 8, 3>,
-    reference: &refspread::reference::ExtendedReference<8, 3>,
+fn sample<const NX: usize, const NU: usize>(
+    law: &RsLaw<'_, NX, NU>,
+    reference: &ExtendedReference<NX, NU>,
     t: f64,
-    x: &SVector<f64, 8>,
+    x: &SVector<f64, NX>,
     mode: Mode,
-) -> Sample<8, 3> {
+) -> Sample<NX, NU> {
     let key = law.clock().phase().reporting_key();
     let alpha_bar = reference.segment(key).map(|s| s.state(t));
     Sample {
@@ -521,7 +559,7 @@ fn sample(
     }
 }
 
-/// Names of the state components in the order of (5.19).
+/// Names of the plank-block's state components in the order of (5.19).
 pub const STATE_NAMES: [&str; 8] = [
     "x_l",
     "y_l",
@@ -533,70 +571,29 @@ pub const STATE_NAMES: [&str; 8] = [
     "phidot",
 ];
 
-fn write_trace(dir: &std::path::Path, run: &Run) -> Result<(), CliError> {
-    let mut header: Vec<String> = vec!["t".into(), "mode".into()];
-    header.extend(STATE_NAMES.iter().map(|s| (*s).to_owned()));
-    header.extend(STATE_NAMES.iter().map(|s| format!("e_R_{s}")));
-    header.extend(
-        [
-            "abs_e_R",
-            "abs_e_C",
-            "F_1",
-            "F_2",
-            "tau_rot",
-            "unspecified",
-            "abs_eps_z",
-        ]
-        .iter()
-        .map(|s| (*s).to_owned()),
-    );
-    let h: Vec<&str> = header.iter().map(String::as_str).collect();
-    let mut csv = Csv::create(&dir.join("trace.csv"), &h)?;
-    for (s, ez) in run.episode.samples.iter().zip(&run.eps_z) {
-        let mut row = vec![f(s.t), label(s.mode)];
-        row.extend(s.x.iter().map(|&v| f(v)));
-        row.extend(s.e_r.iter().map(|&v| f(v)));
-        row.push(f(s.e_r.norm()));
-        row.push(f(s.e_euclid.norm()));
-        row.extend(s.u.iter().map(|&v| f(v)));
-        row.push(if s.unspecified { "1" } else { "0" }.to_owned());
-        row.push(f(ez.norm()));
-        csv.row(&row)?;
-    }
-    csv.finish()?;
-    let mut ev = Csv::create(&dir.join("events.csv"), &["t", "guard", "contact", "mode"])?;
-    for e in event_rows(&run.episode.events) {
-        ev.row(&[
-            f(e.t),
-            e.guard.to_string(),
-            contact_name(e.guard).to_owned(),
-            e.mode.clone(),
-        ])?;
-    }
-    ev.finish()
-}
-
 /// One guard closing.
 pub struct EventRow {
     /// Time [s].
     pub t: f64,
-    /// 1 = left corner C_L (h_{l,1}), 2 = right corner C_R (h_{l,2}).
+    /// The guard, 1-based (plank-block: 1 = left corner C_L (h_{l,1}), 2 =
+    /// right corner C_R (h_{l,2}); tripod: foot 1..3).
     pub guard: usize,
-    /// The mode entered.
+    /// The mode entered (`nc` characters, guard 1 rightmost).
     pub mode: String,
     /// `"impact"` or `"release"`.
     pub kind: &'static str,
 }
 
-/// One row per guard; simultaneous closings share `t` and the mode entered.
-pub fn event_rows(events: &[Event<8>]) -> Vec<EventRow> {
+/// One row per guard of a system with `nc` guards; simultaneous closings
+/// share `t` and the mode entered.
+pub fn event_rows<const NX: usize>(events: &[Event<NX>], nc: usize) -> Vec<EventRow> {
     let mut out = Vec::new();
     for e in events {
-        for i in (0..2).filter(|&i| e.guards.is_closed(i)) {
+        for i in (0..nc).filter(|&i| e.guards.is_closed(i)) {
             out.push(EventRow {
                 t: e.t,
                 guard: i + 1,
-                mode: label(e.after),
+                mode: e.after.label(nc),
                 kind: e.kind(),
             });
         }
@@ -604,32 +601,39 @@ pub fn event_rows(events: &[Event<8>]) -> Vec<EventRow> {
     out
 }
 
-fn contact_name(guard: usize) -> &'static str {
-    if guard == 1 {
-        "left corner C_L"
-    } else {
-        "right corner C_R"
-    }
-}
-
-struct Report<'a> {
+struct Report<'a, Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     cmd: &'a SimulateCmd,
-    setup: &'a PlankBlockSetup,
+    setup: &'a Setup<Y, NQ, NX, NC, NU>,
     eps: f64,
-    run: &'a Run,
+    run: &'a Run<NX, NU>,
     cone: Option<Selection>,
 }
 
-impl Report<'_> {
-    fn picked(&self) -> impl Iterator<Item = (&Sample<8, 3>, &SVector<f64, 8>)> {
+impl<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+    Report<'_, Y, NQ, NX, NC, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    fn picked(&self) -> impl Iterator<Item = (&Sample<NX, NU>, &SVector<f64, NX>)> {
         self.run
             .picked
             .iter()
             .map(|&i| (&self.run.episode.samples[i], &self.run.eps_z[i]))
     }
 
-    fn final_sample(&self) -> Option<&Sample<8, 3>> {
+    fn final_sample(&self) -> Option<&Sample<NX, NU>> {
         self.run.final_idx.map(|i| &self.run.episode.samples[i])
+    }
+
+    fn label(m: Mode) -> String {
+        m.label(NC)
+    }
+
+    fn contact_name(&self, guard: usize) -> &'static str {
+        self.setup.model.system.contact_names()[guard - 1]
     }
 
     fn min_forces(&self) -> Vec<(String, f64)> {
@@ -638,7 +642,7 @@ impl Report<'_> {
             .forces
             .visited_minima()
             .into_iter()
-            .map(|(m, v)| (label(m), v))
+            .map(|(m, v)| (Self::label(m), v))
             .collect()
     }
 
@@ -653,9 +657,45 @@ impl Report<'_> {
         }
     }
 
+    /// DIR/trace.csv (t, mode, x, e_R, |e_R|, |e_C|, u, unspecified,
+    /// |eps z|) and DIR/events.csv.
+    fn write_trace(&self, dir: &std::path::Path) -> Result<(), CliError> {
+        let names = state_names(&self.setup.model.system);
+        let mut header: Vec<String> = vec!["t".into(), "mode".into()];
+        header.extend(names.iter().cloned());
+        header.extend(names.iter().map(|s| format!("e_R_{s}")));
+        header.extend(["abs_e_R", "abs_e_C"].map(String::from));
+        header.extend(Y::INPUT_NAMES.map(String::from));
+        header.extend(["unspecified", "abs_eps_z"].map(String::from));
+        let h: Vec<&str> = header.iter().map(String::as_str).collect();
+        let mut csv = Csv::create(&dir.join("trace.csv"), &h)?;
+        for (s, ez) in self.run.episode.samples.iter().zip(&self.run.eps_z) {
+            let mut row = vec![f(s.t), Self::label(s.mode)];
+            row.extend(s.x.iter().map(|&v| f(v)));
+            row.extend(s.e_r.iter().map(|&v| f(v)));
+            row.push(f(s.e_r.norm()));
+            row.push(f(s.e_euclid.norm()));
+            row.extend(s.u.iter().map(|&v| f(v)));
+            row.push(if s.unspecified { "1" } else { "0" }.to_owned());
+            row.push(f(ez.norm()));
+            csv.row(&row)?;
+        }
+        csv.finish()?;
+        let mut ev = Csv::create(&dir.join("events.csv"), &["t", "guard", "contact", "mode"])?;
+        for e in event_rows(&self.run.episode.events, NC) {
+            ev.row(&[
+                f(e.t),
+                e.guard.to_string(),
+                self.contact_name(e.guard).to_owned(),
+                e.mode.clone(),
+            ])?;
+        }
+        ev.finish()
+    }
+
     fn json(&self) -> Value {
         let ep = &self.run.episode;
-        let events: Vec<Value> = event_rows(&ep.events)
+        let events: Vec<Value> = event_rows(&ep.events, NC)
             .iter()
             .map(|e| json!({"t": num(e.t), "guard": e.guard, "mode": e.mode, "kind": e.kind}))
             .collect();
@@ -664,7 +704,7 @@ impl Report<'_> {
             .map(|(s, ez)| {
                 json!({
                     "t": num(s.t),
-                    "mode": label(s.mode),
+                    "mode": Self::label(s.mode),
                     "unspecified": s.unspecified,
                     "x": vec_json(&s.x),
                     "e_euclid": num(s.e_euclid.norm()),
@@ -679,14 +719,15 @@ impl Report<'_> {
             .collect();
         let final_ = self.final_sample().map_or(
             Value::Null,
-            |s| json!({"t": num(s.t), "mode": label(s.mode), "x": vec_json(&s.x)}),
+            |s| json!({"t": num(s.t), "mode": Self::label(s.mode), "x": vec_json(&s.x)}),
         );
         let mut forces = serde_json::Map::new();
         for (m, v) in self.min_forces() {
             forces.insert(m, num(v));
         }
         let mut obj = json!({
-            "scenario": self.setup.scenario.name,
+            "scenario": Y::name(&self.setup.scenario),
+            "system": Y::ID.name(),
             "case": self.cmd.case.map(crate::common::case_name),
             "eps": num(self.eps),
             "engine": match self.cmd.engine { EngineArg::Event => "event", EngineArg::Timestep => "timestep" },
@@ -709,8 +750,9 @@ impl Report<'_> {
         if let Some(c) = self.cone {
             let tau = self.setup.jump_gains.tau;
             obj["cone"] = json!({
-                "sequence": self.setup.jump_gains.sequences[c.sequence].sequence.notation(2),
+                "sequence": self.setup.jump_gains.sequences[c.sequence].sequence.notation(NC),
                 "tie": c.tie,
+                "margin": num(self.eps * c.margin),
                 "predicted_first_impact": num(tau + self.eps * c.first_shift),
                 "predicted_final_impact": num(tau + self.eps * c.completion_shift),
             });
@@ -720,14 +762,13 @@ impl Report<'_> {
         }
         obj
     }
-
     fn print(&self) {
         let ep = &self.run.episode;
-        let sc = &self.setup.scenario;
-        let d = sc.perturbation.direction;
+        let (d, _) = self.setup.perturbation();
         println!(
-            "simulate: scenario `{}`, {}, eps = {}, {} loop, {}{}",
-            sc.name,
+            "simulate: scenario `{}` ({}), {}, eps = {}, {} loop, {}{}",
+            Y::name(&self.setup.scenario),
+            Y::ID.name(),
             self.cmd
                 .case
                 .map_or("direction from the scenario".to_owned(), |c| {
@@ -750,20 +791,21 @@ impl Report<'_> {
             }
         );
         println!(
-            "direction (x_l, y_l, theta_l, phi, xdot_l, ydot_l, thetadot_l, phidot) = ({})",
+            "direction ({}) = ({})",
+            state_names(&self.setup.model.system).join(", "),
             d.iter()
                 .map(|v| format!("{v}"))
                 .collect::<Vec<_>>()
                 .join(", ")
         );
         println!();
-        let rows: Vec<Vec<String>> = event_rows(&ep.events)
+        let rows: Vec<Vec<String>> = event_rows(&ep.events, NC)
             .iter()
             .map(|e| {
                 vec![
                     format!("{:.6}", e.t),
                     e.guard.to_string(),
-                    contact_name(e.guard).to_owned(),
+                    self.contact_name(e.guard).to_owned(),
                     e.mode.clone(),
                 ]
             })
@@ -781,7 +823,7 @@ impl Report<'_> {
             let g = &self.setup.jump_gains;
             println!(
                 "local model: cone {}{}, first-order impact times tau + eps Delta (4.36): {:.6} s then {:.6} s",
-                g.sequences[c.sequence].sequence.notation(2),
+                g.sequences[c.sequence].sequence.notation(NC),
                 if c.tie {
                     " (on a cone boundary: the lowest guard was taken)"
                 } else {
@@ -803,15 +845,22 @@ impl Report<'_> {
             .map(|(s, ez)| {
                 vec![
                     format!("{}", s.t),
-                    label(s.mode) + if s.unspecified { "*" } else { "" },
+                    Self::label(s.mode) + if s.unspecified { "*" } else { "" },
                     g(s.e_euclid.norm()),
                     g(s.e_r.norm()),
                     g(ez.norm()),
                     g((s.e_r - ez).norm()),
-                    format!("({:.3}, {:.3}, {:.3})", s.u[0], s.u[1], s.u[2]),
+                    format!(
+                        "({})",
+                        s.u.iter()
+                            .map(|v| format!("{v:.3}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
                 ]
             })
             .collect();
+        let u_head = format!("u = ({})", Y::INPUT_NAMES.join(", "));
         print!(
             "{}",
             table(
@@ -822,7 +871,7 @@ impl Report<'_> {
                     "|e_R|",
                     "|eps z|",
                     "|e_R - eps z|",
-                    "u = (F1, F2, tau_rot)"
+                    &u_head
                 ],
                 &rows
             )
@@ -840,7 +889,7 @@ impl Report<'_> {
             println!(
                 "final state at tf = {} s (mode {}): {}",
                 s.t,
-                label(s.mode),
+                Self::label(s.mode),
                 crate::output::vec_text(&s.x, 4)
             );
         }

@@ -11,13 +11,13 @@ use rayon::prelude::*;
 use refspread::homogenization::LocalTrajectory;
 use refspread::plot::{Color, Figure, Marker, Panel, Scale, Series, Style};
 use refspread::sim::EventSimulator;
-use refspread::study::PlankBlockSetup;
 use refspread::study::run_episode;
+use refspread::system::{Setup, SetupVisitor, System, prepare};
 use serde_json::json;
 
 use crate::common::{
     CaseArg, LoopArg, SWEEP_SIMULTANEITY, ScenarioArg, THESIS_TIMES, case_name, check_times,
-    default_times, eps_z, initial_state, label, law, load_scenario, local_trajectory, prepare,
+    default_times, eps_z, initial_state, law, load_system_scenario, local_trajectory,
     sim_options,
 };
 use crate::error::{CliError, sim_error};
@@ -161,7 +161,7 @@ pub struct Point {
 }
 
 /// What the plant and the local model give at one (eps, t).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Values {
     /// `|x - alphabar|` (mode-matched, 3.16).
     pub e_r: f64,
@@ -169,8 +169,8 @@ pub struct Values {
     pub eps_z: f64,
     /// `|e_R - eps z|`.
     pub pred: f64,
-    /// Plant mode.
-    pub mode: refspread::hybrid::Mode,
+    /// Plant mode (its label, guard 1 rightmost).
+    pub mode: String,
     /// Inside the unspecified modes.
     pub unspecified: bool,
 }
@@ -189,11 +189,36 @@ impl Values {
 /// The relative error above which first-order accuracy is said to break down.
 pub const BREAKDOWN: f64 = 0.1;
 
+/// The sweep on the scenario's prepared system.
+struct Sweep<'a>(&'a SweepCmd);
+
+impl SetupVisitor for Sweep<'_> {
+    type Output = Result<(), CliError>;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        setup: Setup<Y, NQ, NX, NC, NU>,
+    ) -> Self::Output
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        self.0.sweep(&setup)
+    }
+}
+
 impl SweepCmd {
     /// Run the command.
     pub fn run(&self) -> Result<(), CliError> {
-        let scenario = load_scenario(&self.scenario.scenario, Some(self.case))?;
-        let setup = prepare(&scenario)?;
+        let scenario = load_system_scenario(&self.scenario.scenario, Some(self.case))?;
+        prepare(&scenario, Sweep(self))?
+    }
+
+    fn sweep<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        &self,
+        setup: &Setup<Y, NQ, NX, NC, NU>,
+    ) -> Result<(), CliError>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
         let (t0, tf) = (setup.reference.t0, setup.reference.tf);
         let times = match &self.times {
             Some(t) => check_times(t, t0, tf)?,
@@ -206,7 +231,7 @@ impl SweepCmd {
         }
         ensure_dir(&self.out)?;
         let closed = self.loop_ == LoopArg::Closed;
-        let traj = local_trajectory(&setup, closed)?;
+        let traj = local_trajectory(setup, closed)?;
         let eps_values = self.eps_range.values();
 
         let bar = if std::io::stderr().is_terminal() {
@@ -227,7 +252,7 @@ impl SweepCmd {
             .map_err(|e| CliError::internal(format!("cannot start worker threads: {e}")))?;
         let rows = pool.install(|| {
             compute(
-                &setup,
+                setup,
                 &traj,
                 self.loop_,
                 &eps_values,
@@ -252,7 +277,8 @@ impl SweepCmd {
             .find_map(|p| p.value.as_ref().err().map(|r| (p.eps, r.clone())));
         if self.json {
             return print_json(&json!({
-                "scenario": setup.scenario.name,
+                "scenario": Y::name(&setup.scenario),
+                "system": Y::ID.name(),
                 "case": case_name(self.case),
                 "loop": self.loop_.as_str(),
                 "ignore_domain": self.ignore_domain,
@@ -265,10 +291,12 @@ impl SweepCmd {
             }));
         }
         println!(
-            "sweep: scenario `{}`, {} {}, {} loop, {} eps values in [{}, {}]{}",
-            setup.scenario.name,
+            "sweep: scenario `{}`, {}{}, {} loop, {} eps values in [{}, {}]{}",
+            Y::name(&setup.scenario),
             case_name(self.case),
-            refspread::scenario::Case::from(self.case).source(),
+            self.case
+                .plank_block()
+                .map_or(String::new(), |c| format!(" {}", c.source())),
             self.loop_.as_str(),
             eps_values.len(),
             self.eps_range.lo,
@@ -312,6 +340,7 @@ impl SweepCmd {
             (CaseArg::Case3, LoopArg::Open) => "cf. Figure 5.24(a)",
             (CaseArg::Case3, LoopArg::Closed) => "cf. Figure 5.24(b)",
             (CaseArg::Case1, LoopArg::Closed) => "closed loop",
+            (_, l) => l.as_str(),
         };
         let title = format!(
             "{} {} loop: |x - ᾱ| (solid) vs |ε z| (dashed), {}",
@@ -339,15 +368,18 @@ impl SweepCmd {
 
 /// Simulate every eps (in parallel on the current rayon pool) and compare
 /// with the local model trajectory `traj` at `times`. `bar` ticks once per eps.
-pub fn compute(
-    setup: &PlankBlockSetup,
-    traj: &LocalTrajectory<8>,
+pub fn compute<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    traj: &LocalTrajectory<NX>,
     loop_: LoopArg,
     eps_values: &[f64],
     times: &[f64],
     check_domain: bool,
     bar: &ProgressBar,
-) -> Vec<Vec<Point>> {
+) -> Vec<Vec<Point>>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     eps_values
         .par_iter()
         .map(|&eps| {
@@ -378,7 +410,7 @@ pub fn compute(
                                         e_r: s.e_r.norm(),
                                         eps_z: ez.norm(),
                                         pred: (s.e_r - ez).norm(),
-                                        mode: s.mode,
+                                        mode: s.mode.label(NC),
                                         unspecified: s.unspecified,
                                     })
                                 }
@@ -422,7 +454,7 @@ pub fn write_csv(path: &std::path::Path, rows: &[Vec<Point>]) -> Result<(), CliE
                 f(v.eps_z),
                 f(v.pred),
                 f(v.rel()),
-                label(v.mode),
+                v.mode.clone(),
                 if v.unspecified { "1" } else { "0" }.into(),
                 String::new(),
             ],

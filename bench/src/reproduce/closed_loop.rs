@@ -287,7 +287,7 @@ so the impacts do not depend on K.\n",
             ));
         }
         let first = &runs[0].checked;
-        let ev = event_rows(&first.events);
+        let ev = event_rows(&first.events, 2);
         if ev.len() == 2 {
             out.keys.push(KeyRow::new(
                 zid,

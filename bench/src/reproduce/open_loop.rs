@@ -346,7 +346,7 @@ red dot\" at |x(t ~ 1)| ~ 7).",
 
 /// "Impacts: 0.8507 s guard 2 (10), ..." with the stop reason.
 pub fn impacts_text(run: &PlantRun) -> String {
-    let ev: Vec<String> = event_rows(&run.events)
+    let ev: Vec<String> = event_rows(&run.events, 2)
         .iter()
         .map(|e| {
             let digits = if run.eps < 0.01 { 6 } else { 4 };

@@ -27,7 +27,7 @@ const GRID: f64 = 1.0 / 250.0;
 
 struct RateRow {
     rate: f64,
-    run: sampled::SampledEpisode,
+    run: sampled::SampledEpisode<8, 3>,
 }
 
 /// The sampled-vs-continuous table and figure.

@@ -10,7 +10,7 @@ use refspread::scenario::Case;
 
 use super::data::{self, Config};
 use super::{Ctx, KeyRow, Output, Section};
-use crate::common::{LoopArg, THESIS_TIMES, label};
+use crate::common::{LoopArg, THESIS_TIMES};
 use crate::error::CliError;
 use crate::output::{f, g};
 use crate::sweep::{BREAKDOWN, EpsRange, Point, breakdown, compute, norm_panel, rel_panel};
@@ -148,7 +148,7 @@ fn sweep_figure(
                         f(x.eps_z),
                         f(x.pred),
                         f(x.rel()),
-                        label(x.mode),
+                        x.mode.clone(),
                         String::new(),
                     ]),
                     Err(reason) => r.extend([

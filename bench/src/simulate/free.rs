@@ -1,24 +1,23 @@
-//! The free motion of the plank-block (no input at all) from any initial
+//! The free motion of any registered system (no input at all) from any initial
 //! state, with either engine: `simulate --loop none` and the drop (F.5) of
 //! `compare-timestep`. Both engines report the same events: a contact that
 //! closes (an impact) and, with complementary contacts or Moreau-Jean, one
 //! that opens (a release).
 
 use clap::ValueEnum;
-use nalgebra::{SVector, Vector3};
-use refspread::hybrid::Mode;
+use nalgebra::SVector;
+use refspread::hybrid::{HybridModel, Mode};
 use refspread::model::MechanicalSystem;
-use refspread::reference::plank_block::PlankBlockModel;
 use refspread::sim::{
     Contacts, Event, EventSimulator, HybridState, MoreauJean, Observer, SimError, SimOptions,
 };
 use serde_json::{Value, json};
 
 use super::event_rows;
-use crate::common::{LoopArg, label};
+use crate::common::{LoopArg, state_names};
 use crate::error::{CliError, sim_error};
 use crate::output::{num, print_json, table, vec_json};
-use refspread::study::PlankBlockSetup;
+use refspread::system::{Setup, System};
 
 /// `simulate --loop`: the law that drives the plank, or none at all.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -52,48 +51,53 @@ impl SimLoop {
 
 /// What a free motion did: its events, and its state at the grid's times
 /// (the last one is the end of the horizon) unless it stopped before.
-pub struct FreeRun {
+pub struct FreeRun<const NX: usize> {
+    /// The number of guards.
+    pub nc: usize,
     /// Impacts and releases, in time order.
-    pub events: Vec<Event<8>>,
+    pub events: Vec<Event<NX>>,
     /// `(t, x, mode)` at every grid time reached.
-    pub states: Vec<(f64, SVector<f64, 8>, Mode)>,
+    pub states: Vec<(f64, SVector<f64, NX>, Mode)>,
     /// Why it stopped before the end, if it did.
     pub stopped: Option<SimError>,
 }
 
-#[derive(Default)]
-struct Events(Vec<Event<8>>);
-impl Observer<8> for Events {
-    fn on_event(&mut self, e: &Event<8>) {
+struct Events<const NX: usize>(Vec<Event<NX>>);
+impl<const NX: usize> Observer<NX> for Events<NX> {
+    fn on_event(&mut self, e: &Event<NX>) {
         self.0.push(*e);
     }
 }
 
 /// The event-based engine with `options` from `(t0, x0)`, sampled at `grid`.
-pub fn event_based(
-    model: &PlankBlockModel,
+pub fn event_based<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
     options: SimOptions,
     t0: f64,
-    x0: &SVector<f64, 8>,
+    x0: &SVector<f64, NX>,
     grid: &[f64],
-) -> FreeRun {
+) -> FreeRun<NX>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
     let mut sim = EventSimulator::new(model.clone(), options);
     let mut st = HybridState {
         t: t0,
         x: *x0,
         mode: Mode::FREE,
     };
-    let mut events = Events::default();
+    let mut events = Events(Vec::new());
     let mut states = Vec::with_capacity(grid.len());
     let mut stopped = None;
     for &t in grid {
-        if let Err(e) = sim.advance(&mut st, t, &mut Vector3::zeros(), &mut events) {
+        if let Err(e) = sim.advance(&mut st, t, &mut SVector::<f64, NU>::zeros(), &mut events) {
             stopped = Some(e);
             break;
         }
         states.push((t, st.x, st.mode));
     }
     FreeRun {
+        nc: NC,
         events: events.0,
         states,
         stopped,
@@ -105,14 +109,17 @@ pub fn event_based(
 /// or stops (release) transmitting an impulse, reported at the step's
 /// midpoint, where the scheme evaluates the contacts. With `check_domain`
 /// it stops where the state leaves the model's validity domain.
-pub fn moreau_jean(
-    model: &PlankBlockModel,
+pub fn moreau_jean<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
     h: f64,
     t0: f64,
-    x0: &SVector<f64, 8>,
+    x0: &SVector<f64, NX>,
     grid: &[f64],
     check_domain: bool,
-) -> FreeRun {
+) -> FreeRun<NX>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
     let mj = MoreauJean {
         model: model.clone(),
         h,
@@ -130,7 +137,7 @@ pub fn moreau_jean(
         if k == last {
             break;
         }
-        let (xn, pushing, _) = mj.step(t, &x, mode, &Vector3::zeros());
+        let (xn, pushing, _) = mj.step(t, &x, mode, &SVector::<f64, NU>::zeros());
         let closed = Mode(pushing.0 & !mode.0);
         if closed != Mode::FREE {
             let after = mode.union(closed);
@@ -145,7 +152,7 @@ pub fn moreau_jean(
             mode = after;
         }
         let opened = Mode(mode.0 & !pushing.0);
-        for i in (0..2).filter(|&i| opened.is_closed(i)) {
+        for i in (0..NC).filter(|&i| opened.is_closed(i)) {
             let after = Mode(mode.0 & !Mode::guard(i).0);
             events.push(Event {
                 t: t + 0.5 * h,
@@ -158,7 +165,7 @@ pub fn moreau_jean(
             mode = after;
         }
         x = xn;
-        let (q, v) = PlankBlockModel::split(&x);
+        let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(&x);
         if check_domain && let Err(violation) = model.system.validity(&q, &v, mode) {
             stopped = Some(SimError::Domain {
                 t: t + h,
@@ -168,6 +175,7 @@ pub fn moreau_jean(
         }
     }
     FreeRun {
+        nc: NC,
         events,
         states,
         stopped,
@@ -175,10 +183,10 @@ pub fn moreau_jean(
 }
 
 /// One JSON object per guard that changed: `{t, guard, mode, kind}`
-/// (guard 1 = C_L, 2 = C_R; `mode` is the mode entered; `kind` is
-/// `"impact"` or `"release"`).
-pub fn events_json(events: &[Event<8>]) -> Vec<Value> {
-    event_rows(events)
+/// (guard 1-based, plank-block: 1 = C_L, 2 = C_R; `mode` is the mode
+/// entered, `nc` characters; `kind` is `"impact"` or `"release"`).
+pub fn events_json<const NX: usize>(events: &[Event<NX>], nc: usize) -> Vec<Value> {
+    event_rows(events, nc)
         .iter()
         .map(|e| json!({"t": num(e.t), "guard": e.guard, "mode": e.mode, "kind": e.kind}))
         .collect()
@@ -186,16 +194,16 @@ pub fn events_json(events: &[Event<8>]) -> Vec<Value> {
 
 /// `{events, end: {t, mode, x}}` of a run (`end` null when it stopped
 /// before the end of the horizon), plus `error` when it stopped.
-pub fn run_json(run: &FreeRun, t_end: f64) -> Value {
+pub fn run_json<const NX: usize>(run: &FreeRun<NX>, t_end: f64) -> Value {
     let end = run
         .states
         .last()
         .filter(|s| s.0 == t_end && run.stopped.is_none())
         .map_or(
             Value::Null,
-            |(t, x, m)| json!({"t": num(*t), "mode": label(*m), "x": vec_json(x)}),
+            |(t, x, m)| json!({"t": num(*t), "mode": m.label(run.nc), "x": vec_json(x)}),
         );
-    let mut v = json!({"events": events_json(&run.events), "end": end});
+    let mut v = json!({"events": events_json(&run.events, run.nc), "end": end});
     if let Some(e) = &run.stopped {
         v["error"] = Value::String(e.to_string());
     }
@@ -231,20 +239,24 @@ impl ContactsArg {
     }
 }
 
-/// `--x0 V,...`: the whole initial state `(x_l, y_l, theta_l, phi, and their
-/// rates)`, finite and inside the model's validity domain unless `check_domain` is off.
-pub fn parse_x0(
+/// `--x0 V,...`: the whole initial state `(q, qdot)`, finite and inside
+/// the model's validity domain unless `check_domain` is off.
+pub fn parse_x0<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
     values: &[f64],
-    model: &PlankBlockModel,
+    model: &HybridModel<S, NQ, NX, NC, NU>,
     check_domain: bool,
-) -> Result<SVector<f64, 8>, CliError> {
-    if values.len() != 8 || !values.iter().all(|v| v.is_finite()) {
+) -> Result<SVector<f64, NX>, CliError>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    if values.len() != NX || !values.iter().all(|v| v.is_finite()) {
         return Err(CliError::bad(format!(
-            "--x0: give the 8 finite numbers x_l,y_l,theta_l,phi,xdot_l,ydot_l,thetadot_l,phidot (got {values:?})"
+            "--x0: give the {NX} finite numbers {} (got {values:?})",
+            state_names(&model.system).join(",")
         )));
     }
-    let x0 = SVector::<f64, 8>::from_column_slice(values);
-    let (q, v) = PlankBlockModel::split(&x0);
+    let x0 = SVector::<f64, NX>::from_column_slice(values);
+    let (q, v) = HybridModel::<S, NQ, NX, NC, NU>::split(&x0);
     if check_domain && let Err(e) = model.system.validity(&q, &v, Mode::FREE) {
         return Err(CliError::bad(format!(
             "--x0: outside the validity domain: {e} (--ignore-domain treats the plank as unbounded)"
@@ -257,14 +269,17 @@ impl super::SimulateCmd {
     /// `simulate --loop none`: the free motion from `x0` over the
     /// scenario's horizon with the chosen engine; prints the events, the
     /// state at the sample times and at tf.
-    pub(super) fn free_drop(
+    pub(super) fn free_drop<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
         &self,
-        scenario: &str,
-        setup: &PlankBlockSetup,
-        x0: &SVector<f64, 8>,
+        setup: &Setup<Y, NQ, NX, NC, NU>,
+        x0: &SVector<f64, NX>,
         options: SimOptions,
         samples_at: &[f64],
-    ) -> Result<(), CliError> {
+    ) -> Result<(), CliError>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        let scenario = Y::name(&setup.scenario);
         let (t0, tf) = (setup.reference.t0, setup.reference.tf);
         let mut grid: Vec<f64> = samples_at.to_vec();
         grid.push(tf);
@@ -296,10 +311,11 @@ impl super::SimulateCmd {
             v["x0"] = vec_json(x0);
             v["t0"] = num(t0);
             v["tf"] = num(tf);
+            v["system"] = json!(Y::ID.name());
             v["samples"] = run
                 .states
                 .iter()
-                .map(|(t, x, m)| json!({"t": num(*t), "mode": label(*m), "x": vec_json(x)}))
+                .map(|(t, x, m)| json!({"t": num(*t), "mode": m.label(NC), "x": vec_json(x)}))
                 .collect();
             print_json(&v)?;
         } else {
@@ -307,7 +323,7 @@ impl super::SimulateCmd {
                 "free motion (u = 0) from x0 = {}\nengine {engine}, contacts {contacts}, scenario `{scenario}`, [{t0}, {tf}] s",
                 fmt_state(x0)
             );
-            let rows: Vec<Vec<String>> = event_rows(&run.events)
+            let rows: Vec<Vec<String>> = event_rows(&run.events, NC)
                 .iter()
                 .map(|e| {
                     vec![
@@ -323,7 +339,7 @@ impl super::SimulateCmd {
                 table(&["t [s]", "guard", "kind", "mode entered"], &rows)
             );
             if let Some((t, x, m)) = run.states.last().filter(|_| run.stopped.is_none()) {
-                println!("state at t = {t} s (mode {}): {}", label(*m), fmt_state(x));
+                println!("state at t = {t} s (mode {}): {}", m.label(NC), fmt_state(x));
             }
         }
         match &run.stopped {
@@ -334,7 +350,7 @@ impl super::SimulateCmd {
 }
 
 /// `(a, b, ...)` with 6 decimals.
-fn fmt_state(x: &SVector<f64, 8>) -> String {
+fn fmt_state<const NX: usize>(x: &SVector<f64, NX>) -> String {
     let parts: Vec<String> = x.iter().map(|v| format!("{v:.6}")).collect();
     format!("({})", parts.join(", "))
 }

@@ -1,7 +1,8 @@
 //! Sampled control for `simulate --control sampled` and `reproduce`: the
 //! plant, controller and analyzer components called in turn at the control
-//! rate ([`InProcess::run_direct`]), with the outcome turned into the same
-//! [`Episode`] the continuous path produces, so one report serves both.
+//! rate ([`drive_episode`], as `InProcess::run_direct` does, for any
+//! registered system), with the outcome turned into the same [`Episode`]
+//! the continuous path produces, so one report serves both.
 //!
 //! The components keep only norms in their trace; the vectors reported here
 //! (`e_R`, `e_C`, `eps z`, `u` per tick) are recomputed from the plant's
@@ -16,28 +17,31 @@ use refspread::control::ControllerKind;
 use refspread::control::{HybridClock, Phase};
 use refspread::hybrid::Mode;
 use refspread::sim::{ContactForceLog, Event, SimOptions};
-use refspread::study::{Episode, PlankBlockSetup, Sample};
+use refspread::study::{Episode, Sample};
+use refspread::system::{Setup, System};
 use refspread::wire::{StateSample, flags};
-use refspread_analyzer::LocalModelRunner;
+use refspread_analyzer::{Analyzer, LocalModelRunner};
 use refspread_controller::AnyController;
-use refspread_plant::{Actuation, PlantError};
+use refspread_plant::timing::Schedule;
+use refspread_plant::{Actuation, Plant, PlantError};
+use std::ops::ControlFlow;
 
-use crate::inprocess::{Conditions, InProcess};
+use crate::inprocess::{Feed, drive_episode};
 
 /// One sampled episode: every tick as a [`Sample`], with `eps z` of the
 /// analyzer's tick-by-tick local model (zero-order-hold `v = -K z`).
-pub struct SampledEpisode {
+pub struct SampledEpisode<const NX: usize, const NU: usize> {
     /// One sample per tick `t_k = t0 + k h`, `k = 0..=N` (fewer if the plant stopped).
-    pub episode: Episode<8, 3>,
+    pub episode: Episode<NX, NU>,
     /// `eps z(t_k)`, absolute units, one per sample.
-    pub eps_z: Vec<SVector<f64, 8>>,
+    pub eps_z: Vec<SVector<f64, NX>>,
     /// The analyzer's `|e_R - eps z|` per tick (NaN while plant and model are in different phases).
     pub prediction_error: Vec<f64>,
     /// Control period [s].
     pub period: f64,
 }
 
-impl SampledEpisode {
+impl<const NX: usize, const NU: usize> SampledEpisode<NX, NU> {
     /// The index of the tick nearest to `t` (None past the last sample).
     pub fn nearest(&self, t: f64) -> Option<usize> {
         let s = &self.episode.samples;
@@ -48,55 +52,74 @@ impl SampledEpisode {
 }
 
 /// The Bundle of `setup` at its scenario's `control.rate_hz`.
-pub fn bundle_of(setup: &PlankBlockSetup) -> Result<LoadedBundle<8, 3>, crate::error::CliError> {
+pub fn bundle_of<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+) -> Result<LoadedBundle<NX, NU>, crate::error::CliError>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     LoadedBundle::from_bundle(&setup.bundle())
         .map_err(|e| crate::error::CliError::internal(format!("cannot load the Bundle: {e}")))
 }
 
 /// Run plant, RS controller and analyzer at the Bundle's rate from `x0`.
-pub fn run(
-    setup: &PlankBlockSetup,
-    bundle: &LoadedBundle<8, 3>,
+pub fn run<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    bundle: &LoadedBundle<NX, NU>,
     sim: SimOptions,
-    x0: &SVector<f64, 8>,
-) -> SampledEpisode {
+    x0: &SVector<f64, NX>,
+) -> SampledEpisode<NX, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     run_with(setup, bundle, sim, x0, ControllerKind::Rs)
 }
 
-/// [`run`] with the controller `kind`.
-pub fn run_with(
-    setup: &PlankBlockSetup,
-    bundle: &LoadedBundle<8, 3>,
+/// [`run`] with the controller `kind`: no latency, no loss, no limits.
+pub fn run_with<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    setup: &Setup<Y, NQ, NX, NC, NU>,
+    bundle: &LoadedBundle<NX, NU>,
     sim: SimOptions,
-    x0: &SVector<f64, 8>,
+    x0: &SVector<f64, NX>,
     kind: ControllerKind,
-) -> SampledEpisode {
-    let strategy = setup.scenario.control.unspecified;
-    let conditions = Conditions {
-        actuation: Actuation {
-            controller: kind,
-            ..Actuation::default()
-        },
-        ..Conditions::default()
+) -> SampledEpisode<NX, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    let strategy = setup.control().unspecified;
+    let actuation = Actuation {
+        controller: kind,
+        ..Actuation::default()
     };
-    let outcome = InProcess {
-        setup,
-        bundle,
-        sim,
-        strategy,
-    }
-    .run_direct_under(*x0, &conditions, 1);
+    let mut plant = Plant::with(setup.model.clone(), sim, bundle, *x0, actuation);
+    let mut analyzer = Analyzer::new(bundle, None, strategy);
+    let mut plant_samples = Vec::with_capacity(bundle.ticks() as usize + 1);
+    let schedule = Schedule::default();
+    let mut feed = Feed::Schedule(schedule.episode(1));
+    let error = drive_episode(
+        &mut plant,
+        &mut AnyController::new(kind, bundle, strategy),
+        &mut feed,
+        |s, c| {
+            plant_samples.push(*s);
+            analyzer.on_sample(s, 0);
+            if let Some(c) = c {
+                analyzer.on_command(c, 0);
+            }
+            ControlFlow::Continue(())
+        },
+    );
     let mut controller = AnyController::new(kind, bundle, strategy);
     let mut local = LocalModelRunner::new(bundle, strategy);
     let events = bundle.events();
-    let n = outcome.samples.len();
+    let n = plant_samples.len();
     let mut samples = Vec::with_capacity(n);
     let mut eps_z = Vec::with_capacity(n);
     let mut plant_events = Vec::new();
-    let mut forces = ContactForceLog::new(2);
+    let mut forces = ContactForceLog::new(NC);
     let mut prev_mode = Mode::FREE;
-    for s in &outcome.samples {
-        let x = SVector::<f64, 8>::from_row_slice(&s.x);
+    for s in &plant_samples {
+        let x = SVector::<f64, NX>::from_row_slice(&s.x);
         let mode = Mode(s.mode);
         let phase = HybridClock::phase_of(events, s.macro_index, mode);
         let key = phase.reporting_key();
@@ -131,13 +154,17 @@ pub fn run_with(
         note_force(s, prev_mode, &mut forces);
         prev_mode = mode;
     }
-    let prediction_error = outcome.trace.iter().map(|r| r.prediction_error).collect();
+    let prediction_error = analyzer
+        .trace()
+        .iter()
+        .map(|r| r.prediction_error)
+        .collect();
     SampledEpisode {
         episode: Episode {
             samples,
             events: plant_events,
             forces,
-            stopped: outcome.error.and_then(|e| match e {
+            stopped: error.and_then(|e| match e {
                 PlantError::Simulation(s) => Some(s),
                 PlantError::Finished(_) => None,
             }),
@@ -150,9 +177,12 @@ pub fn run_with(
 
 /// The plant's events of one tick as simulator events (pre/post states are
 /// not on the wire: NaN).
-fn collect_events(s: &StateSample<8, 3>, out: &mut Vec<Event<8>>) {
+fn collect_events<const NX: usize, const NU: usize>(
+    s: &StateSample<NX, NU>,
+    out: &mut Vec<Event<NX>>,
+) {
     for e in &s.events[..(s.n_events as usize).min(s.events.len())] {
-        let before = out.last().map_or(Mode::FREE, |p: &Event<8>| p.after);
+        let before = out.last().map_or(Mode::FREE, |p: &Event<NX>| p.after);
         out.push(Event {
             t: e.t,
             guards: Mode(e.guards),
@@ -166,7 +196,11 @@ fn collect_events(s: &StateSample<8, 3>, out: &mut Vec<Event<8>>) {
 
 /// The smallest contact force of the tick that ended at `s`, attributed to
 /// the mode the tick started in (or ended in, when it started in free flight).
-fn note_force(s: &StateSample<8, 3>, start: Mode, log: &mut ContactForceLog) {
+fn note_force<const NX: usize, const NU: usize>(
+    s: &StateSample<NX, NU>,
+    start: Mode,
+    log: &mut ContactForceLog,
+) {
     if !s.min_contact_force.is_finite() {
         return;
     }
@@ -179,5 +213,74 @@ fn note_force(s: &StateSample<8, 3>, start: Mode, log: &mut ContactForceLog) {
     *slot = slot.min(s.min_contact_force);
     if s.flags & flags::PULLED != 0 {
         log.pulled = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::common::{SIMULTANEITY, initial_state, sim_options};
+    use refspread::scenario::{TripodCase, TripodScenario};
+    use refspread::sim::EventSimulator;
+    use refspread::study::{TripodSetup, run_episode};
+
+    /// The tripod's state at tf under RS control at `rate` Hz (sampled) or
+    /// in continuous time (`None`), from tcase1 at eps = 0.1.
+    fn final_state(rate: Option<f64>) -> SVector<f64, 14> {
+        let mut sc = TripodScenario::builtin().with_case(TripodCase::TCase1);
+        sc.perturbation.eps = 0.1;
+        if let Some(r) = rate {
+            sc.control.rate_hz = r;
+        }
+        let setup = TripodSetup::new(&sc).unwrap();
+        let x0 = initial_state(&setup, sc.perturbation.eps).unwrap();
+        let options = sim_options(true, SIMULTANEITY);
+        match rate {
+            Some(_) => {
+                let bundle = bundle_of(&setup).unwrap();
+                let r = run(&setup, &bundle, options, &x0);
+                assert!(r.episode.stopped.is_none(), "{:?}", r.episode.stopped);
+                r.episode.samples.last().unwrap().x
+            }
+            None => {
+                let mut sim = EventSimulator::new(setup.model.clone(), options);
+                let mut law = setup.law(true);
+                let tf = setup.reference.tf;
+                let ep = run_episode(&mut sim, &setup.reference, &mut law, &x0, &[tf]);
+                assert!(ep.stopped.is_none(), "{:?}", ep.stopped);
+                ep.samples[0].x
+            }
+        }
+    }
+
+    #[test]
+    fn tripod_sampled_control_converges_to_continuous_control_at_first_order_in_the_period() {
+        // The zero-order hold of the contact feedback errs by O(h) per
+        // tick (the free-motion gain is zero: before the impacts only the
+        // continuously applied feedforward acts), as for the plank-block
+        // (tests/cli_reproduce.rs): the error must shrink like h.
+        let continuous = final_state(None);
+        let rates = [250.0, 500.0, 1000.0, 2000.0];
+        let errors: Vec<f64> = rates
+            .iter()
+            .map(|&r| (final_state(Some(r)) - continuous).norm())
+            .collect();
+        let h: Vec<f64> = rates.iter().map(|r| 1.0 / r).collect();
+        eprintln!("tripod |x_s - x_c|(tf) at {rates:?} Hz: {errors:?}");
+        let c = errors[0] / h[0];
+        for (e, h) in errors.iter().zip(&h) {
+            assert!(*e <= 2.0 * c * h, "{e} at h = {h}: above 2 C h, C = {c}");
+        }
+        let (lx, ly): (Vec<f64>, Vec<f64>) =
+            h.iter().zip(&errors).map(|(h, e)| (h.ln(), e.ln())).unzip();
+        let n = lx.len() as f64;
+        let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
+        let order = lx
+            .iter()
+            .zip(&ly)
+            .map(|(x, y)| (x - mx) * (y - my))
+            .sum::<f64>()
+            / lx.iter().map(|x| (x - mx).powi(2)).sum::<f64>();
+        assert!((0.8..=1.3).contains(&order), "order {order}, {errors:?}");
     }
 }

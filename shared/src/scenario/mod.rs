@@ -58,7 +58,7 @@ use std::path::Path;
 use serde::Serialize;
 
 pub use case::{Case, ParseCaseError};
-pub use system::SystemScenario;
+pub use system::{ControlMut, SystemScenario};
 pub use tripod::{
     Body as TripodBody, Control as TripodControl, End as TripodEnd, Impact as TripodImpact,
     Perturbation as TripodPerturbation, Plank as TripodPlank, Reference as TripodReference,

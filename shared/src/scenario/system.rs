@@ -1,8 +1,19 @@
 //! A scenario of any registered system, chosen by its top-level `system`
 //! key (absent: `"plank-block"`, so every plank-block file stays valid).
 
-use super::{Scenario, ScenarioError, TripodScenario};
+use super::{Gains, Scenario, ScenarioError, TripodScenario};
 use crate::system::SystemId;
+
+/// The `[control]` keys every system's scenario has, to be overridden by a
+/// command (`--rate`, open-loop sampled control, gain sweeps).
+pub struct ControlMut<'a> {
+    /// `control.rate_hz`.
+    pub rate_hz: &'a mut f64,
+    /// `control.free`.
+    pub free: &'a mut Gains,
+    /// `control.contact`.
+    pub contact: &'a mut Gains,
+}
 
 /// The built-in scenarios of every system.
 const ALL_BUILTIN_NAMES: &[&str] = &["thesis", "ground", "tripod"];
@@ -114,8 +125,42 @@ impl SystemScenario {
         }
     }
 
+    /// The `[control]` keys every system has.
+    pub fn control_mut(&mut self) -> ControlMut<'_> {
+        match self {
+            Self::PlankBlock(s) => ControlMut {
+                rate_hz: &mut s.control.rate_hz,
+                free: &mut s.control.free,
+                contact: &mut s.control.contact,
+            },
+            Self::Tripod(s) => ControlMut {
+                rate_hz: &mut s.control.rate_hz,
+                free: &mut s.control.free,
+                contact: &mut s.control.contact,
+            },
+        }
+    }
+
+    /// `(t0, tf)` of `[reference]`.
+    pub fn horizon(&self) -> (f64, f64) {
+        match self {
+            Self::PlankBlock(s) => (s.reference.t0, s.reference.tf),
+            Self::Tripod(s) => (s.reference.t0, s.reference.tf),
+        }
+    }
+
+    /// `perturbation.eps`.
+    pub fn eps(&self) -> f64 {
+        match self {
+            Self::PlankBlock(s) => s.perturbation.eps,
+            Self::Tripod(s) => s.perturbation.eps,
+        }
+    }
+
     /// The plank-block scenario, or a one-line refusal naming `system` for
-    /// a command that handles only the plank-block.
+    /// a command that handles only the plank-block. The one place that says
+    /// what the other systems have and lack: keep [`GENERIC_COMMANDS`] and
+    /// [`PLANK_BLOCK_ONLY_COMMANDS`] true when a command becomes generic.
     pub fn into_plank_block(self, origin: &str) -> Result<Scenario, ScenarioError> {
         match self {
             Self::PlankBlock(s) => Ok(*s),
@@ -124,11 +169,42 @@ impl SystemScenario {
                 Some("system"),
                 format!(
                     "this command takes a plank-block scenario (system = \"plank-block\"), not system = {:?}: \
-                     for it only `reference`, `jump-gains`, `prepare` and `run` exist yet (simulate, \
-                     compare-timestep, reproduce, sweep, latency, soak, replay and timing are issue 14's phase B)",
-                    other.system().name()
+                     for it exist {}; not yet {} (issue 14)",
+                    other.system().name(),
+                    list(GENERIC_COMMANDS),
+                    list(PLANK_BLOCK_ONLY_COMMANDS)
                 ),
             )),
         }
+    }
+}
+
+/// The commands that take a scenario of any registered system.
+pub const GENERIC_COMMANDS: &[&str] = &[
+    "reference",
+    "jump-gains",
+    "simulate",
+    "sweep",
+    "prepare",
+    "run",
+];
+
+/// The commands that take only a plank-block scenario.
+pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] = &[
+    "compare-timestep",
+    "reproduce",
+    "latency",
+    "soak",
+    "timing",
+    "replay",
+];
+
+/// `` `a`, `b` and `c` ``.
+fn list(names: &[&str]) -> String {
+    let quoted: Vec<String> = names.iter().map(|n| format!("`{n}`")).collect();
+    match quoted.split_last() {
+        Some((last, [])) => last.clone(),
+        Some((last, rest)) => format!("{} and {last}", rest.join(", ")),
+        None => String::new(),
     }
 }

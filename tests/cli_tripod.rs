@@ -1,0 +1,209 @@
+//! The tripod (TRIPOD.md) through the generic in-process commands:
+//! `simulate` (continuous and sampled control), `sweep`, and what the
+//! remaining plank-block-only commands say.
+
+use serde_json::Value;
+
+use crate::util::{nums, refspread, scratch};
+
+/// (guard, mode, t) of every event.
+fn events(v: &Value) -> Vec<(u64, String, f64)> {
+    v["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .map(|e| {
+            (
+                e["guard"].as_u64().unwrap(),
+                e["mode"].as_str().unwrap().to_owned(),
+                e["t"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn tcase2_lands_foot_3_first_then_feet_1_and_2_at_the_times_the_cone_predicts() {
+    let v = refspread(&[
+        "simulate",
+        "--scenario",
+        "tripod",
+        "--case",
+        "tcase2",
+        "--eps",
+        "1e-3",
+        "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(v["system"], "tripod");
+    let ev = events(&v);
+    let order: Vec<(u64, &str)> = ev.iter().map(|e| (e.0, e.1.as_str())).collect();
+    assert_eq!(order, [(3, "100"), (1, "101"), (2, "111")], "{ev:?}");
+    // The homogenization's cone (computed from the jump gains, not by the
+    // simulator) predicts the order and tau + eps Delta to O(eps^2).
+    assert_eq!(v["cone"]["sequence"], "111<-101<-100<-000");
+    let tau = 1.0;
+    let first = v["cone"]["predicted_first_impact"].as_f64().unwrap();
+    let last = v["cone"]["predicted_final_impact"].as_f64().unwrap();
+    assert!(
+        (ev[0].2 - first).abs() < 0.05 * (first - tau).abs(),
+        "{ev:?} vs {first}"
+    );
+    assert!(
+        (ev[2].2 - last).abs() < 0.05 * (last - tau).abs(),
+        "{ev:?} vs {last}"
+    );
+    // Feet 1 and 2 close microseconds apart (the near tie of TRIPOD.md).
+    assert!(ev[2].2 - ev[1].2 < 1e-5, "{ev:?}");
+    // Samples: 14 states, 6 inputs, and e_R = eps z to first order.
+    let samples = v["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 4);
+    for s in samples {
+        assert_eq!(nums(&s["x"]).len(), 14);
+        assert_eq!(nums(&s["u"]).len(), 6);
+        let (pred, ez) = (
+            s["pred_err"].as_f64().unwrap(),
+            s["eps_z_norm"].as_f64().unwrap(),
+        );
+        assert!(pred < 0.01 * ez, "t = {}: {pred} vs |eps z| {ez}", s["t"]);
+    }
+    assert_eq!(v["final"]["mode"], "111");
+    assert_eq!(nums(&v["final"]["x"]).len(), 14);
+    assert!(v["min_contact_force"]["111"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn closed_loop_rs_control_reduces_the_contact_error_of_tcase1() {
+    let run = |l: &str| {
+        refspread(&[
+            "simulate",
+            "--scenario",
+            "tripod",
+            "--case",
+            "tcase1",
+            "--eps",
+            "0.1",
+            "--loop",
+            l,
+            "--times",
+            "1.2,3",
+            "--json",
+        ])
+        .ok()
+        .json()
+    };
+    let e_r = |v: &Value, i: usize| v["samples"][i]["e_R_norm"].as_f64().unwrap();
+    let (open, closed) = (run("open"), run("closed"));
+    // TRIPOD.md's contact gains (kp = kd = 100): the error after the
+    // impacts decays at least like exp(-(t - 1.2)) (the slow root is beyond
+    // -kp/kd = -1/s, docs/tripod.md), while open loop it grows.
+    assert!(
+        e_r(&closed, 1) < (-1.8f64).exp() * e_r(&closed, 0),
+        "closed: {} -> {}",
+        e_r(&closed, 0),
+        e_r(&closed, 1)
+    );
+    assert!(e_r(&open, 1) > e_r(&open, 0), "open loop drifts");
+}
+
+#[test]
+fn a_plank_block_case_is_refused_for_the_tripod_and_a_tripod_case_for_the_plank_block() {
+    refspread(&["simulate", "--scenario", "tripod", "--case", "case1"])
+        .refused(&["--case case1", "tcase1"]);
+    refspread(&["simulate", "--case", "tcase1"]).refused(&["--case tcase1", "case1"]);
+}
+
+#[test]
+fn sweep_of_the_tripod_is_first_order_accurate_at_small_eps() {
+    let dir = scratch("tripod-sweep");
+    let d = dir.to_str().unwrap();
+    let v = refspread(&[
+        "sweep",
+        "--scenario",
+        "tripod",
+        "--case",
+        "tcase3",
+        "--eps-range",
+        "1e-4:1e-3:2",
+        "--times",
+        "1.2,1.8",
+        "--json",
+        "--out",
+        d,
+    ])
+    .ok()
+    .json();
+    assert_eq!(v["system"], "tripod");
+    assert_eq!(v["invalid_points"].as_u64(), Some(0));
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4, "2 eps x 2 times");
+    for r in &rows {
+        assert_eq!(r[7], "111", "all three feet down after the impacts: {r:?}");
+        let rel: f64 = r[6].parse().unwrap();
+        let eps: f64 = r[0].parse().unwrap();
+        // |e_R - eps z| = O(eps^2): the relative error is O(eps).
+        assert!(rel < 20.0 * eps, "{r:?}");
+    }
+}
+
+#[test]
+fn reproduce_of_the_tripod_draws_the_impact_timeline_the_cone_predicts() {
+    let dir = scratch("tripod-reproduce");
+    let d = dir.to_str().unwrap();
+    let v = refspread(&[
+        "reproduce",
+        "--scenario",
+        "tripod",
+        "--out",
+        d,
+        "--only",
+        "tripod-timeline,tripod-z",
+        "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(v["system"], "tripod");
+    for f in ["fig-tripod-timeline.png", "fig-tripod-z.png"] {
+        let png = std::fs::read(dir.join(f)).unwrap();
+        assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "{f}");
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("## tripod-timeline") && report.contains("## tripod-z"));
+    assert!(!report.contains("## tripod-gains"), "only what --only asks");
+    // Per case: the first and last simulated impacts at eps = 0.01 agree
+    // with the cone's tau + eps Delta to O(eps^2) (1e-6 s, against impact
+    // shifts of 1e-4 s and more).
+    let csv = std::fs::read_to_string(dir.join("fig-tripod-timeline.csv")).unwrap();
+    for case in ["tcase1", "tcase2", "tcase3"] {
+        let rows: Vec<Vec<&str>> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect())
+            .filter(|r: &Vec<&str>| r[0] == case)
+            .collect();
+        let t = |kind: &str| -> Vec<f64> {
+            rows.iter()
+                .filter(|r| r[3] == kind)
+                .map(|r| r[2].parse().unwrap())
+                .collect()
+        };
+        let sim = t("simulated");
+        assert_eq!(sim.len(), 3, "{case}: three feet, {rows:?}");
+        let (first, last) = (t("predicted first")[0], t("predicted last")[0]);
+        assert!((sim[0] - first).abs() < 1e-6, "{case}: {sim:?} vs {first}");
+        assert!((sim[2] - last).abs() < 1e-6, "{case}: {sim:?} vs {last}");
+    }
+    // The wrong cone's z is the selected one's until tau and differs after.
+    let z = std::fs::read_to_string(dir.join("fig-tripod-z.csv")).unwrap();
+    for r in z.lines().skip(1).map(|l| l.split(',').collect::<Vec<&str>>()) {
+        let (t, right, wrong): (f64, f64, f64) =
+            (r[1].parse().unwrap(), r[2].parse().unwrap(), r[3].parse().unwrap());
+        if t < 0.99 {
+            assert_eq!(right, wrong, "{r:?}");
+        } else if t > 1.01 {
+            assert!((right - wrong).abs() > 1e-3 * right, "{r:?}");
+        }
+    }
+}
