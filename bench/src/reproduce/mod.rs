@@ -19,6 +19,7 @@ mod plots;
 mod report;
 mod sampled;
 mod sweeps;
+pub mod tripod;
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -28,7 +29,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use refspread::plot::Figure;
-use refspread::scenario::Scenario;
+use refspread::scenario::{Scenario, SystemScenario};
 use serde_json::json;
 
 use crate::common::ScenarioArg;
@@ -116,11 +117,17 @@ Closed loop uses free-motion gain 0 and contact gains K_p = K_d in {40, 100, 200
 leaves the model's validity domain (the block slides off the plank), it is drawn up to the exit, \
 which is marked, and an unbounded-plank variant (domain check off, as the thesis's own \
 simulations) is written next to it as fig-<number>-unbounded-plank.png/.csv. Runs on at most \
-two threads with a progress bar on stderr when it is a terminal; the wall time is in the report.",
+two threads with a progress bar on stderr when it is a terminal; the wall time is in the report.\n\n\
+With --scenario tripod (TRIPOD.md) it draws the tripod's figures instead (docs/tripod.md): \
+tripod-z (|z| per case tcase1-3 with the selected and a wrong cone's jump gain), tripod-eps \
+(|e_R| against |eps z| over eps per case), tripod-gains (closed-loop |e_R| of tcase1 for contact \
+gains 40, 100, 200, 400) and tripod-timeline (the impact sequence of each case, simulated and \
+as the cone predicts), each as fig-<id>.png and .csv, and report.md.",
     after_help = "Examples:\n  \
 refspread reproduce --out out/chapter5\n  \
 refspread reproduce --out out/quick --only 5.10,5.26\n  \
-refspread reproduce --out out/rates --only sampled   # the sampled-vs-continuous table"
+refspread reproduce --out out/rates --only sampled   # the sampled-vs-continuous table\n  \
+refspread reproduce --scenario tripod --out out/tripod   # the tripod's four figures"
 )]
 pub struct ReproduceCmd {
     #[command(flatten)]
@@ -201,8 +208,9 @@ const TASKS: [(&[&str], Task); 11] = [
     (&["5.14", "5.15"], open_loop::case2),
 ];
 
-/// Normalize a figure name (`5.10`, `fig-5.10`, `Figure 5.10`, `f.10`).
-fn figure_id(s: &str) -> Option<&'static str> {
+/// Normalize a figure name (`5.10`, `fig-5.10`, `Figure 5.10`, `f.10`)
+/// against `figures`.
+fn figure_id(s: &str, figures: &[&'static str]) -> Option<&'static str> {
     let t = s.trim().to_ascii_lowercase();
     let t = t
         .strip_prefix("figure")
@@ -210,9 +218,9 @@ fn figure_id(s: &str) -> Option<&'static str> {
         .or_else(|| t.strip_prefix("fig"))
         .unwrap_or(&t)
         .trim();
-    FIGURES
+    figures
         .iter()
-        .map(|(id, _)| *id)
+        .copied()
         .find(|id| id.eq_ignore_ascii_case(t))
 }
 
@@ -220,19 +228,21 @@ impl ReproduceCmd {
     /// Run the command.
     pub fn run(&self) -> Result<(), CliError> {
         let start = Instant::now();
+        let scenario = SystemScenario::load(&self.scenario.scenario)?;
+        let figures: Vec<&'static str> = match &scenario {
+            SystemScenario::PlankBlock(_) => FIGURES.iter().map(|(id, _)| *id).collect(),
+            SystemScenario::Tripod(_) => tripod::ids(),
+        };
         let selected: Vec<&'static str> = match &self.only {
-            None => FIGURES.iter().map(|(id, _)| *id).collect(),
+            None => figures.clone(),
             Some(list) => {
                 let mut v = Vec::new();
                 for s in list.iter().filter(|s| !s.trim().is_empty()) {
-                    let id = figure_id(s).ok_or_else(|| {
+                    let id = figure_id(s, &figures).ok_or_else(|| {
                         CliError::bad(format!(
-                            "--only: unknown figure `{s}`; choose from {}",
-                            FIGURES
-                                .iter()
-                                .map(|(id, _)| *id)
-                                .collect::<Vec<_>>()
-                                .join(", ")
+                            "--only: unknown figure `{s}` for scenario `{}`; choose from {}",
+                            scenario.name(),
+                            figures.join(", ")
                         ))
                     })?;
                     if !v.contains(&id) {
@@ -245,8 +255,13 @@ impl ReproduceCmd {
                 v
             }
         };
-        let base = Scenario::load(&self.scenario.scenario)?;
         ensure_dir(&self.out)?;
+        let base = match scenario {
+            SystemScenario::Tripod(t) => {
+                return tripod::run(&t, &self.out, &selected, self.json, &self.command_line());
+            }
+            other => other.into_plank_block(&self.scenario.scenario)?,
+        };
         let ctx = Ctx {
             base: &base,
             out: &self.out,
