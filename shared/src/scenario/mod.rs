@@ -53,7 +53,6 @@ mod validate;
 mod tests;
 
 use std::fmt;
-use std::path::Path;
 
 use serde::Serialize;
 
@@ -377,12 +376,7 @@ impl Scenario {
     /// source in error messages (a path, or a built-in name); the default
     /// `name` is its file stem.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
-        let default_name = Path::new(origin)
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .filter(|s| !s.is_empty())
-            .unwrap_or("scenario");
-        let scenario = raw::parse(text, origin, default_name)?;
+        let scenario = raw::parse(text, origin, raw::default_name(origin))?;
         validate::validate(&scenario, origin)?;
         Ok(scenario)
     }

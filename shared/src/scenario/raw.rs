@@ -13,23 +13,54 @@ use super::{
     ReferenceSpec, Scenario, ScenarioError, Start, UnspecifiedStrategy,
 };
 
+/// The TOML document of a scenario (syntax errors with line and column).
+pub(super) fn document(text: &str, origin: &str) -> Result<Table, ScenarioError> {
+    text.parse()
+        .map_err(|e: toml::de::Error| syntax_error(text, origin, &e))
+}
+
+/// What every system's scenario starts with: the top-level reader (keys
+/// `name`, `system`, `gravity` and the system's `tables`; others refused),
+/// `system` (which must be `system`), `name` (default `default_name`) and
+/// `gravity` (default 9.81).
+pub(super) fn head<'a>(
+    table: &'a Table,
+    origin: &'a str,
+    system: &str,
+    tables: &[&str],
+    default_name: &str,
+) -> Result<(Reader<'a>, String, f64), ScenarioError> {
+    let mut allowed = vec!["name", "system", "gravity"];
+    allowed.extend_from_slice(tables);
+    let top = Reader::new(origin, String::new(), table, &allowed)?;
+    top.choice("system", &[(system, ())])?;
+    let name = top.string("name")?.unwrap_or(default_name).to_owned();
+    let gravity = top.number("gravity")?.unwrap_or(9.81);
+    Ok((top, name, gravity))
+}
+
+/// The default `name` of a scenario from `origin`: its file stem.
+pub(super) fn default_name(origin: &str) -> &str {
+    std::path::Path::new(origin)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .filter(|s| !s.is_empty())
+        .unwrap_or("scenario")
+}
+
 /// Parses `text`; `default_name` is used when the file has no `name`.
 pub(super) fn parse(
     text: &str,
     origin: &str,
     default_name: &str,
 ) -> Result<Scenario, ScenarioError> {
-    let table: Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| syntax_error(text, origin, &e))?;
-    let top = Reader::new(
-        origin,
-        String::new(),
+    let table = document(text, origin)?;
+    // `system` names the registered system; this parser reads the plank-block's.
+    let (top, name, gravity) = head(
         &table,
+        origin,
+        "plank-block",
         &[
-            "name",
-            "system",
-            "gravity",
             "model",
             "block",
             "plank",
@@ -37,12 +68,8 @@ pub(super) fn parse(
             "control",
             "perturbation",
         ],
+        default_name,
     )?;
-
-    // `system` names the registered system; this parser reads the plank-block's.
-    top.choice("system", &[("plank-block", ())])?;
-    let name = top.string("name")?.unwrap_or(default_name).to_owned();
-    let gravity = top.number("gravity")?.unwrap_or(9.81);
     let model = top
         .choice(
             "model",

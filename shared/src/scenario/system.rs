@@ -44,9 +44,7 @@ impl SystemScenario {
     /// The registered system a scenario text names (syntax errors are
     /// reported here, with their line and column).
     fn system_of(text: &str, origin: &str) -> Result<SystemId, ScenarioError> {
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| super::raw::syntax_error(text, origin, &e))?;
+        let table = super::raw::document(text, origin)?;
         let names: Vec<String> = SystemId::ALL
             .iter()
             .map(|id| format!("{:?}", id.name()))
@@ -185,6 +183,7 @@ pub const GENERIC_COMMANDS: &[&str] = &[
     "jump-gains",
     "simulate",
     "sweep",
+    "reproduce",
     "prepare",
     "run",
 ];
@@ -192,7 +191,6 @@ pub const GENERIC_COMMANDS: &[&str] = &[
 /// The commands that take only a plank-block scenario.
 pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] = &[
     "compare-timestep",
-    "reproduce",
     "latency",
     "soak",
     "timing",

@@ -13,11 +13,7 @@ const MAX_RATE_HZ: f64 = 1e6;
 /// is returned.
 pub(super) fn validate(s: &Scenario, origin: &str) -> Result<(), ScenarioError> {
     let c = Checker { origin };
-
-    if s.name.trim().is_empty() {
-        return Err(c.fail("name", "must not be empty".to_owned()));
-    }
-    c.at_least_zero("gravity", s.gravity)?;
+    c.head(&s.name, s.gravity)?;
 
     let b = &s.block;
     c.positive("block.length", b.length)?;
@@ -102,6 +98,14 @@ pub(super) struct Checker<'a> {
 }
 
 impl Checker<'_> {
+    /// `name` not empty, `gravity >= 0`: what every system's scenario has.
+    pub(super) fn head(&self, name: &str, gravity: f64) -> Result<(), ScenarioError> {
+        if name.trim().is_empty() {
+            return Err(self.fail("name", "must not be empty".to_owned()));
+        }
+        self.at_least_zero("gravity", gravity)
+    }
+
     pub(super) fn fail(&self, key: &str, message: String) -> ScenarioError {
         ScenarioError::new(self.origin, Some(key), message)
     }

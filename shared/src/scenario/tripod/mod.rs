@@ -188,12 +188,7 @@ pub struct Perturbation {
 impl TripodScenario {
     /// Parses and validates a tripod scenario (`origin` names it in errors).
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        let default_name = std::path::Path::new(origin)
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .filter(|s| !s.is_empty())
-            .unwrap_or("scenario");
-        let s = parse::parse(text, origin, default_name)?;
+        let s = parse::parse(text, origin, super::raw::default_name(origin))?;
         validate::validate(&s, origin)?;
         Ok(s)
     }

@@ -1,9 +1,7 @@
 //! TOML text -> [`TripodScenario`]: key names, types and defaults, with the
-//! plank-block parser's [`Reader`] (every error names the full dotted key).
+//! plank-block parser's `raw::head` and `Reader` (every error names the full dotted key).
 
-use toml::Table;
-
-use super::super::raw::{Reader, syntax_error};
+use super::super::raw::{document, head};
 use super::super::{Gains, ScenarioError, UnspecifiedStrategy};
 use super::{
     Body, Control, End, Impact, Perturbation, Plank, Reference, Start, TRIPOD_SYSTEM, TripodCase,
@@ -43,27 +41,14 @@ pub(super) fn parse(
     origin: &str,
     default_name: &str,
 ) -> Result<TripodScenario, ScenarioError> {
-    let table: Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| syntax_error(text, origin, &e))?;
-    let top = Reader::new(
-        origin,
-        String::new(),
+    let table = document(text, origin)?;
+    let (top, name, gravity) = head(
         &table,
-        &[
-            "name",
-            "system",
-            "gravity",
-            "body",
-            "plank",
-            "reference",
-            "control",
-            "perturbation",
-        ],
+        origin,
+        TRIPOD_SYSTEM,
+        &["body", "plank", "reference", "control", "perturbation"],
+        default_name,
     )?;
-    top.choice("system", &[(TRIPOD_SYSTEM, ())])?;
-    let name = top.string("name")?.unwrap_or(default_name).to_owned();
-    let gravity = top.number("gravity")?.unwrap_or(9.81);
 
     let b = top.required_table(
         "body",

@@ -16,10 +16,7 @@ const GEOMETRY_TOL: f64 = 1e-9;
 
 pub(super) fn validate(s: &TripodScenario, origin: &str) -> Result<(), ScenarioError> {
     let c = Checker { origin };
-    if s.name.trim().is_empty() {
-        return Err(c.fail("name", "must not be empty".to_owned()));
-    }
-    c.at_least_zero("gravity", s.gravity)?;
+    c.head(&s.name, s.gravity)?;
 
     let b = &s.body;
     c.positive("body.length", b.length)?;
