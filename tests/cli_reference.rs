@@ -131,24 +131,58 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
     let (exist, missing) = refusal
         .split_once("not yet")
         .unwrap_or_else(|| panic!("names what is missing: {refusal}"));
-    let quoted = |s: &str| -> Vec<String> {
-        s.split('`').skip(1).step_by(2).map(str::to_owned).collect()
-    };
+    let quoted =
+        |s: &str| -> Vec<String> { s.split('`').skip(1).step_by(2).map(str::to_owned).collect() };
     let probes: Vec<(&str, Vec<&str>)> = vec![
-        ("reference", vec!["reference", "--scenario", "tripod", "--json"]),
-        ("jump-gains", vec!["jump-gains", "--scenario", "tripod", "--json"]),
-        ("simulate", vec!["simulate", "--scenario", "tripod", "--eps", "-1"]),
+        (
+            "reference",
+            vec!["reference", "--scenario", "tripod", "--json"],
+        ),
+        (
+            "jump-gains",
+            vec!["jump-gains", "--scenario", "tripod", "--json"],
+        ),
+        (
+            "simulate",
+            vec!["simulate", "--scenario", "tripod", "--eps", "-1"],
+        ),
         (
             "sweep",
             vec![
-                "sweep", "--scenario", "tripod", "--case", "tcase1", "--eps-range",
-                "0.01:0.1:2", "--times", "9", "--out", out,
+                "sweep",
+                "--scenario",
+                "tripod",
+                "--case",
+                "tcase1",
+                "--eps-range",
+                "0.01:0.1:2",
+                "--times",
+                "9",
+                "--out",
+                out,
             ],
         ),
-        ("reproduce", vec!["reproduce", "--scenario", "tripod", "--out", out, "--only", "5.10"]),
-        ("compare-timestep", vec!["compare-timestep", "--scenario", "tripod"]),
+        (
+            "reproduce",
+            vec![
+                "reproduce",
+                "--scenario",
+                "tripod",
+                "--out",
+                out,
+                "--only",
+                "5.10",
+            ],
+        ),
+        (
+            "compare-timestep",
+            vec!["compare-timestep", "--scenario", "tripod"],
+        ),
         ("run", vec!["run", "--scenario", "tripod", "--case", "case1"]),
-        ("prepare", vec!["prepare", "--scenario", "tripod", "--case", "case1"]),
+        (
+            "prepare",
+            vec!["prepare", "--scenario", "tripod", "--case", "case1"],
+        ),
         ("latency", vec!["latency", "--scenario", "tripod"]),
         ("soak", vec!["soak", "--scenario", "tripod"]),
         ("timing", vec!["timing", "--scenario", "tripod"]),
@@ -164,7 +198,11 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
                 exist.iter().any(|e| e == name),
                 "{name} is in neither list: {refusal}"
             );
-            assert!(!system_refused, "{name} is listed as existing: {}", r.stderr);
+            assert!(
+                !system_refused,
+                "{name} is listed as existing: {}",
+                r.stderr
+            );
         }
     }
 }

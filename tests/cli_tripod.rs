@@ -137,7 +137,11 @@ fn sweep_of_the_tripod_is_first_order_accurate_at_small_eps() {
     assert_eq!(v["system"], "tripod");
     assert_eq!(v["invalid_points"].as_u64(), Some(0));
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
     assert_eq!(rows.len(), 4, "2 eps x 2 times");
     for r in &rows {
         assert_eq!(r[7], "111", "all three feet down after the impacts: {r:?}");
@@ -197,9 +201,16 @@ fn reproduce_of_the_tripod_draws_the_impact_timeline_the_cone_predicts() {
     }
     // The wrong cone's z is the selected one's until tau and differs after.
     let z = std::fs::read_to_string(dir.join("fig-tripod-z.csv")).unwrap();
-    for r in z.lines().skip(1).map(|l| l.split(',').collect::<Vec<&str>>()) {
-        let (t, right, wrong): (f64, f64, f64) =
-            (r[1].parse().unwrap(), r[2].parse().unwrap(), r[3].parse().unwrap());
+    for r in z
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<&str>>())
+    {
+        let (t, right, wrong): (f64, f64, f64) = (
+            r[1].parse().unwrap(),
+            r[2].parse().unwrap(),
+            r[3].parse().unwrap(),
+        );
         if t < 0.99 {
             assert_eq!(right, wrong, "{r:?}");
         } else if t > 1.01 {

@@ -99,10 +99,7 @@ impl LoopArg {
 
 /// Load a scenario of any registered system and apply `--case`, which
 /// must be one of that system's cases.
-pub fn load_system_scenario(
-    name: &str,
-    case: Option<CaseArg>,
-) -> Result<SystemScenario, CliError> {
+pub fn load_system_scenario(name: &str, case: Option<CaseArg>) -> Result<SystemScenario, CliError> {
     let s = SystemScenario::load(name)?;
     let Some(c) = case else { return Ok(s) };
     match (s, c.plank_block(), c.tripod()) {

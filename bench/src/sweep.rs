@@ -17,8 +17,7 @@ use serde_json::json;
 
 use crate::common::{
     CaseArg, LoopArg, SWEEP_SIMULTANEITY, ScenarioArg, THESIS_TIMES, case_name, check_times,
-    default_times, eps_z, initial_state, law, load_system_scenario, local_trajectory,
-    sim_options,
+    default_times, eps_z, initial_state, law, load_system_scenario, local_trajectory, sim_options,
 };
 use crate::error::{CliError, sim_error};
 use crate::output::{Csv, ensure_dir, f, g, num, print_json, table};

@@ -24,7 +24,9 @@ use refspread::sim::EventSimulator;
 use refspread::study::{TripodSetup, run_episode};
 use serde_json::json;
 
-use crate::common::{LOCAL_TOL, LoopArg, SIMULTANEITY, initial_state, local_trajectory, sim_options};
+use crate::common::{
+    LOCAL_TOL, LoopArg, SIMULTANEITY, initial_state, local_trajectory, sim_options,
+};
 use crate::error::CliError;
 use crate::output::{Csv, f, g, print_json};
 use crate::sweep::{Point, breakdown, compute, norm_panel, rel_panel};
@@ -107,7 +109,9 @@ pub fn run(
             })
             .collect()
     });
-    let mut parts = results.into_iter().collect::<Result<Vec<Part>, CliError>>()?;
+    let mut parts = results
+        .into_iter()
+        .collect::<Result<Vec<Part>, CliError>>()?;
     let order = |id: &str| FIGURES.iter().position(|(f, _)| *f == id).unwrap_or(99);
     parts.sort_by_key(|p| order(p.id));
     let wall = start.elapsed().as_secs_f64();
@@ -153,7 +157,12 @@ fn setup_of(base: &TripodScenario, case: TripodCase) -> Result<TripodSetup, CliE
     Ok(TripodSetup::new(&base.clone().with_case(case))?)
 }
 
-fn csv(out: &Path, name: &str, header: &[&str], rows: Vec<Vec<String>>) -> Result<String, CliError> {
+fn csv(
+    out: &Path,
+    name: &str,
+    header: &[&str],
+    rows: Vec<Vec<String>>,
+) -> Result<String, CliError> {
     let file = format!("{name}.csv");
     let mut c = Csv::create(&out.join(&file), header)?;
     for r in rows {
@@ -171,7 +180,10 @@ fn png(out: &Path, fig: &Figure, name: &str) -> Result<String, CliError> {
 
 /// The order in which the feet close along a sequence of modes.
 fn foot_order(modes: &[Mode]) -> Vec<u32> {
-    modes.windows(2).map(|w| (w[1].0 & !w[0].0).trailing_zeros()).collect()
+    modes
+        .windows(2)
+        .map(|w| (w[1].0 & !w[0].0).trailing_zeros())
+        .collect()
 }
 
 /// The jump gains with every sequence's gain replaced by that of the
@@ -206,7 +218,9 @@ fn local_with(
 /// The 10 ms grid of the horizon, with both sides of `tau`.
 fn grid(t0: f64, tf: f64) -> Vec<f64> {
     let n = ((tf - t0) / 0.01).round() as usize;
-    (0..=n).map(|k| t0 + (tf - t0) * k as f64 / n as f64).collect()
+    (0..=n)
+        .map(|k| t0 + (tf - t0) * k as f64 / n as f64)
+        .collect()
 }
 
 fn z_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> {
@@ -259,7 +273,11 @@ fn z_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> {
             .y_label("|z|, log scale")
             .y_scale(Scale::Log10);
         p.vline(tau, "τ");
-        p.add(Series::new("selected cone", a, Style::solid(Color::BLUE).width(2)));
+        p.add(Series::new(
+            "selected cone",
+            a,
+            Style::solid(Color::BLUE).width(2),
+        ));
         p.add(Series::new(
             format!("wrong: gain of {wrong_seq}"),
             b,
@@ -272,7 +290,12 @@ fn z_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> {
     );
     let files = vec![
         png(out, &fig, "fig-tripod-z")?,
-        csv(out, "fig-tripod-z", &["case", "t", "abs_z_selected", "abs_z_wrong"], rows)?,
+        csv(
+            out,
+            "fig-tripod-z",
+            &["case", "t", "abs_z_selected", "abs_z_wrong"],
+            rows,
+        )?,
     ];
     Ok(Part {
         id: "tripod-z",
@@ -320,12 +343,26 @@ fn eps_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> {
             let (e, z, r) = p
                 .value
                 .as_ref()
-                .map_or((f64::NAN, f64::NAN, f64::NAN), |v| (v.e_r, v.eps_z, v.rel()));
-            rows.push(vec![case.as_str().into(), f(p.eps), f(p.t), f(e), f(z), f(r)]);
+                .map_or((f64::NAN, f64::NAN, f64::NAN), |v| {
+                    (v.e_r, v.eps_z, v.rel())
+                });
+            rows.push(vec![
+                case.as_str().into(),
+                f(p.eps),
+                f(p.t),
+                f(e),
+                f(z),
+                f(r),
+            ]);
         }
-        norm_panel(fig.panel_mut(0, j).title(format!("{case}")), &pts, &SWEEP_TIMES);
+        norm_panel(
+            fig.panel_mut(0, j).title(format!("{case}")),
+            &pts,
+            &SWEEP_TIMES,
+        );
         rel_panel(
-            fig.panel_mut(1, j).title(format!("{case}: |e_R - ε z| / |ε z|")),
+            fig.panel_mut(1, j)
+                .title(format!("{case}: |e_R - ε z| / |ε z|")),
             &pts,
             &SWEEP_TIMES,
             (EPS_SWEEP[0], EPS_SWEEP[EPS_SWEEP.len() - 1]),
@@ -363,7 +400,9 @@ fn gains_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> {
         .y_label("|x - ᾱ|, log scale")
         .y_scale(Scale::Log10);
     let mut rows = Vec::new();
-    let mut body = String::from("| K_p = K_d | \\|e_R(1.2 s)\\| | \\|e_R(3 s)\\| | ratio |\n|---|---|---|---|\n");
+    let mut body = String::from(
+        "| K_p = K_d | \\|e_R(1.2 s)\\| | \\|e_R(3 s)\\| | ratio |\n|---|---|---|---|\n",
+    );
     for (i, k) in CONTACT_GAINS.into_iter().enumerate() {
         let mut sc = base.clone().with_case(TripodCase::TCase1);
         sc.control.contact = Gains { kp: k, kd: k };
@@ -404,7 +443,12 @@ fn gains_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> {
     );
     let files = vec![
         png(out, &fig, "fig-tripod-gains")?,
-        csv(out, "fig-tripod-gains", &["contact_gain", "t", "abs_e_R"], rows)?,
+        csv(
+            out,
+            "fig-tripod-gains",
+            &["contact_gain", "t", "abs_e_R"],
+            rows,
+        )?,
     ];
     Ok(Part {
         id: "tripod-gains",
@@ -454,10 +498,18 @@ fn timeline_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> 
                 let ms = (e.t - tau) * 1e3;
                 simulated[foot].push((ms, y));
                 cells.push(format!("{}: {ms:.4}", foot + 1));
-                rows.push(vec![case.as_str().into(), (foot + 1).to_string(), f(e.t), "simulated".into()]);
+                rows.push(vec![
+                    case.as_str().into(),
+                    (foot + 1).to_string(),
+                    f(e.t),
+                    "simulated".into(),
+                ]);
             }
         }
-        for (shift, what) in [(sel.first_shift, "predicted first"), (sel.completion_shift, "predicted last")] {
+        for (shift, what) in [
+            (sel.first_shift, "predicted first"),
+            (sel.completion_shift, "predicted last"),
+        ] {
             let t = tau + EPS_TIMELINE * shift;
             predicted.push(((t - tau) * 1e3, y));
             rows.push(vec![case.as_str().into(), String::new(), f(t), what.into()]);
@@ -465,7 +517,9 @@ fn timeline_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> 
         let _ = writeln!(
             body,
             "| {case} | `{}` | {} | {:.4} / {:.4} |",
-            setup.jump_gains.sequences[sel.sequence].sequence.notation(3),
+            setup.jump_gains.sequences[sel.sequence]
+                .sequence
+                .notation(3),
             cells.join(", "),
             EPS_TIMELINE * sel.first_shift * 1e3,
             EPS_TIMELINE * sel.completion_shift * 1e3
@@ -492,7 +546,12 @@ fn timeline_figure(base: &TripodScenario, out: &Path) -> Result<Part, CliError> 
     );
     let files = vec![
         png(out, &fig, "fig-tripod-timeline")?,
-        csv(out, "fig-tripod-timeline", &["case", "foot", "t", "kind"], rows)?,
+        csv(
+            out,
+            "fig-tripod-timeline",
+            &["case", "foot", "t", "kind"],
+            rows,
+        )?,
     ];
     Ok(Part {
         id: "tripod-timeline",

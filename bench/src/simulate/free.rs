@@ -339,7 +339,11 @@ impl super::SimulateCmd {
                 table(&["t [s]", "guard", "kind", "mode entered"], &rows)
             );
             if let Some((t, x, m)) = run.states.last().filter(|_| run.stopped.is_none()) {
-                println!("state at t = {t} s (mode {}): {}", m.label(NC), fmt_state(x));
+                println!(
+                    "state at t = {t} s (mode {}): {}",
+                    m.label(NC),
+                    fmt_state(x)
+                );
             }
         }
         match &run.stopped {

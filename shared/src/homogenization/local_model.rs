@@ -143,14 +143,14 @@ where
         let z_tau = before.eval(tau);
         let density = before.step_count() as f64 / (tau - t_start).max(STEP_MAX);
         let budget = (CONTINUATION_DENSITY * density * (tf - tau)).ceil() as u64 + 1000;
-        let after = match DenseTrajectory::integrate_capped(f, tau, &z_tau, tf, tol, STEP_MAX, budget)
-        {
-            Err(e) if failure_time(&e) - tau > TRUNCATION_MIN => {
-                let end = tau + TRUNCATION_KEEP * (failure_time(&e) - tau);
-                DenseTrajectory::integrate(f, tau, &z_tau, end, tol, STEP_MAX)?
-            }
-            result => result?,
-        };
+        let after =
+            match DenseTrajectory::integrate_capped(f, tau, &z_tau, tf, tol, STEP_MAX, budget) {
+                Err(e) if failure_time(&e) - tau > TRUNCATION_MIN => {
+                    let end = tau + TRUNCATION_KEEP * (failure_time(&e) - tau);
+                    DenseTrajectory::integrate(f, tau, &z_tau, end, tol, STEP_MAX)?
+                }
+                result => result?,
+            };
         Ok(DenseTrajectory::join(before, after))
     }
 }
