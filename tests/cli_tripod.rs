@@ -76,7 +76,7 @@ fn tcase2_lands_foot_3_first_then_feet_1_and_2_at_the_times_the_cone_predicts() 
 #[test]
 fn closed_loop_rs_control_reduces_the_contact_error_of_tcase1() {
     let run = |l: &str| {
-        refspread(&[
+        let mut args = vec![
             "simulate",
             "--scenario",
             "tripod",
@@ -89,9 +89,13 @@ fn closed_loop_rs_control_reduces_the_contact_error_of_tcase1() {
             "--times",
             "1.2,3",
             "--json",
-        ])
-        .ok()
-        .json()
+        ];
+        // Open loop the body drifts off the plank's left end (x = -0.007 m
+        // at 2.31 s): the plank is treated as unbounded to see the drift.
+        if l == "open" {
+            args.push("--ignore-domain");
+        }
+        refspread(&args).ok().json()
     };
     let e_r = |v: &Value, i: usize| v["samples"][i]["e_R_norm"].as_f64().unwrap();
     let (open, closed) = (run("open"), run("closed"));
