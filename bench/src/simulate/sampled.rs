@@ -215,4 +215,3 @@ fn note_force<const NX: usize, const NU: usize>(
         log.pulled = true;
     }
 }
-
