@@ -43,6 +43,17 @@ fn role_pid(id: &str, role: &str, out: &Path) -> i32 {
     }
 }
 
+/// How soon a killed controller must be noticed. The plant checks the
+/// controller's liveness while it waits for a command, every period for the
+/// first 100 ms of a wait (`plant/src/shell/pacing.rs`), so it notices a
+/// death within a period or two on an idle machine; a plant that noticed only
+/// through a long liveness poll or the silence timeout would take a second or
+/// more. The bound separates the two mechanisms; it is not a latency target
+/// (a machine under load 8-10 delayed the notice to 52 ms once, against a
+/// former 50 ms bound). The notice latency is the launcher's fault report's
+/// `at_ns`, measured in docs/reliability.md (0.8-3.3 ms idle).
+const NOTICED_WITHIN_MS: f64 = 500.0;
+
 /// `refspread run extra...`, and its `role` SIGKILLed `after` it appeared:
 /// the run and when the kill was sent (`CLOCK_MONOTONIC` ns).
 fn start_and_kill(
@@ -143,7 +154,10 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
     let died = fault(&j, "controller_died");
     let resumed = fault(&j, "closed_loop_resumed");
     let noticed_ms = (died["at_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
-    assert!(noticed_ms < 50.0, "noticed after {noticed_ms} ms: {j}");
+    assert!(
+        noticed_ms < NOTICED_WITHIN_MS,
+        "noticed after {noticed_ms} ms: {j}"
+    );
     let resume_ms = (resumed["at_ns"].as_u64().unwrap()
         - resumed["command_sent_ns"].as_u64().unwrap()) as f64
         / 1e6;
@@ -203,7 +217,10 @@ fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouc
     assert_eq!(j["restarts"]["controller"], 1, "{j}");
     let died = fault(&j, "controller_died");
     let noticed_ms = (died["at_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
-    assert!(noticed_ms < 50.0, "noticed after {noticed_ms} ms");
+    assert!(
+        noticed_ms < NOTICED_WITHIN_MS,
+        "noticed after {noticed_ms} ms"
+    );
     fault(&j, "closed_loop_resumed");
     // Every episode the fault did not touch is bit-identical to the in-process run.
     let reference = in_process_digests(&bundle_in(&out));
