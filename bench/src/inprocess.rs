@@ -72,6 +72,20 @@ impl Feed<'_> {
         }
     }
 
+    /// Tell the plant when the next command will come due, if the feed
+    /// draws it ([`Plant::forecast`]); a recorded run's plant did not know.
+    fn forecast<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        &mut self,
+        plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+    ) where
+        S: MechanicalSystem<NQ, NC, NU>,
+    {
+        if let Feed::Schedule(s) = self {
+            let next = plant.tick() + 1;
+            plant.forecast(next, s.peek(next).delay());
+        }
+    }
+
     /// Whether tick `k` ran on the feedforward alone, and its pacing flags.
     fn tick(&self, k: u64) -> (bool, u32) {
         match self {
@@ -114,6 +128,7 @@ where
         let next = match &cmd {
             Some(c) if !fallback => {
                 feed.deliver(plant, c);
+                feed.forecast(plant);
                 plant.step_on_bus(0, extra)
             }
             _ => plant.step_fallback(0, extra),

@@ -9,6 +9,24 @@ use refspread::sim::{Event, InputLaw};
 use refspread::wire::{MAX_EVENTS_PER_TICK, TickEvent};
 use std::cell::Cell;
 
+/// What the drive recorded over a tick that the integration passed the end
+/// of without stopping ([`Drive::expect_pass`]), and how the next began.
+#[derive(Debug, Clone, Copy)]
+pub struct ClosedTick<const NU: usize> {
+    /// Its events (as [`Drive::events`]).
+    pub events: [TickEvent; MAX_EVENTS_PER_TICK],
+    /// Their number (as [`Drive::n_events`]).
+    pub n_events: usize,
+    /// The hybrid time `(i, k)` at its end.
+    pub clock: (u32, u32),
+    /// The held feedback at its end.
+    pub feedback: SVector<f64, NU>,
+    /// Whether the limits clipped its input.
+    pub saturated: bool,
+    /// `u` at the next tick's start (the input the next sample reports applied).
+    pub next_start_input: SVector<f64, NU>,
+}
+
 /// `u(t) = sat(mubar(t, segment) + feedback)`: the feedforward of the
 /// controller's reference segment, the held feedback, and the actuator
 /// limits `|u_j| <= u_max_j` on their sum.
@@ -33,6 +51,13 @@ pub struct Drive<'a, const NX: usize, const NU: usize> {
     limit: Option<SVector<f64, NU>>,
     /// The limits clipped the input since [`Drive::begin_tick`].
     saturated: Cell<bool>,
+    /// Where the integration will pass the tick's end without stopping
+    /// ([`Drive::expect_pass`]); `+inf`: it stops there.
+    pass_at: f64,
+    /// The limits clipped the input after `pass_at` (the next tick's).
+    saturated_after: Cell<bool>,
+    /// The tick closed at the last pass ([`InputLaw::on_pass`]).
+    closed: Option<ClosedTick<NU>>,
     /// Events of the current tick.
     pub events: [TickEvent; MAX_EVENTS_PER_TICK],
     /// Number of events of the current tick (may exceed the array: extra ones are counted, not stored).
@@ -61,6 +86,9 @@ impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
             feedback: SVector::zeros(),
             limit,
             saturated: Cell::new(false),
+            pass_at: f64::INFINITY,
+            saturated_after: Cell::new(false),
+            closed: None,
             events: [TickEvent::NONE; MAX_EVENTS_PER_TICK],
             n_events: 0,
         };
@@ -97,6 +125,18 @@ impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
         self.saturated.set(false);
     }
 
+    /// The integration will pass the tick's end `t` without stopping: what
+    /// happens after `t` belongs to the next tick, which begins there
+    /// ([`InputLaw::on_pass`]) with the feedback in force.
+    pub fn expect_pass(&mut self, t: f64) {
+        self.pass_at = t;
+    }
+
+    /// The tick closed at the last pass, if one has not been taken since.
+    pub fn take_closed(&mut self) -> Option<ClosedTick<NU>> {
+        self.closed.take()
+    }
+
     /// The next time in `(t, t_end)` at which the drive switches segment by
     /// the clock (the classic controller's nominal `tau`); the plant stops
     /// the integrator there.
@@ -109,6 +149,17 @@ impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
             .get(self.nominal_done)
             .map(|e| e.tau)
             .filter(|&tau| tau > t && tau < t_end)
+    }
+
+    /// Whether the drive switches segment by the clock in `[t0, t1]` (the
+    /// classic controller's nominal `tau`).
+    pub fn switches_in(&self, t0: f64, t1: f64) -> bool {
+        self.kind == ControllerKind::Classic
+            && self
+                .bundle
+                .events()
+                .get(self.nominal_done)
+                .is_some_and(|e| e.tau >= t0 && e.tau <= t1)
     }
 
     /// Time has reached `t`: the classic controller's feedforward switches
@@ -137,19 +188,31 @@ impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
         self.saturated.get()
     }
 
-    /// `u(t)`: feedforward plus feedback, clipped to the limits.
+    /// `u(t)`: feedforward plus feedback, clipped to the limits (a clip
+    /// after an expected pass counts for the next tick).
+    #[inline]
     pub fn total_input(&self, t: f64) -> SVector<f64, NU> {
-        self.clip(self.feedforward(t) + self.feedback)
+        let flag = if t > self.pass_at {
+            &self.saturated_after
+        } else {
+            &self.saturated
+        };
+        self.clip_flagging(self.feedforward(t) + self.feedback, flag)
     }
 
     /// `u` clipped to the limits (unchanged, bit for bit, without limits).
     pub fn clip(&self, u: SVector<f64, NU>) -> SVector<f64, NU> {
+        self.clip_flagging(u, &self.saturated)
+    }
+
+    #[inline]
+    fn clip_flagging(&self, u: SVector<f64, NU>, flag: &Cell<bool>) -> SVector<f64, NU> {
         match &self.limit {
             None => u,
             Some(max) => {
                 let clipped = u.zip_map(max, |v, m| v.clamp(-m, m));
                 if clipped != u {
-                    self.saturated.set(true);
+                    flag.set(true);
                 }
                 clipped
             }
@@ -173,6 +236,22 @@ impl<const NX: usize, const NU: usize> InputLaw<NX, NU> for Drive<'_, NX, NU> {
             };
         }
         self.n_events += 1;
+    }
+
+    fn on_pass(&mut self, t: f64) {
+        let saturated = self.saturated.replace(self.saturated_after.replace(false));
+        let (events, n_events) = (self.events, self.n_events);
+        self.events = [TickEvent::NONE; MAX_EVENTS_PER_TICK];
+        self.n_events = 0;
+        self.pass_at = f64::INFINITY;
+        self.closed = Some(ClosedTick {
+            events,
+            n_events,
+            clock: (self.clock.i, self.clock.k()),
+            feedback: self.feedback,
+            saturated,
+            next_start_input: self.total_input(t),
+        });
     }
 }
 

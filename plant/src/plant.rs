@@ -1,13 +1,14 @@
 //! The plant state machine.
 
 use crate::Drive;
+use crate::drive::ClosedTick;
 use crate::timing::{Bus, Due, Status, TickTiming};
 use nalgebra::SVector;
 use refspread::bundle::LoadedBundle;
 use refspread::control::ControllerKind;
 use refspread::hybrid::HybridModel;
 use refspread::model::MechanicalSystem;
-use refspread::sim::{EventSimulator, HybridState, Observer, SimError, SimOptions};
+use refspread::sim::{EventSimulator, HybridState, Observer, Passed, SimError, SimOptions};
 use refspread::wire::{
     Command, MAX_EVENTS_PER_TICK, SCHEMA_VERSION, StateSample, WireError, flags,
 };
@@ -56,6 +57,21 @@ pub struct Plant<'b, S, const NQ: usize, const NX: usize, const NC: usize, const
     bus: Bus<NU>,
     /// What every tick experienced ([`Plant::keep_timing_log`]).
     log: Option<Vec<TickTiming>>,
+    /// The next command and when it will come due (`None`: lost), told
+    /// before it is computed ([`Plant::forecast`]).
+    forecast: Option<(u64, Option<Due>)>,
+    /// The current tick began where the last step passed its start: the
+    /// input then ([`ClosedTick::next_start_input`]).
+    begun: Option<SVector<f64, NU>>,
+}
+
+/// How a tick ended where the integration passed its end
+/// ([`Plant::forecast`]).
+struct TickEnd<const NX: usize, const NU: usize> {
+    state: HybridState<NX>,
+    drive: ClosedTick<NU>,
+    recent_min: f64,
+    pulled: bool,
 }
 
 impl<'b, S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
@@ -100,6 +116,8 @@ where
             saturated: 0,
             bus: Bus::default(),
             log: None,
+            forecast: None,
+            begun: None,
         }
     }
 
@@ -124,7 +142,8 @@ where
         self.tick >= self.bundle.ticks() as u64
     }
 
-    /// The hybrid state.
+    /// The hybrid state: at the last sample's time, or past it up to where
+    /// a forecast command comes due ([`Plant::forecast`]).
     pub fn state(&self) -> &HybridState<NX> {
         &self.state
     }
@@ -144,36 +163,57 @@ where
         self.bus.stale
     }
 
+    /// The sample of the tick that ended where the plant stopped (`end`:
+    /// `None`) or where the integration passed its end.
     fn sample(
         &self,
+        end: Option<&TickEnd<NX, NU>>,
         flags: u32,
         u_applied: SVector<f64, NU>,
         command_tick: u64,
         command_received_ns: u64,
     ) -> StateSample<NX, NU> {
         let d = &self.drive;
+        let (state, events, n_events, clock, feedback, recent_min) = match end {
+            Some(e) => (
+                &e.state,
+                &e.drive.events,
+                e.drive.n_events,
+                e.drive.clock,
+                &e.drive.feedback,
+                e.recent_min,
+            ),
+            None => (
+                &self.state,
+                &d.events,
+                d.n_events,
+                (d.clock.i, d.clock.k()),
+                &d.feedback,
+                self.sim.forces.recent_min,
+            ),
+        };
         let mut x = [0.0; NX];
-        x.copy_from_slice(self.state.x.as_slice());
+        x.copy_from_slice(state.x.as_slice());
         let mut u = [0.0; NU];
         u.copy_from_slice(u_applied.as_slice());
         let mut fb = [0.0; NU];
-        fb.copy_from_slice(d.feedback.as_slice());
+        fb.copy_from_slice(feedback.as_slice());
         let last = if self.finished() { flags::FINAL } else { 0 };
         StateSample {
             schema: SCHEMA_VERSION,
             flags: flags | last,
             tick: self.tick,
-            t: self.state.t,
+            t: state.t,
             x,
-            mode: self.state.mode.0,
-            macro_index: d.clock.i,
-            micro_index: d.clock.k(),
-            n_events: d.n_events.min(MAX_EVENTS_PER_TICK) as u32,
-            events: d.events,
+            mode: state.mode.0,
+            macro_index: clock.0,
+            micro_index: clock.1,
+            n_events: n_events.min(MAX_EVENTS_PER_TICK) as u32,
+            events: *events,
             u_applied: u,
             feedback_applied: fb,
             command_tick,
-            min_contact_force: self.sim.forces.recent_min,
+            min_contact_force: recent_min,
             sent_ns: 0,
             command_received_ns,
             episode: 0,
@@ -186,7 +226,8 @@ where
         // (The nominal events come after t0: the classic feedforward starts on
         // its first segment too.)
         let d = &self.drive;
-        self.sample(0, d.clip(d.feedforward(self.state.t)), u64::MAX, 0)
+        let u = d.clip(d.feedforward(self.state.t));
+        self.sample(None, 0, u, u64::MAX, 0)
     }
 
     /// Validate a command for the current tick.
@@ -271,6 +312,19 @@ where
             r.status = Status::Pending;
         }
         Ok(due)
+    }
+
+    /// Command `tick`, the next to come, will arrive `delay` seconds after
+    /// its tick's time (`None`: it will be lost): told before it is computed
+    /// (a drawn schedule, in lockstep). Then every switch of the input in
+    /// step `tick` is known, and the step before it does not stop at its own
+    /// end but integrates on, with the command in force, to the first of
+    /// them; the sample is the state at the step's end by the dense output.
+    /// The input does not switch there, so one integrator step covers both
+    /// sides: a delay inside a step costs no extra integration per tick. A
+    /// fallback decided for step `tick` takes effect from where the plant is.
+    pub fn forecast(&mut self, tick: u64, delay: Option<f64>) {
+        self.forecast = Some((tick, delay.map(|d| self.due(tick, d))));
     }
 
     /// Advance over `[t_k, t_{k+1}]` applying `cmd`'s feedback from `t_k`
@@ -373,12 +427,20 @@ where
         let in_force = |bus: &Bus<NU>| {
             if fallback { None } else { bus.in_force() }
         };
-        let start = in_force(&self.bus);
-        self.drive
-            .begin_tick(start.map_or(SVector::zeros(), |(fb, _)| fb));
+        let start = in_force(&self.bus).map_or(SVector::zeros(), |(fb, _)| fb);
+        let u_applied = match self.begun.take() {
+            // Begun where the last step passed t_k ([`Plant::forecast`]).
+            Some(u) => {
+                self.drive.feedback = start;
+                u
+            }
+            None => {
+                self.drive.begin_tick(start);
+                self.sim.forces.clear_recent();
+                self.drive.total_input(self.state.t)
+            }
+        };
         self.drive.pass_time(self.state.t);
-        self.sim.forces.clear_recent();
-        let u_applied = self.drive.total_input(self.state.t);
         // Stop the integrator wherever the input switches inside the step:
         // a command coming due, or the classic feedforward's nominal tau.
         let mut result = Ok(());
@@ -404,11 +466,32 @@ where
             }
             self.drive.pass_time(t_b);
         }
+        let ahead = self.ahead(k, t_end, fallback);
+        let mut passed = None;
         if result.is_ok() {
+            if ahead.is_some() {
+                self.drive.expect_pass(t_end);
+            }
             result = self
                 .sim
-                .advance(&mut self.state, t_end, &mut self.drive, observer);
+                .advance_through(
+                    &mut self.state,
+                    ahead.map(|_| t_end),
+                    ahead.unwrap_or(t_end),
+                    &mut self.drive,
+                    observer,
+                )
+                .map(|p| passed = p);
         }
+        let tick_end = passed.map(|p| self.end_at_pass(p));
+        let (saturated, n_events, pulled) = match &tick_end {
+            Some(e) => (e.drive.saturated, e.drive.n_events, e.pulled),
+            None => (
+                self.drive.saturated(),
+                self.drive.n_events,
+                self.sim.forces.pulled,
+            ),
+        };
         let end = in_force(&self.bus);
         let mut fl = extra_flags;
         if end.is_none() {
@@ -417,7 +500,7 @@ where
         } else if !arrived {
             self.held += 1;
         }
-        if self.drive.saturated() {
+        if saturated {
             fl |= flags::SATURATED;
             self.saturated += 1;
         }
@@ -425,22 +508,56 @@ where
             r.late = extra_flags & flags::LATE != 0;
             r.missed = extra_flags & flags::MISSED != 0;
             r.fallback = fallback;
-            r.saturated = self.drive.saturated();
+            r.saturated = saturated;
         }
         self.tick += 1;
-        if self.drive.n_events > MAX_EVENTS_PER_TICK {
+        if n_events > MAX_EVENTS_PER_TICK {
             self.overflowed_events += 1;
         }
-        if self.sim.forces.pulled {
+        if pulled {
             fl |= flags::PULLED;
         }
         result?;
         Ok(self.sample(
+            tick_end.as_ref(),
             fl,
             u_applied,
             end.map_or(u64::MAX, |(_, tick)| tick),
             command_received_ns,
         ))
+    }
+
+    /// How far past the end `t_end` of step `k` to integrate: to the first
+    /// switch of step `k + 1`, a command on the bus or the forecast one
+    /// ([`Plant::forecast`]) coming due, if the drive does not switch on the
+    /// way and step `k + 1` is not the last; `None`: stop at `t_end`.
+    fn ahead(&mut self, k: u64, t_end: f64, fallback: bool) -> Option<f64> {
+        let (tick, due) = self.forecast.take()?;
+        if fallback || tick != k + 1 || k + 2 > self.bundle.ticks() as u64 {
+            return None;
+        }
+        let forecast = due.filter(|d| d.tick == k + 1).map(|d| d.t);
+        let t = [self.bus.next_due_in(k + 1), forecast]
+            .into_iter()
+            .flatten()
+            .reduce(f64::min)?;
+        (t > t_end && !self.drive.switches_in(t_end, t)).then_some(t)
+    }
+
+    /// The tick ended where the integration passed its end: the drive's
+    /// record closed there, and the next tick has begun.
+    fn end_at_pass(&mut self, p: Passed<NX>) -> TickEnd<NX, NU> {
+        let drive = self
+            .drive
+            .take_closed()
+            .expect("the drive closes its tick at every pass");
+        self.begun = Some(drive.next_start_input);
+        TickEnd {
+            state: p.state,
+            drive,
+            recent_min: p.recent_min,
+            pulled: p.pulled,
+        }
     }
 }
 

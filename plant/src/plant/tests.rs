@@ -280,3 +280,120 @@ fn the_classic_drive_switches_the_feedforward_at_the_nominal_tau_whatever_the_mo
     let (_, rs_steps) = run(ControllerKind::Rs);
     assert!(rs_steps.0.iter().all(|(_, stop)| *stop != tau));
 }
+
+/// One plant fed command k at `t_k + d` with a given feedback, told of each
+/// next command ahead ([`Plant::forecast`]) or not: its samples and its
+/// integrator's work.
+fn delayed_run(
+    forecast: bool,
+    d: f64,
+    limit: Option<SVector<f64, 3>>,
+) -> (Vec<StateSample<8, 3>>, refspread::sim::dopri::Stats) {
+    let (setup, bundle) = plank_block();
+    let x0 = setup.initial_state(1.0, &Case::Case3.direction());
+    let actuation = Actuation {
+        limit,
+        ..Actuation::default()
+    };
+    let mut plant = Plant::with(
+        setup.model.clone(),
+        SimOptions::default(),
+        bundle,
+        x0,
+        actuation,
+    );
+    let mut samples = vec![plant.initial_sample()];
+    while !plant.finished() {
+        let k = plant.tick();
+        let fb: [f64; 3] = std::array::from_fn(|j| 0.5 * (k as f64 * 0.013 + j as f64).sin());
+        // Every fifth command is lost.
+        let lost = |k: u64| k % 5 == 2;
+        if !lost(k) {
+            plant.deliver(&command(k, fb), d).unwrap();
+        }
+        if forecast {
+            plant.forecast(k + 1, (!lost(k + 1)).then_some(d));
+        }
+        match plant.step_on_bus(0, 0) {
+            Ok(s) => samples.push(s),
+            Err(_) => break,
+        }
+    }
+    (samples, plant.integrator_stats())
+}
+
+#[test]
+fn a_forecast_delay_integrates_through_the_tick_ends_with_the_same_samples_and_one_step_per_tick() {
+    let (_, bundle) = plank_block();
+    // Inside the step after the sample's, and inside the one after that.
+    for d in [0.37 * bundle.period(), 1.37 * bundle.period()] {
+        forecast_against_stopping(d);
+    }
+}
+
+fn forecast_against_stopping(d: f64) {
+    let (_, bundle) = plank_block();
+    // Limits just above the feedforward's own peaks, which the feedback
+    // crosses now and then: saturated ticks on both sides.
+    let peak = crate::feedforward_peak(bundle);
+    let limit = Some(SVector::from_fn(|j, _| peak[j].0 + 0.2));
+    let (stop, stop_work) = delayed_run(false, d, limit);
+    let (pass, pass_work) = delayed_run(true, d, limit);
+    assert_eq!(stop.len(), pass.len(), "both runs end at the same tick");
+    assert!(
+        stop.len() as f64 > 1.2 * bundle.events()[0].tau * bundle.rate_hz(),
+        "the runs go past the impacts ({} ticks)",
+        stop.len()
+    );
+    let mut events = 0;
+    let mut saturated = 0;
+    for (a, b) in stop.iter().zip(&pass) {
+        let k = a.tick;
+        assert_eq!(b.tick, k);
+        assert_eq!(
+            b.t.to_bits(),
+            a.t.to_bits(),
+            "tick {k}: the sample is at t_k"
+        );
+        assert_eq!(b.mode, a.mode, "tick {k}");
+        assert_eq!(b.flags, a.flags, "tick {k}");
+        assert_eq!(b.command_tick, a.command_tick, "tick {k}");
+        assert_eq!(b.feedback_applied, a.feedback_applied, "tick {k}");
+        assert_eq!(b.u_applied, a.u_applied, "tick {k}: the input at t_k");
+        assert_eq!(
+            (b.macro_index, b.micro_index, b.n_events),
+            (a.macro_index, a.micro_index, a.n_events),
+            "tick {k}"
+        );
+        for (ea, eb) in a.events.iter().zip(&b.events).take(a.n_events as usize) {
+            assert_eq!((eb.guards, eb.mode_after), (ea.guards, ea.mode_after));
+            // Located on two integrations to the tolerance (1.9e-9 s apart here).
+            assert!((eb.t - ea.t).abs() < 1e-7, "tick {k}: {} vs {}", eb.t, ea.t);
+        }
+        events += a.n_events;
+        saturated += u32::from(a.flags & flags::SATURATED != 0);
+        // Two integrations to the tolerance: the trajectory, not the bits.
+        let (xa, xb) = (SVector::<f64, 8>::from(a.x), SVector::<f64, 8>::from(b.x));
+        assert!(
+            (xa - xb).norm() <= 1e-7 * xa.norm().max(1.0),
+            "tick {k}: |dx| = {:e}",
+            (xa - xb).norm()
+        );
+    }
+    assert!(
+        events >= 2,
+        "the run goes through the impacts ({events} events)"
+    );
+    assert!(saturated > 10, "the limits were active ({saturated} ticks)");
+    // Stopping at every tick's end splits each step with a command coming
+    // due in two; passing it does not.
+    let ticks = (stop.len() - 1) as u64;
+    assert!(
+        stop_work.accepted >= ticks + ticks / 2,
+        "{stop_work:?} over {ticks} ticks"
+    );
+    assert!(
+        pass_work.accepted <= ticks + ticks / 10,
+        "{pass_work:?} over {ticks} ticks"
+    );
+}

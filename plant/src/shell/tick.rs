@@ -146,6 +146,7 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 Got::Command(c, received) => {
                     self.last_applied = Some(c.tick);
                     self.deliver(plant, &c, received);
+                    self.forecast(plant);
                     plant.step_on_bus(received, extra)
                 }
                 // A rejoined controller has not answered yet: what the plant
@@ -202,6 +203,19 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
         let delay = self.timing.apply_at.delay(sent, received_ns, injected);
         if let Err(e) = plant.deliver(c, delay) {
             self.c.rejects.count(&e);
+        }
+    }
+
+    /// In lockstep, tell the plant when the next command will come due: its
+    /// delay is the simulated one alone, drawn now ([`Plant::forecast`]),
+    /// as the in-process runner does. A realtime plant cannot know it.
+    fn forecast<S: MechanicalSystem<NQ, NC, NU>, const NQ: usize, const NC: usize>(
+        &mut self,
+        plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+    ) {
+        if self.args.pacing == Pacing::Lockstep {
+            let next = plant.tick() + 1;
+            plant.forecast(next, self.fates.peek(next).delay());
         }
     }
 

@@ -34,6 +34,16 @@ pub enum Fate {
     Lost,
 }
 
+impl Fate {
+    /// The delay [s] of a delivered command; `None` when it is lost.
+    pub fn delay(self) -> Option<f64> {
+        match self {
+            Fate::Delivered(d) => Some(d),
+            Fate::Lost => None,
+        }
+    }
+}
+
 /// Command latency and loss: a timing model's schedule part. The default
 /// (no delay, no loss) is today's plant: command k acts from `t_k`.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -57,6 +67,7 @@ impl Schedule {
         EpisodeSchedule {
             schedule: self,
             rng: SplitMix64::for_stream(self.seed, u64::from(episode)),
+            peeked: None,
         }
     }
 }
@@ -66,11 +77,40 @@ impl Schedule {
 pub struct EpisodeSchedule<'s> {
     schedule: &'s Schedule,
     rng: SplitMix64,
+    /// A fate drawn ahead ([`EpisodeSchedule::peek`]) and the command it was drawn for.
+    peeked: Option<(u64, Fate)>,
 }
 
 impl EpisodeSchedule<'_> {
     /// The fate of command `k` (ask in tick order: the draws are sequential).
     pub fn fate(&mut self, k: u64) -> Fate {
+        match self.peeked.take() {
+            None => self.draw(k),
+            Some((j, f)) if j == k => f,
+            // Drawn for a command that never came: the draw is the next
+            // command's, as without the peek; a trace's delay is by tick.
+            Some((_, f)) => match (&self.schedule.delay, f) {
+                (DelaySource::Trace(r), Fate::Delivered(_)) => r.fate(k),
+                _ => f,
+            },
+        }
+    }
+
+    /// The fate that [`EpisodeSchedule::fate`] will give command `k`, the
+    /// next one asked for, drawn now (the same draws in the same order).
+    pub fn peek(&mut self, k: u64) -> Fate {
+        let f = match self.peeked {
+            Some((j, f)) if j == k => f,
+            _ => {
+                let f = self.fate(k);
+                self.peeked = Some((k, f));
+                f
+            }
+        };
+        f
+    }
+
+    fn draw(&mut self, k: u64) -> Fate {
         let s = self.schedule;
         if s.loss > 0.0 && self.rng.uniform() < s.loss {
             return Fate::Lost;
@@ -103,6 +143,21 @@ mod tests {
         assert_ne!(a, draw(&s, 2));
         let lost = a.iter().filter(|f| **f == Fate::Lost).count();
         assert!((60..140).contains(&lost), "{lost} of 1000 lost at p = 0.1");
+        // Peeking draws ahead without changing the draws: command k's fate
+        // seen before k is asked for is the one it gets; a peek for a command
+        // that never comes is the next one's draw, as without it.
+        let mut e = s.episode(1);
+        let mut came = Vec::new();
+        for k in 0..1000 {
+            let ahead = e.peek(k);
+            assert_eq!(e.peek(k), ahead, "a second peek draws nothing");
+            if k % 7 != 3 {
+                let f = e.fate(k);
+                assert_eq!(f, ahead, "command {k}");
+                came.push(f);
+            }
+        }
+        assert_eq!(came, a[..came.len()]);
         assert!(Schedule::default().is_zero());
         assert_eq!(Schedule::default().episode(1).fate(0), Fate::Delivered(0.0));
     }

@@ -29,6 +29,20 @@ pub struct HybridState<const NX: usize> {
     pub mode: Mode,
 }
 
+/// The hybrid system at a time the integration passed without stopping
+/// there ([`EventSimulator::advance_through`]), with the contact-force window
+/// ([`ContactForceLog::clear_recent`]) that closed there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Passed<const NX: usize> {
+    /// The state at the passed time, from the dense output of the step that
+    /// contains it (or the state itself where a step or an event ends there).
+    pub state: HybridState<NX>,
+    /// [`ContactForceLog::recent_min`] up to the passed time.
+    pub recent_min: f64,
+    /// [`ContactForceLog::pulled`] up to the passed time.
+    pub pulled: bool,
+}
+
 /// A located event: one or more guards became active at `t` (an impact),
 /// or, with complementary contacts, one became inactive (a release: `after`
 /// lacks it, `pre == post`).
@@ -78,6 +92,10 @@ pub trait InputLaw<const NX: usize, const NU: usize> {
     fn event_completed(&self, _mode: Mode) -> Option<bool> {
         None
     }
+    /// The integration passed `t` without stopping there
+    /// ([`EventSimulator::advance_through`]): a law that keeps per-sample
+    /// bookkeeping closes it at `t`.
+    fn on_pass(&mut self, _t: f64) {}
 }
 
 /// A zero-order hold: the same input whatever the state.
@@ -273,8 +291,45 @@ where
         I: InputLaw<NX, NU>,
         O: Observer<NX>,
     {
+        self.advance_through(state, None, t_end, input, observer)
+            .map(|_| ())
+    }
+
+    /// [`EventSimulator::advance`], passing `t_pass` (in `(state.t, t_end)`)
+    /// without stopping the integrator there: a step that contains it gives
+    /// the state at `t_pass` by its dense output, so an input that does not
+    /// switch at `t_pass` costs no extra step. At `t_pass`, before anything
+    /// later in that step (an event, the step's end), the contact-force
+    /// window closes (returned in [`Passed`], and a new one starts) and
+    /// `input` is told ([`InputLaw::on_pass`]). An event exactly at `t_pass`
+    /// happens before it. `None` when the integration stopped short of
+    /// `t_pass` (never on success) or no `t_pass` was given.
+    pub fn advance_through<I, O>(
+        &mut self,
+        state: &mut HybridState<NX>,
+        t_pass: Option<f64>,
+        t_end: f64,
+        input: &mut I,
+        observer: &mut O,
+    ) -> Result<Option<Passed<NX>>, SimError>
+    where
+        I: InputLaw<NX, NU>,
+        O: Observer<NX>,
+    {
         self.solver.reset();
-        while state.t < t_end {
+        let mut pending = t_pass;
+        let mut passed = None;
+        loop {
+            if let Some(tp) = pending
+                && state.t >= tp
+            {
+                passed = Some(self.pass(*state, input));
+                pending = None;
+            }
+            let before_end = state.t < t_end;
+            if !before_end {
+                break;
+            }
             let mode = state.mode;
             let (t0, x0) = (state.t, state.x);
             let step = {
@@ -301,6 +356,7 @@ where
                 } else {
                     self.land_on_release(&step.dense, &x0, guard, mode, &*input)
                 };
+                self.pass_inside(&step.dense, t_r, mode, &mut pending, &mut passed, input)?;
                 self.after_step(t_r, &x_r, mode, &*input)?;
                 observer.on_step(&step.dense, t_r, mode);
                 let after = without(mode, guard);
@@ -324,6 +380,7 @@ where
             }
             match crossing {
                 None => {
+                    self.pass_inside(&step.dense, t1, mode, &mut pending, &mut passed, input)?;
                     self.after_step(t1, &step.x1, mode, &*input)?;
                     observer.on_step(&step.dense, t1, mode);
                     state.t = if (t1 - t_end).abs() <= 1e-15 * t_end.abs().max(1.0) {
@@ -339,6 +396,7 @@ where
                     } else {
                         self.refine(&step.dense, &x0, t_guess, lead, mode, &*input)?
                     };
+                    self.pass_inside(&step.dense, t_e, mode, &mut pending, &mut passed, input)?;
                     self.after_step(t_e, &x_e, mode, &*input)?;
                     observer.on_step(&step.dense, t_e, mode);
                     let (after, post) = self.jump(mode.union(guards), &x_e);
@@ -383,6 +441,48 @@ where
                     self.solver.reset();
                 }
             }
+        }
+        Ok(passed)
+    }
+
+    /// Close the contact-force window and tell `input`: the integration is at
+    /// [`Passed::state`].
+    fn pass<I: InputLaw<NX, NU>>(&mut self, state: HybridState<NX>, input: &mut I) -> Passed<NX> {
+        let p = Passed {
+            state,
+            recent_min: self.forces.recent_min,
+            pulled: self.forces.pulled,
+        };
+        self.forces.clear_recent();
+        input.on_pass(state.t);
+        p
+    }
+
+    /// Pass the pending time if it lies strictly inside the step's processed
+    /// part `(dense.t0, t_stop)`, at its dense output, checked there as a
+    /// step's end is (domain, contact forces): the window closes with the
+    /// same checks as when the integrator stops at the passed time.
+    fn pass_inside<I: InputLaw<NX, NU>>(
+        &mut self,
+        dense: &DenseStep<NX>,
+        t_stop: f64,
+        mode: Mode,
+        pending: &mut Option<f64>,
+        passed: &mut Option<Passed<NX>>,
+        input: &mut I,
+    ) -> Result<(), SimError> {
+        if let Some(tp) = *pending
+            && dense.t0 < tp
+            && tp < t_stop
+        {
+            let state = HybridState {
+                t: tp,
+                x: dense.eval(tp),
+                mode,
+            };
+            self.after_step(tp, &state.x, mode, &*input)?;
+            *passed = Some(self.pass(state, input));
+            *pending = None;
         }
         Ok(())
     }

@@ -15,8 +15,8 @@ mod locate;
 pub mod moreau;
 
 pub use event::{
-    ContactForceLog, Contacts, Event, EventSimulator, HybridState, InputLaw, Observer, SimError,
-    SimOptions,
+    ContactForceLog, Contacts, Event, EventSimulator, HybridState, InputLaw, Observer, Passed,
+    SimError, SimOptions,
 };
 pub use moreau::MoreauJean;
 
