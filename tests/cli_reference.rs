@@ -178,7 +178,10 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
             "compare-timestep",
             vec!["compare-timestep", "--scenario", "tripod"],
         ),
-        ("run", vec!["run", "--scenario", "tripod", "--case", "case1"]),
+        (
+            "run",
+            vec!["run", "--scenario", "tripod", "--case", "case1"],
+        ),
         (
             "prepare",
             vec!["prepare", "--scenario", "tripod", "--case", "case1"],

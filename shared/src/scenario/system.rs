@@ -189,13 +189,8 @@ pub const GENERIC_COMMANDS: &[&str] = &[
 ];
 
 /// The commands that take only a plank-block scenario.
-pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] = &[
-    "compare-timestep",
-    "latency",
-    "soak",
-    "timing",
-    "replay",
-];
+pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] =
+    &["compare-timestep", "latency", "soak", "timing", "replay"];
 
 /// `` `a`, `b` and `c` ``.
 fn list(names: &[&str]) -> String {
