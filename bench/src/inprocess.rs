@@ -42,8 +42,14 @@ pub enum Feed<'a> {
     Schedule(EpisodeSchedule<'a>),
     /// What a recorded run experienced (`timing.csv`, one row per tick):
     /// where each command came due, which ticks ran on the feedforward
-    /// alone, the pacing flags.
-    Recorded(&'a [TickTiming]),
+    /// alone, the pacing flags; `lockstep`: its plant knew each next
+    /// command's fate ahead ([`Plant::forecast`]), as a lockstep plant does.
+    Recorded {
+        /// The rows of the episode.
+        rows: &'a [TickTiming],
+        /// The run was lockstep.
+        lockstep: bool,
+    },
 }
 
 impl Feed<'_> {
@@ -62,7 +68,7 @@ impl Feed<'_> {
                     plant.deliver(c, d).expect(own);
                 }
             }
-            Feed::Recorded(r) => {
+            Feed::Recorded { rows: r, .. } => {
                 if let Some(t) = r.get(c.tick as usize)
                     && let Some(due) = t.due
                 {
@@ -73,16 +79,25 @@ impl Feed<'_> {
     }
 
     /// Tell the plant when the next command will come due, if the feed
-    /// draws it ([`Plant::forecast`]); a recorded run's plant did not know.
+    /// knows it ahead ([`Plant::forecast`]): a drawn schedule, or a lockstep
+    /// run's record (a realtime plant did not know).
     fn forecast<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
         &mut self,
         plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
     ) where
         S: MechanicalSystem<NQ, NC, NU>,
     {
-        if let Feed::Schedule(s) = self {
-            let next = plant.tick() + 1;
-            plant.forecast(next, s.peek(next).delay());
+        let next = plant.tick() + 1;
+        match self {
+            Feed::Schedule(s) => plant.forecast(next, s.peek(next).delay()),
+            // The next command's recorded due; none: it was lost (or never
+            // came, which its plant could not know ahead: the one case a
+            // lockstep run does not replay bit for bit).
+            Feed::Recorded {
+                rows,
+                lockstep: true,
+            } => plant.forecast_due(next, rows.get(next as usize).and_then(|t| t.due)),
+            Feed::Recorded { .. } => {}
         }
     }
 
@@ -90,7 +105,7 @@ impl Feed<'_> {
     fn tick(&self, k: u64) -> (bool, u32) {
         match self {
             Feed::Schedule(_) => (false, 0),
-            Feed::Recorded(r) => r.get(k as usize).map_or((false, 0), |t| {
+            Feed::Recorded { rows: r, .. } => r.get(k as usize).map_or((false, 0), |t| {
                 let late = if t.late { flags::LATE } else { 0 };
                 let missed = if t.missed { flags::MISSED } else { 0 };
                 (t.fallback, late | missed)

@@ -84,6 +84,8 @@ struct RunDir {
     /// Initial states' perturbations (eps, direction) per episode, when seeded.
     perturbations: Vec<(f64, [f64; 8])>,
     timing: Recorded,
+    /// The run was lockstep: its plant knew each next command's fate ahead.
+    lockstep: bool,
     /// The trace's header (its column names).
     header: String,
     /// Trace rows (the CSV text) per episode.
@@ -173,6 +175,7 @@ fn read_run_dir(dir: &Path) -> Result<RunDir, CliError> {
         saturation,
         perturbations,
         timing,
+        lockstep: plant["pacing"].as_str() == Some("lockstep"),
         header,
         trace,
     })
@@ -241,6 +244,7 @@ fn replay_episode<S, const NQ: usize, const NX: usize, const NC: usize, const NU
     plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
     controller: &mut AnyController<'_, NX, NU>,
     timing: &Recorded,
+    lockstep: bool,
     header: &str,
     episode: u32,
     recorded: &[String],
@@ -279,7 +283,7 @@ where
         });
         ControlFlow::Break(())
     };
-    let mut feed = Feed::Recorded(rows);
+    let mut feed = Feed::Recorded { rows, lockstep };
     let stopped = drive_episode(plant, controller, &mut feed, |s, _| check(s));
     if diff.is_none() && (compared as usize) < recorded.len() {
         diff = Some(Difference {
@@ -331,6 +335,7 @@ pub fn main(args: &ReplayArgs) -> Result<(), CliError> {
             &mut plant,
             &mut controller,
             &run.timing,
+            run.lockstep,
             &run.header,
             episode,
             recorded,

@@ -324,7 +324,13 @@ where
     /// sides: a delay inside a step costs no extra integration per tick. A
     /// fallback decided for step `tick` takes effect from where the plant is.
     pub fn forecast(&mut self, tick: u64, delay: Option<f64>) {
-        self.forecast = Some((tick, delay.map(|d| self.due(tick, d))));
+        self.forecast_due(tick, delay.map(|d| self.due(tick, d)));
+    }
+
+    /// [`Plant::forecast`] with where command `tick` comes due (a recorded
+    /// lockstep run's replay).
+    pub fn forecast_due(&mut self, tick: u64, due: Option<Due>) {
+        self.forecast = Some((tick, due));
     }
 
     /// Advance over `[t_k, t_{k+1}]` applying `cmd`'s feedback from `t_k`
