@@ -99,15 +99,14 @@ impl EpisodeSchedule<'_> {
     /// The fate that [`EpisodeSchedule::fate`] will give command `k`, the
     /// next one asked for, drawn now (the same draws in the same order).
     pub fn peek(&mut self, k: u64) -> Fate {
-        let f = match self.peeked {
+        match self.peeked {
             Some((j, f)) if j == k => f,
             _ => {
                 let f = self.fate(k);
                 self.peeked = Some((k, f));
                 f
             }
-        };
-        f
+        }
     }
 
     fn draw(&mut self, k: u64) -> Fate {
