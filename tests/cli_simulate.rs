@@ -3,23 +3,7 @@
 
 use serde_json::Value;
 
-use crate::util::{nums, refspread, scratch};
-
-/// (guard, mode, t) of every event.
-fn events(v: &Value) -> Vec<(u64, String, f64)> {
-    v["events"]
-        .as_array()
-        .expect("events")
-        .iter()
-        .map(|e| {
-            (
-                e["guard"].as_u64().unwrap(),
-                e["mode"].as_str().unwrap().to_owned(),
-                e["t"].as_f64().unwrap(),
-            )
-        })
-        .collect()
-}
+use crate::util::{events, nums, refspread, scratch};
 
 #[test]
 fn case3_at_eps_1_hits_the_left_corner_first_then_both_near_the_thesis_times() {

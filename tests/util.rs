@@ -106,6 +106,22 @@ fn edited_file(text: &str, dir: &std::path::Path, name: &str, edits: &[(&str, &s
     path.to_string_lossy().into_owned()
 }
 
+/// (guard, mode, t) of every event of a `simulate --json`.
+pub fn events(v: &Value) -> Vec<(u64, String, f64)> {
+    v["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .map(|e| {
+            (
+                e["guard"].as_u64().unwrap(),
+                e["mode"].as_str().unwrap().to_owned(),
+                e["t"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
 /// A JSON array of numbers as a Vec.
 pub fn nums(v: &Value) -> Vec<f64> {
     v.as_array()

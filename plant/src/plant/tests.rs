@@ -54,6 +54,22 @@ fn a_delay_lands_in_the_step_that_contains_t_k_plus_d_and_whole_periods_on_a_tic
     );
 }
 
+/// A plank-block plant at `x0` with `actuation` and the default simulator.
+fn plant_with<'b>(
+    setup: &refspread::study::PlankBlockSetup,
+    bundle: &'b refspread::bundle::LoadedBundle<8, 3>,
+    x0: SVector<f64, 8>,
+    actuation: Actuation<3>,
+) -> Plant<'b, refspread::model::PlankBlock, 4, 8, 2, 3> {
+    Plant::with(
+        setup.model.clone(),
+        SimOptions::default(),
+        bundle,
+        x0,
+        actuation,
+    )
+}
+
 /// Every accepted integrator step: where its interpolant starts and stops.
 #[derive(Default)]
 struct Steps<const NX: usize>(Vec<(DenseStep<NX>, f64)>);
@@ -184,13 +200,7 @@ fn saturation_is_never_exceeded_and_every_clipped_tick_is_flagged() {
         limit: Some(limit),
         ..Actuation::default()
     };
-    let mut plant = Plant::with(
-        setup.model.clone(),
-        SimOptions::default(),
-        bundle,
-        x0,
-        actuation,
-    );
+    let mut plant = plant_with(&setup, bundle, x0, actuation);
     let (mut flagged, mut stopped) = (0, 0);
     while !plant.finished() {
         let k = plant.tick();
@@ -234,13 +244,7 @@ fn the_classic_drive_switches_the_feedforward_at_the_nominal_tau_whatever_the_mo
             controller,
             ..Actuation::default()
         };
-        let mut plant = Plant::with(
-            setup.model.clone(),
-            SimOptions::default(),
-            bundle,
-            x0,
-            actuation,
-        );
+        let mut plant = plant_with(&setup, bundle, x0, actuation);
         let mut steps = Steps::default();
         while plant.tick() <= k {
             plant.step_on_bus_observed(0, 0, &mut steps).unwrap();
@@ -295,13 +299,7 @@ fn delayed_run(
         limit,
         ..Actuation::default()
     };
-    let mut plant = Plant::with(
-        setup.model.clone(),
-        SimOptions::default(),
-        bundle,
-        x0,
-        actuation,
-    );
+    let mut plant = plant_with(&setup, bundle, x0, actuation);
     let mut samples = vec![plant.initial_sample()];
     while !plant.finished() {
         let k = plant.tick();
