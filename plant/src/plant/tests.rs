@@ -200,7 +200,7 @@ fn saturation_is_never_exceeded_and_every_clipped_tick_is_flagged() {
         limit: Some(limit),
         ..Actuation::default()
     };
-    let mut plant = plant_with(&setup, bundle, x0, actuation);
+    let mut plant = plant_with(setup, bundle, x0, actuation);
     let (mut flagged, mut stopped) = (0, 0);
     while !plant.finished() {
         let k = plant.tick();
@@ -244,7 +244,7 @@ fn the_classic_drive_switches_the_feedforward_at_the_nominal_tau_whatever_the_mo
             controller,
             ..Actuation::default()
         };
-        let mut plant = plant_with(&setup, bundle, x0, actuation);
+        let mut plant = plant_with(setup, bundle, x0, actuation);
         let mut steps = Steps::default();
         while plant.tick() <= k {
             plant.step_on_bus_observed(0, 0, &mut steps).unwrap();
@@ -299,7 +299,7 @@ fn delayed_run(
         limit,
         ..Actuation::default()
     };
-    let mut plant = plant_with(&setup, bundle, x0, actuation);
+    let mut plant = plant_with(setup, bundle, x0, actuation);
     let mut samples = vec![plant.initial_sample()];
     while !plant.finished() {
         let k = plant.tick();
