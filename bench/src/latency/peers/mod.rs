@@ -99,10 +99,23 @@ pub enum Wait {
     Deadline(Duration),
 }
 
+/// What became of a message [`Wire::send`] sent.
+#[must_use]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sent {
+    /// Handed to the transport.
+    Delivered,
+    /// The receiver has gone (its socket is closed): the message is lost.
+    /// Whether that is an error is the sender's call: a command to a plant
+    /// that has ended its run is lost as on a bus, a sample to a controller
+    /// that has gone is not.
+    Refused,
+}
+
 /// One node's end of a transport.
 pub trait Wire {
     /// Send one message to the node of `to`.
-    fn send(&mut self, to: Role, bytes: &[u8]) -> Result<()>;
+    fn send(&mut self, to: Role, bytes: &[u8]) -> Result<Sent>;
     /// The next message for this node, copied into `buf`: its length, or
     /// `None` if none came within `wait`.
     fn recv(&mut self, buf: &mut [u8], wait: Wait) -> Result<Option<usize>>;
@@ -197,16 +210,41 @@ impl Batch {
     }
 
     /// Send what is collected (if anything) to the analyzer.
-    fn flush(&mut self, wire: &mut dyn Wire) -> Result<()> {
+    fn flush(&mut self, wire: &mut dyn Wire) -> Result<Sent> {
         let n = self.len();
         if n == 0 {
-            return Ok(());
+            return Ok(Sent::Delivered);
         }
         self.bytes[4..8].copy_from_slice(&(n as u32).to_le_bytes());
-        wire.send(Role::Analyzer, &self.bytes)?;
+        let sent = wire.send(Role::Analyzer, &self.bytes)?;
         self.bytes.truncate(BATCH_HEADER);
+        Ok(sent)
+    }
+
+    /// The plant's flush: the analyzer ends only after the plant's last
+    /// batch, so a refusal means it has died.
+    fn flush_from_plant(&mut self, wire: &mut dyn Wire) -> Result<()> {
+        match self.flush(wire)? {
+            Sent::Delivered => Ok(()),
+            Sent::Refused => Err(gone(Role::Analyzer)),
+        }
+    }
+
+    /// The controller's flush: in realtime the plant does not wait for the
+    /// last commands, so the analyzer may have ended at the last sample
+    /// before they come; they are then not analysed (its report counts what
+    /// it took).
+    fn flush_from_controller(&mut self, wire: &mut dyn Wire) -> Result<()> {
+        let _lost_if_refused = self.flush(wire)?;
         Ok(())
     }
+}
+
+/// The error of a message refused by a node that must still be there.
+fn gone(to: Role) -> CliError {
+    CliError::internal(format!(
+        "latency-node: the {to} has gone (a message to it was refused)"
+    ))
 }
 
 /// The ring's protocol over a [`Wire`] (see the module doc); one node's link.
@@ -328,9 +366,11 @@ impl<const NX: usize, const NU: usize> Link for WireLink<NX, NU> {
 impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for WireLink<NX, NU> {
     fn send_sample(&mut self, s: &StateSample<NX, NU>, analyzer: bool) -> Result<()> {
         let b = bytes_of(s);
-        self.wire.send(Role::Controller, b)?;
+        if self.wire.send(Role::Controller, b)? == Sent::Refused {
+            return Err(gone(Role::Controller));
+        }
         if self.batch.push(b) || analyzer {
-            self.batch.flush(self.wire.as_mut())?;
+            self.batch.flush_from_plant(self.wire.as_mut())?;
         }
         Ok(())
     }
@@ -361,7 +401,7 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for WireLink<NX, NU> {
     }
 
     fn flush_analyzer(&mut self) -> Result<()> {
-        self.batch.flush(self.wire.as_mut())
+        self.batch.flush_from_plant(self.wire.as_mut())
     }
 
     fn wait_analyzer(&mut self, timeout: Duration) -> Result<()> {
@@ -397,18 +437,19 @@ impl<const NX: usize, const NU: usize> ControllerLink<NX, NU> for WireLink<NX, N
 
     fn send_command(&mut self, c: &Command<NX, NU>) -> Result<()> {
         let b = bytes_of(c);
-        self.wire.send(Role::Plant, b)?;
+        // In realtime the plant stops waiting for a late command one period
+        // after its sample, and after the last sample it ends: a command it
+        // refuses then is lost, as a late command on a bus. A plant that died
+        // is seen by its missing samples ("no sample from the plant").
+        let _lost_if_refused = self.wire.send(Role::Plant, b)?;
         if self.batch.push(b) {
-            self.batch.flush(self.wire.as_mut())?;
+            self.batch.flush_from_controller(self.wire.as_mut())?;
         }
         Ok(())
     }
 
     fn finish(&mut self) -> Result<()> {
-        // The analyzer ends at the last sample and may be gone already:
-        // these commands are then not analysed (its report counts what it took).
-        let _ = self.batch.flush(self.wire.as_mut());
-        Ok(())
+        self.batch.flush_from_controller(self.wire.as_mut())
     }
 }
 
@@ -440,10 +481,9 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for WireLink<NX, NU>
 
     fn send_report(&mut self, r: &Report) -> Result<()> {
         // The plant ends at its last sample without waiting for reports, so
-        // a report of a batch before the last may find it gone (a Unix
-        // datagram is then refused); the iceoryx2 ring likewise ignores a
-        // report notification that reaches no one.
-        let _ = self.wire.send(Role::Plant, bytes_of(r));
+        // a report of a batch before the last may find it gone; the iceoryx2
+        // ring likewise ignores a report notification that reaches no one.
+        let _lost_if_refused = self.wire.send(Role::Plant, bytes_of(r))?;
         Ok(())
     }
 }

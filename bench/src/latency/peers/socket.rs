@@ -11,7 +11,7 @@
 //! UDP socket drops, so UDP asks for a large receive buffer and reports its
 //! size ([`Wire::lossy_queue_bytes`]) for the plant's flow control.
 
-use super::{Transport, Wait, Wire, destinations, publish_address, read_address};
+use super::{Sent, Transport, Wait, Wire, destinations, publish_address, read_address};
 use crate::error::CliError;
 use crate::latency::link::Result;
 use refspread::transport::Role;
@@ -194,7 +194,7 @@ fn grow_receive_buffer(fd: RawFd, bytes: usize) -> usize {
 }
 
 impl Wire for SocketWire {
-    fn send(&mut self, to: Role, bytes: &[u8]) -> Result<()> {
+    fn send(&mut self, to: Role, bytes: &[u8]) -> Result<Sent> {
         let Some((_, Some(s))) = self.senders.iter().find(|(r, _)| *r == to) else {
             return Err(CliError::internal(format!(
                 "latency-node: {}: no connection to the {to}",
@@ -206,12 +206,23 @@ impl Wire for SocketWire {
             Socket::Udp(s) => s.send(bytes),
         };
         match sent {
-            Ok(n) if n == bytes.len() => Ok(()),
+            Ok(n) if n == bytes.len() => Ok(Sent::Delivered),
             Ok(n) => Err(CliError::internal(format!(
                 "latency-node: {}: sent {n} of {} bytes to the {to}",
                 self.transport,
                 bytes.len()
             ))),
+            // A closed Unix socket refuses at once and disconnects the
+            // sender, whose later sends find it not connected; a closed UDP
+            // port answers with ICMP, reported at a later send.
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::NotConnected
+                ) =>
+            {
+                Ok(Sent::Refused)
+            }
             Err(e) => Err(io(format!("{} send to the {to}", self.transport))(e)),
         }
     }
@@ -258,5 +269,51 @@ impl Wire for SocketWire {
 
     fn lossy_queue_bytes(&self) -> Option<usize> {
         (self.transport == Transport::Udp).then_some(self.receive_buffer)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The race `cli_latency`'s realtime test hit: in realtime the plant gives
+    /// up on a late command and ends after its last sample, and the
+    /// controller's late command then finds its socket closed. That is a lost
+    /// message (`Sent::Refused`), not an error, for either family; the
+    /// sender decides what a refusal means.
+    #[test]
+    fn a_message_to_a_node_that_has_gone_is_refused_not_an_error() {
+        for transport in [Transport::Uds, Transport::Udp] {
+            let dir = std::env::temp_dir().join(format!(
+                "refspread-socket-test-{}-{transport}",
+                std::process::id()
+            ));
+            std::fs::create_dir_all(&dir).unwrap();
+            let plant = SocketWire::open(transport, Role::Plant, &dir).unwrap();
+            let mut controller = SocketWire::open(transport, Role::Controller, &dir).unwrap();
+            let _analyzer = SocketWire::open(transport, Role::Analyzer, &dir).unwrap();
+            assert!(controller.missing().unwrap().is_empty(), "{transport}");
+            assert_eq!(
+                controller.send(Role::Plant, &[1; 64]).unwrap(),
+                Sent::Delivered,
+                "{transport}"
+            );
+            drop(plant);
+            // Every later Unix send is refused (the first refusal disconnects
+            // the sender); UDP learns of the closed port from an ICMP answer,
+            // reported at the next send, which sends again.
+            let sent: Vec<Sent> = (0..3)
+                .map(|_| {
+                    let s = controller.send(Role::Plant, &[2; 64]).unwrap();
+                    std::thread::sleep(Duration::from_millis(5));
+                    s
+                })
+                .collect();
+            match transport {
+                Transport::Uds => assert_eq!(sent, [Sent::Refused; 3]),
+                _ => assert!(sent.contains(&Sent::Refused), "{transport}: {sent:?}"),
+            }
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
     }
 }

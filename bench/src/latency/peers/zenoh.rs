@@ -9,7 +9,7 @@
 //! its own link. A node lacks a peer until its publisher to it is matched by
 //! that peer's subscriber.
 
-use super::{Wait, Wire, destinations, publish_address, read_address};
+use super::{Sent, Wait, Wire, destinations, publish_address, read_address};
 use crate::error::CliError;
 use crate::latency::link::Result;
 use refspread::transport::{Role, ZenohConfig, ZenohPublisher, ZenohSession, stop_requested};
@@ -95,7 +95,7 @@ impl ZenohWire {
 }
 
 impl Wire for ZenohWire {
-    fn send(&mut self, to: Role, bytes: &[u8]) -> Result<()> {
+    fn send(&mut self, to: Role, bytes: &[u8]) -> Result<Sent> {
         let (_, p) = self
             .publishers
             .iter()
@@ -103,7 +103,9 @@ impl Wire for ZenohWire {
             .ok_or_else(|| {
                 CliError::internal(format!("latency-node: zenoh: no publisher to the {to}"))
             })?;
-        Ok(self.session.put(p, bytes)?)
+        // zenoh drops a message that no subscriber takes.
+        self.session.put(p, bytes)?;
+        Ok(Sent::Delivered)
     }
 
     fn recv(&mut self, buf: &mut [u8], wait: Wait) -> Result<Option<usize>> {
