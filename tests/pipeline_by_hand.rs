@@ -184,3 +184,56 @@ fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples()
     assert_bit_identical(out, 20);
     assert_run_gone(id);
 }
+
+/// A stop of the whole run (the launcher's, on SIGINT/SIGTERM) marks the run
+/// before it signals anyone. A controller or analyzer that finds the plant
+/// gone before its own SIGTERM came reports the stop, not a dead plant.
+/// Here no signal reaches them at all: only the mark and the plant's death,
+/// the worst case of a launcher preempted between its signals.
+#[test]
+fn a_plant_gone_while_the_run_is_marked_stopping_is_the_stop_not_a_fault() {
+    let mut g = Guard::new("stopmark");
+    let run = g.prepare("stopmark", &[]);
+    let (id, out, out_s) = (run.id.as_str(), run.out.as_path(), run.out_s.as_str());
+    let a = g.start(
+        "analyzer",
+        &run.args("analyzer", &["--quiet", "--out", out_s]),
+    );
+    let c = g.start(
+        "controller",
+        &run.args("controller", &["--quiet", "--out", out_s]),
+    );
+    let p = g.start(
+        "plant",
+        &run.args(
+            "plant",
+            &["--quiet", "--out", out_s, "--pacing", "realtime"],
+        ),
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !out.join("plant-trace.csv").exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    refspread::transport::mark_stopping(id).unwrap();
+    // SAFETY: kill has no memory effects.
+    unsafe { libc::kill(g.pid(p), libc::SIGKILL) };
+    let fc = g.wait(c, Duration::from_secs(60));
+    let fa = g.wait(a, Duration::from_secs(60));
+    assert_eq!(fc.code, 130, "{}", fc.stderr);
+    assert_eq!(fa.code, 130, "{}", fa.stderr);
+    for file in ["controller.json", "summary.json"] {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join(file)).unwrap()).unwrap();
+        assert!(
+            v["error"].as_str().unwrap_or("").contains("SIGINT/SIGTERM"),
+            "{file}: {v}"
+        );
+    }
+    g.wait(p, Duration::from_secs(10));
+    assert_run_gone(id);
+}

@@ -403,9 +403,9 @@ fn serve<const NX: usize, const NU: usize>(
                     let alive = eps.allocs.exclude(|| {
                         matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
                     });
-                    if !alive && stop_requested() {
-                        // The launcher stops every process at once: a plant
-                        // that went first is the stop, not a fault.
+                    if !alive && run.stopping() {
+                        // The launcher stops every process: a plant that
+                        // went first is the stop, not a fault.
                         break Err(TransportError::Terminated);
                     }
                     if !alive {

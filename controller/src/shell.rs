@@ -27,8 +27,7 @@ use refspread::scenario::UnspecifiedStrategy;
 use refspread::system::System;
 use refspread::transport::{
     BundleVisitor, ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role,
-    Run, TickAllocations, TransportError, Wake, pin_or_say, process_usage, stop_requested,
-    with_bundle,
+    Run, TickAllocations, TransportError, Wake, pin_or_say, process_usage, with_bundle,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -212,9 +211,9 @@ fn serve<'b, const NX: usize, const NU: usize>(
                 })
             {
                 report.ended_ns = monotonic_ns();
-                if stop_requested() {
-                    // The launcher stops every process at once: a plant that
-                    // went first is the stop, not a fault.
+                if run.stopping() {
+                    // The launcher stops every process: a plant that went
+                    // first is the stop, not a fault.
                     return Err(TransportError::Terminated);
                 }
                 // Remove what the dead plant left, so the next start finds a clean run.

@@ -8,7 +8,7 @@
 //! waiter thread reaps its child as soon as it exits, before the launcher's
 //! loop hears of it, and from then on the pid may name another process.
 
-use refspread::transport::{Role, remove_run_files, stop_requested};
+use refspread::transport::{Role, mark_stopping, remove_run_files, stop_requested};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::process::{Command, ExitStatus};
@@ -383,10 +383,17 @@ impl Children {
                 }
                 Err(mpsc::RecvTimeoutError::Timeout) => {
                     if stop_requested() {
-                        // A stop request reaches every child at once, as
-                        // Ctrl-C in a terminal does: with the plant stopped
-                        // first, a controller or analyzer could find the plant
-                        // gone before its own SIGTERM and report that instead.
+                        // A stop request reaches every child, as Ctrl-C in a
+                        // terminal does. The mark comes first: a controller or
+                        // analyzer that finds the plant gone before its own
+                        // SIGTERM (the launcher may be preempted between the
+                        // signals) then reports the stop, not a dead plant.
+                        if let Err(e) = mark_stopping(&self.run_id) {
+                            refspread::say!(
+                                "refspread run {}: could not mark the run as stopping: {e}",
+                                self.run_id
+                            );
+                        }
                         self.signal(libc::SIGTERM, None);
                         self.stop_all();
                         return Waited::Interrupted(self.ended.clone());

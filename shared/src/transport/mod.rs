@@ -58,7 +58,7 @@ pub use ports::{
 };
 pub use run::{
     LastOneOut, MAX_RUN_ID_LEN, NodeInfo, PeerState, RUN_ROOT, Role, Run, SHM_DIR, default_out_dir,
-    process_alive, process_usage, remove_run_files, run_files, run_prefix, run_root,
+    mark_stopping, process_alive, process_usage, remove_run_files, run_files, run_prefix, run_root,
     validate_run_id,
 };
 pub use service::Ipc;

@@ -2,7 +2,7 @@
 //! names, nodes, peer liveness and the removal of its files.
 
 use super::service::Ipc;
-use super::{Result, TransportError};
+use super::{Result, TransportError, stop_requested};
 use crate::wire::role;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -140,6 +140,20 @@ pub fn remove_run_files(id: &str) -> usize {
     removed
 }
 
+/// The file in a run's root that says its launcher is stopping it.
+const STOPPING: &str = "stopping";
+
+/// Tell run `id`'s processes that the launcher stops them (it was sent
+/// SIGINT/SIGTERM). Written before the first process is signalled: a
+/// process that then finds a peer gone ([`Run::stopping`]) knows the stop
+/// took it, even when its own signal has not come yet (the launcher signals
+/// one process after another, and may be preempted in between).
+pub fn mark_stopping(id: &str) -> std::io::Result<()> {
+    let root = run_root(id);
+    std::fs::create_dir_all(&root)?;
+    std::fs::write(root.join(STOPPING), b"")
+}
+
 /// The run's files that exist now (for tests and diagnostics).
 pub fn run_files(id: &str) -> Vec<PathBuf> {
     let mut out = vec![];
@@ -180,6 +194,13 @@ impl Run {
     /// The run id.
     pub fn id(&self) -> &str {
         &self.id
+    }
+
+    /// Whether this process is being stopped: a SIGINT/SIGTERM of its own,
+    /// or its launcher's stop ([`mark_stopping`]). A peer found gone while
+    /// this holds went with the stop and is no fault.
+    pub fn stopping(&self) -> bool {
+        stop_requested() || run_root(&self.id).join(STOPPING).exists()
     }
 
     /// The run's iceoryx2 configuration (every process of the run builds the same).
