@@ -6,7 +6,7 @@
 //! `tau`: far from it the ante-event feedforward, designed for free flight,
 //! drives the single-contact motion far from anything physical.
 
-use super::{ExtendedReference, Segment, SegmentKey};
+use super::{ExtendedReference, NominalEvent, Segment, SegmentKey};
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::MechanicalSystem;
 use crate::sim::{DenseTrajectory, IntegrationError, Tolerances};
@@ -138,6 +138,62 @@ pub const TRUNCATION_MIN: f64 = 1e-3;
 /// tenths of a second of `tau` (0.84-0.90 s for case2 and 1.05-1.12 s for
 /// case3 at eps = 1).
 pub const UNSPECIFIED_WINDOW: f64 = 0.5;
+
+/// The extended reference of one simultaneous impact of every guard: the
+/// ante-event segment `free` in mode 0 on `[t0, tau]`, the post-event segment
+/// `contact` in the full mode on `[tau, tf]`, and the extended segments of
+/// every unspecified mode in between ([`insert_unspecified_segments`], (B.28)).
+/// The plank-block's and the tripod's references are of this shape.
+#[allow(clippy::too_many_arguments)]
+pub fn one_impact_reference<
+    S,
+    F,
+    C,
+    const NQ: usize,
+    const NX: usize,
+    const NC: usize,
+    const NU: usize,
+>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
+    (t0, tau, tf): (f64, f64, f64),
+    free: Arc<F>,
+    contact: C,
+    tol: Tolerances,
+    domain: ExtensionDomain,
+) -> Result<ExtendedReference<NX, NU>, IntegrationError>
+where
+    S: MechanicalSystem<NQ, NC, NU> + Sync,
+    F: Segment<NX, NU> + 'static,
+    C: Segment<NX, NU> + 'static,
+{
+    let full = Mode::full(NC);
+    let mut reference = ExtendedReference::new(
+        t0,
+        tf,
+        vec![NominalEvent {
+            tau,
+            before: Mode::FREE,
+            after: full,
+        }],
+    );
+    let ante: Arc<dyn Segment<NX, NU>> = free.clone();
+    reference.insert(
+        SegmentKey {
+            macro_index: 0,
+            mode: Mode::FREE,
+        },
+        Box::new(free),
+    );
+    reference.insert(
+        SegmentKey {
+            macro_index: 1,
+            mode: full,
+        },
+        Box::new(contact),
+    );
+    insert_unspecified_segments(&mut reference, model, 1, ante, tol, domain)?;
+    Ok(reference)
+}
 
 /// Add the extended segment of every unspecified mode of nominal event
 /// `event` (1-based): each mode strictly between the event's ante- and

@@ -17,7 +17,7 @@ pub mod tripod;
 
 pub use extend::{
     ExtensionDomain, NumericSegment, TRUNCATION_KEEP, TRUNCATION_MIN, UNSPECIFIED_WINDOW,
-    extend_by_integration, failure_time, insert_unspecified_segments,
+    extend_by_integration, failure_time, insert_unspecified_segments, one_impact_reference,
 };
 pub use inverse_dynamics::{constrained_inverse_dynamics, inverse_dynamics_along};
 pub use quintic::{Jet, Quintic};

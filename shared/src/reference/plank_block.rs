@@ -19,8 +19,8 @@
 //! `g^{sigma<-00}(alpha^{00}(tau))` under the ante-event feedforward.
 
 use super::{
-    ExtendedReference, ExtensionDomain, NominalEvent, Quintic, Segment, SegmentKey,
-    constrained_inverse_dynamics, insert_unspecified_segments,
+    ExtendedReference, ExtensionDomain, Quintic, Segment, constrained_inverse_dynamics,
+    one_impact_reference,
 };
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::{GlobalPlankBlock, PlankBlock, superfluous_contact_angle};
@@ -257,32 +257,14 @@ pub fn design(
     }
     let mu_pre = free.input(tau);
 
-    let full = Mode::full(2);
-    let mut reference = ExtendedReference::new(
-        t0,
-        tf,
-        vec![NominalEvent {
-            tau,
-            before: Mode::FREE,
-            after: full,
-        }],
-    );
-    let ante: Arc<dyn Segment<8, 3>> = free.clone();
-    reference.insert(
-        SegmentKey {
-            macro_index: 0,
-            mode: Mode::FREE,
-        },
-        Box::new(free),
-    );
-    reference.insert(
-        SegmentKey {
-            macro_index: 1,
-            mode: full,
-        },
-        Box::new(contact),
-    );
-    insert_unspecified_segments(&mut reference, model, 1, ante, tol, ExtensionDomain::Window)?;
+    let reference = one_impact_reference(
+        model,
+        (t0, tau, tf),
+        free,
+        contact,
+        tol,
+        ExtensionDomain::Window,
+    )?;
     let mut psi_gradient = State::zeros();
     psi_gradient
         .fixed_rows_mut::<4>(0)

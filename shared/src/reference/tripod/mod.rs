@@ -25,10 +25,7 @@ mod tests;
 
 pub use gains::TripodGains;
 
-use super::{
-    ExtendedReference, ExtensionDomain, NominalEvent, Quintic, Segment, SegmentKey,
-    insert_unspecified_segments,
-};
+use super::{ExtendedReference, ExtensionDomain, Quintic, Segment, one_impact_reference};
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::Tripod;
 use crate::scenario::TripodScenario;
@@ -252,35 +249,11 @@ pub fn design(
     }
 
     // 5. The reference with its extended segments.
-    let mut reference = ExtendedReference::new(
-        t0,
-        tf,
-        vec![NominalEvent {
-            tau,
-            before: Mode::FREE,
-            after: full,
-        }],
-    );
-    let ante: Arc<dyn Segment<14, 6>> = free.clone();
-    reference.insert(
-        SegmentKey {
-            macro_index: 0,
-            mode: Mode::FREE,
-        },
-        Box::new(free),
-    );
-    reference.insert(
-        SegmentKey {
-            macro_index: 1,
-            mode: full,
-        },
-        Box::new(contact),
-    );
-    insert_unspecified_segments(
-        &mut reference,
+    let reference = one_impact_reference(
         model,
-        1,
-        ante,
+        (t0, tau, tf),
+        free,
+        contact,
         tol,
         ExtensionDomain::ValidStates,
     )?;

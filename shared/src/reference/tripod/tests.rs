@@ -1,4 +1,5 @@
 use super::*;
+use crate::reference::SegmentKey;
 use crate::scenario::TripodScenario;
 use crate::sim::{Event, EventSimulator, HybridState, InputLaw, Observer, SimOptions};
 
