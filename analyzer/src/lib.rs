@@ -37,6 +37,22 @@ use refspread::reference::SegmentKey;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::wire::{Command, Report, SCHEMA_VERSION, StateSample, flags};
 
+/// The phase of sample `s` and its mode-matched error `e_R = x -
+/// alphabar(t_k)` (3.16): to the extended reference of the segment of the
+/// plant's own mode and macro counter (the reporting key in unspecified
+/// modes). The trace's `e_R` is its norm.
+pub fn mode_matched_error<const NX: usize, const NU: usize>(
+    bundle: &LoadedBundle<NX, NU>,
+    s: &StateSample<NX, NU>,
+) -> (Phase, SVector<f64, NX>) {
+    let phase = HybridClock::phase_of(bundle.events(), s.macro_index, Mode(s.mode));
+    let seg = bundle
+        .segment(phase.reporting_key())
+        .expect("the Bundle has every segment");
+    let x = SVector::<f64, NX>::from_row_slice(&s.x);
+    (phase, x - bundle.alpha(seg, s.tick))
+}
+
 /// Counters of what arrived.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Counters {
@@ -143,15 +159,6 @@ impl<'b, const NX: usize, const NU: usize> Analyzer<'b, NX, NU> {
         self.reinitialized += 1;
     }
 
-    fn key_of(&self, s: &StateSample<NX, NU>) -> (Phase, usize) {
-        let phase = HybridClock::phase_of(self.bundle.events(), s.macro_index, Mode(s.mode));
-        let seg = self
-            .bundle
-            .segment(phase.reporting_key())
-            .expect("the Bundle has every segment");
-        (phase, seg)
-    }
-
     fn nominal_segment(&self, t: f64) -> usize {
         let ev = self.bundle.events();
         let done = ev.iter().take_while(|e| t >= e.tau).count();
@@ -207,9 +214,8 @@ impl<'b, const NX: usize, const NU: usize> Analyzer<'b, NX, NU> {
         self.latency.on_sample(s, received_ns);
         self.note_completions(s);
 
+        let (phase, e_r) = mode_matched_error(self.bundle, s);
         let x = SVector::<f64, NX>::from_row_slice(&s.x);
-        let (phase, seg) = self.key_of(s);
-        let e_r = x - self.bundle.alpha(seg, s.tick);
         let e_euclid = x - self.bundle.alpha(self.nominal_segment(s.t), s.tick);
         let eps_z = self.local.advance_to(s.tick, &e_r);
         let same_phase = matches!(phase, Phase::Measurable { .. })

@@ -37,6 +37,7 @@ pub struct Conditions<const NU: usize> {
 }
 
 /// When the commands of an episode reach the plant.
+#[derive(Clone)]
 pub enum Feed<'a> {
     /// Drawn command by command from a schedule.
     Schedule(EpisodeSchedule<'a>),
@@ -131,27 +132,52 @@ where
 {
     let mut sample = plant.initial_sample();
     loop {
-        if plant.finished() {
-            let _ = observe(&sample, None);
-            return None;
+        if let ControlFlow::Break(stopped) =
+            drive_tick(plant, controller, feed, &mut sample, &mut observe)
+        {
+            return stopped;
         }
-        let cmd = controller.on_sample(&sample, 0).ok();
-        if observe(&sample, cmd.as_ref()).is_break() {
-            return None;
+    }
+}
+
+/// One tick of [`drive_episode`]: `sample` (the plant's last) goes to
+/// `observe` with the command that answers it, and the plant integrates the
+/// tick; `sample` becomes the new one. Breaks at the end of the episode
+/// (after observing the last sample), when `observe` stops it, or with why
+/// the plant stopped early.
+pub fn drive_tick<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+    controller: &mut AnyController<'_, NX, NU>,
+    feed: &mut Feed<'_>,
+    sample: &mut StateSample<NX, NU>,
+    observe: &mut impl FnMut(&StateSample<NX, NU>, Option<&Command<NX, NU>>) -> ControlFlow<()>,
+) -> ControlFlow<Option<PlantError>>
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    if plant.finished() {
+        let _ = observe(sample, None);
+        return ControlFlow::Break(None);
+    }
+    let cmd = controller.on_sample(sample, 0).ok();
+    if observe(sample, cmd.as_ref()).is_break() {
+        return ControlFlow::Break(None);
+    }
+    let (fallback, extra) = feed.tick(plant.tick());
+    let next = match &cmd {
+        Some(c) if !fallback => {
+            feed.deliver(plant, c);
+            feed.forecast(plant);
+            plant.step_on_bus(0, extra)
         }
-        let (fallback, extra) = feed.tick(plant.tick());
-        let next = match &cmd {
-            Some(c) if !fallback => {
-                feed.deliver(plant, c);
-                feed.forecast(plant);
-                plant.step_on_bus(0, extra)
-            }
-            _ => plant.step_fallback(0, extra),
-        };
-        match next {
-            Ok(s) => sample = s,
-            Err(e) => return Some(e),
+        _ => plant.step_fallback(0, extra),
+    };
+    match next {
+        Ok(s) => {
+            *sample = s;
+            ControlFlow::Continue(())
         }
+        Err(e) => ControlFlow::Break(Some(e)),
     }
 }
 

@@ -16,6 +16,7 @@ use refspread::bundle::LoadedBundle;
 use refspread::wire::{Command, SCHEMA_VERSION, StateSample, WireError, phase};
 
 /// The classic time-switched tracking controller.
+#[derive(Clone)]
 pub struct ClassicController<'b, const NX: usize, const NU: usize> {
     bundle: &'b LoadedBundle<NX, NU>,
     last_tick: Option<u64>,
@@ -30,6 +31,16 @@ impl<'b, const NX: usize, const NU: usize> ClassicController<'b, NX, NU> {
             bundle,
             last_tick: None,
             rejected: 0,
+        }
+    }
+
+    /// The classic controller that answered the samples `rs` answered
+    /// ([`crate::AnyController::fork_as`]).
+    pub fn following(rs: &crate::Controller<'b, NX, NU>) -> Self {
+        Self {
+            bundle: rs.bundle,
+            last_tick: rs.last_tick,
+            rejected: rs.rejected,
         }
     }
 

@@ -34,6 +34,7 @@ use refspread::scenario::UnspecifiedStrategy;
 use refspread::wire::{Command, SCHEMA_VERSION, StateSample, WireError};
 
 /// The RS controller.
+#[derive(Clone)]
 pub struct Controller<'b, const NX: usize, const NU: usize> {
     bundle: &'b LoadedBundle<NX, NU>,
     strategy: UnspecifiedStrategy,
@@ -142,6 +143,7 @@ fn check_order<const NX: usize, const NU: usize>(
 }
 
 /// The RS controller or the classic one, chosen at start-up.
+#[derive(Clone)]
 pub enum AnyController<'b, const NX: usize, const NU: usize> {
     /// Reference spreading.
     Rs(Controller<'b, NX, NU>),
@@ -171,6 +173,23 @@ impl<'b, const NX: usize, const NU: usize> AnyController<'b, NX, NU> {
         match self {
             AnyController::Rs(c) => c.on_sample(s, received_ns),
             AnyController::Classic(c) => c.on_sample(s, received_ns),
+        }
+    }
+
+    /// The controller of `kind` that has answered the samples this one
+    /// has (the same last tick and refusals; RS's held feedback when both
+    /// are RS). RS and classic answer alike before the first event and the
+    /// first nominal `tau` (the same ante-event segment, error and gain),
+    /// and classic keeps nothing else: only there is this the controller
+    /// `kind` would have been (the timing study's shared prefix). A classic
+    /// controller forks only as itself, RS's held feedback being unknown.
+    pub fn fork_as(&self, kind: ControllerKind) -> Option<Self> {
+        match (self, kind) {
+            (AnyController::Rs(c), ControllerKind::Classic) => {
+                Some(AnyController::Classic(ClassicController::following(c)))
+            }
+            (AnyController::Classic(_), ControllerKind::Rs) => None,
+            _ => Some(self.clone()),
         }
     }
 

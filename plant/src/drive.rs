@@ -62,6 +62,8 @@ pub struct Drive<'a, const NX: usize, const NU: usize> {
     pub events: [TickEvent; MAX_EVENTS_PER_TICK],
     /// Number of events of the current tick (may exceed the array: extra ones are counted, not stored).
     pub n_events: usize,
+    /// An event has happened since the start of the horizon.
+    jumped: bool,
 }
 
 impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
@@ -91,9 +93,26 @@ impl<'a, const NX: usize, const NU: usize> Drive<'a, NX, NU> {
             closed: None,
             events: [TickEvent::NONE; MAX_EVENTS_PER_TICK],
             n_events: 0,
+            jumped: false,
         };
         d.segment = d.feedforward_segment();
         d
+    }
+
+    /// True once an event has happened (the plant left its initial mode at
+    /// least once).
+    pub fn jumped(&self) -> bool {
+        self.jumped
+    }
+
+    /// Follow `kind`'s reference from now on, keeping everything seen so
+    /// far. Both controllers' drives are the same before the first event
+    /// and the first nominal `tau` (the ante-event segment, the same
+    /// feedforward): only there is this the drive `kind` would have become
+    /// ([`crate::Plant::fork_as`]).
+    pub(crate) fn retarget(&mut self, kind: ControllerKind) {
+        self.kind = kind;
+        self.segment = self.feedforward_segment();
     }
 
     /// The feedforward segment of the current phase: the segment itself when
@@ -226,6 +245,7 @@ impl<const NX: usize, const NU: usize> InputLaw<NX, NU> for Drive<'_, NX, NU> {
     }
 
     fn on_event(&mut self, event: &Event<NX>) {
+        self.jumped = true;
         self.clock.observe(event.after);
         self.segment = self.feedforward_segment();
         if self.n_events < MAX_EVENTS_PER_TICK {

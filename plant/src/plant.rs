@@ -132,6 +132,27 @@ where
         self.log.as_deref().map(|l| &l[..self.tick as usize])
     }
 
+    /// True once an event has happened, also in an integration ahead of the
+    /// tick's end ([`Plant::forecast`]).
+    pub fn jumped(&self) -> bool {
+        self.drive.jumped()
+    }
+
+    /// A copy of this plant whose drive follows `kind`'s reference from now
+    /// on: the plant `kind` would have given, as long as neither an event
+    /// ([`Plant::jumped`]) nor the first nominal `tau` has come, where RS and
+    /// classic drive alike (the timing study runs that prefix once for both).
+    pub fn fork_as(&self, kind: ControllerKind) -> Self {
+        let mut fork = self.clone();
+        fork.drive.retarget(kind);
+        fork
+    }
+
+    /// The Bundle the plant reads.
+    pub fn bundle(&self) -> &'b LoadedBundle<NX, NU> {
+        self.bundle
+    }
+
     /// The current tick.
     pub fn tick(&self) -> u64 {
         self.tick

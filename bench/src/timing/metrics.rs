@@ -11,7 +11,7 @@
 
 use crate::inprocess::Outcome;
 use refspread::sim::SimError;
-use refspread::wire::flags;
+use refspread::wire::{StateSample, flags};
 use refspread_plant::PlantError;
 
 /// Length of the window after the first impact in which the peaks of
@@ -41,54 +41,76 @@ pub struct EpisodeMetrics {
     pub saturated_ticks: u64,
 }
 
-impl EpisodeMetrics {
-    /// Measure one episode.
-    pub fn of(out: &Outcome<8, 3>) -> Self {
-        let left_domain = matches!(
-            out.error,
-            Some(PlantError::Simulation(SimError::Domain { .. }))
-        );
-        let reached_tf = out.error.is_none();
-        let first_impact = out
-            .samples
-            .iter()
-            .find(|s| s.n_events > 0)
-            .map_or(f64::NAN, |s| s.events[0].t);
-        let in_window = |t: f64| t >= first_impact && t <= first_impact + PEAK_WINDOW_S;
-        let peak_e = out
-            .trace
-            .iter()
-            .filter(|r| in_window(r.t))
-            .map(|r| r.e_r)
-            .fold(f64::NAN, f64::max);
-        let peak_u = out
-            .samples
-            .iter()
-            .filter(|s| in_window(s.t))
-            .map(|s| s.u_applied.iter().map(|v| v * v).sum::<f64>().sqrt())
-            .fold(f64::NAN, f64::max);
+/// [`EpisodeMetrics`] taken while the episode runs, sample by sample (the
+/// study keeps no samples).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeTally {
+    first_impact: f64,
+    peak_e: f64,
+    peak_u: f64,
+    min_contact_force: f64,
+    saturated_ticks: u64,
+    /// `|e_R|` of the last sample.
+    last_e: f64,
+}
+
+impl Default for EpisodeTally {
+    fn default() -> Self {
+        EpisodeTally {
+            first_impact: f64::NAN,
+            peak_e: f64::NAN,
+            peak_u: f64::NAN,
+            min_contact_force: f64::INFINITY,
+            saturated_ticks: 0,
+            last_e: f64::NAN,
+        }
+    }
+}
+
+impl EpisodeTally {
+    /// The next plant sample and its mode-matched `|e_R|` (3.16).
+    pub fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64) {
+        if self.first_impact.is_nan() && s.n_events > 0 {
+            self.first_impact = s.events[0].t;
+        }
+        // Samples before the first impact are before it in time: the window
+        // is open from the sample that reports it on.
+        if s.t >= self.first_impact && s.t <= self.first_impact + PEAK_WINDOW_S {
+            self.peak_e = self.peak_e.max(e_r);
+            let u = s.u_applied.iter().map(|v| v * v).sum::<f64>().sqrt();
+            self.peak_u = self.peak_u.max(u);
+        }
+        self.min_contact_force = self.min_contact_force.min(s.min_contact_force);
+        if s.flags & flags::SATURATED != 0 {
+            self.saturated_ticks += 1;
+        }
+        self.last_e = e_r;
+    }
+
+    /// The episode ended, early with `error` if it did.
+    pub fn finish(self, error: Option<&PlantError>) -> EpisodeMetrics {
+        let reached_tf = error.is_none();
         EpisodeMetrics {
             reached_tf,
-            left_domain,
-            e_final: if reached_tf {
-                out.trace.last().map_or(f64::NAN, |r| r.e_r)
-            } else {
-                f64::NAN
-            },
-            first_impact,
-            peak_e,
-            peak_u,
-            min_contact_force: out
-                .samples
-                .iter()
-                .map(|s| s.min_contact_force)
-                .fold(f64::INFINITY, f64::min),
-            saturated_ticks: out
-                .samples
-                .iter()
-                .filter(|s| s.flags & flags::SATURATED != 0)
-                .count() as u64,
+            left_domain: matches!(error, Some(PlantError::Simulation(SimError::Domain { .. }))),
+            e_final: if reached_tf { self.last_e } else { f64::NAN },
+            first_impact: self.first_impact,
+            peak_e: self.peak_e,
+            peak_u: self.peak_u,
+            min_contact_force: self.min_contact_force,
+            saturated_ticks: self.saturated_ticks,
         }
+    }
+}
+
+impl EpisodeMetrics {
+    /// Measure a recorded episode: its samples with the analyzer's `|e_R|`.
+    pub fn of(out: &Outcome<8, 3>) -> Self {
+        let mut tally = EpisodeTally::default();
+        for (s, r) in out.samples.iter().zip(&out.trace) {
+            tally.observe(s, r.e_r);
+        }
+        tally.finish(out.error.as_ref())
     }
 
     /// Converged: on the plank to `tf` with `|e_R|(tf) <= below`.

@@ -20,6 +20,7 @@
 //!    three processes in lockstep and compares their plant traces with
 //!    this study's, bit for bit.
 
+pub mod episode;
 pub mod grid;
 pub mod metrics;
 pub mod report;
@@ -320,20 +321,31 @@ impl Study {
     }
 
     /// Every episode of every cell on the current rayon pool; `[cell][episode - 1]`.
+    /// The cells of one (rate, delay) run together, RS and classic sharing
+    /// their common prefix ([`episode::metrics_of_group`]).
     pub fn run(&self, bar: &ProgressBar) -> Vec<Vec<EpisodeMetrics>> {
-        let tasks: Vec<(usize, u32)> = (0..self.cells.len())
-            .flat_map(|c| (1..=self.episodes).map(move |e| (c, e)))
+        let per_group = self.controllers.len();
+        let groups = self.cells.len() / per_group;
+        let tasks: Vec<(usize, u32)> = (0..groups)
+            .flat_map(|g| (1..=self.episodes).map(move |e| (g, e)))
             .collect();
-        let flat: Vec<EpisodeMetrics> = tasks
+        let flat: Vec<Vec<EpisodeMetrics>> = tasks
             .par_iter()
-            .map(|&(c, e)| {
-                let m = EpisodeMetrics::of(&self.episode(&self.cells[c], e));
-                bar.inc(1);
+            .map(|&(g, e)| {
+                let cells = &self.cells[g * per_group..(g + 1) * per_group];
+                let m = episode::metrics_of_group(self, cells, e);
+                bar.inc(per_group as u64);
                 m
             })
             .collect();
-        flat.chunks(self.episodes as usize)
-            .map(<[EpisodeMetrics]>::to_vec)
+        // flat[g * episodes + e - 1][c]: cell g * per_group + c, episode e.
+        (0..self.cells.len())
+            .map(|cell| {
+                let (g, c) = (cell / per_group, cell % per_group);
+                (0..self.episodes as usize)
+                    .map(|e| flat[g * self.episodes as usize + e][c])
+                    .collect()
+            })
             .collect()
     }
 }

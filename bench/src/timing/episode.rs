@@ -1,0 +1,298 @@
+//! The study's episodes, streamed, with RS and classic of one (rate, delay,
+//! episode) sharing their common prefix.
+//!
+//! An episode keeps no samples: each goes to an [`EpisodeTally`] with its
+//! mode-matched `|e_R|` (3.16) as the analyzer computes it
+//! ([`refspread_analyzer::mode_matched_error`]), and the tally gives the
+//! episode's [`EpisodeMetrics`].
+//!
+//! RS and classic differ only from the first event or the first nominal
+//! `tau`, whichever comes first: before, both feed back the error to the
+//! same ante-event segment with the same gain, the plant's drives add the
+//! same feedforward, and the schedule draws the same fates from (seed,
+//! episode). [`pair`] runs that prefix once, as RS, and forks it
+//! ([`Plant::fork_as`], [`AnyController::fork_as`]) at the last tick start
+//! before the plant jumped and at least [`TAU_MARGIN_TICKS`] ticks before
+//! `tau`; each branch then runs alone. Bit for bit what two unshared runs
+//! give (the tests below).
+
+use super::Study;
+use super::grid::Cell;
+use super::metrics::{EpisodeMetrics, EpisodeTally};
+use crate::inprocess::{Conditions, Feed, drive_tick};
+use refspread::control::ControllerKind;
+use refspread::model::PlankBlock;
+use refspread::wire::StateSample;
+use refspread_analyzer::mode_matched_error;
+use refspread_controller::AnyController;
+use refspread_plant::{Plant, PlantError};
+use std::ops::ControlFlow;
+
+/// The shared prefix ends at the tick start `t_k` with `t_{k+1} >= tau`
+/// (the first nominal `tau`): the tick before may have run ahead up to where
+/// the next command came due, inside tick k ([`Plant::forecast`]), and the
+/// classic drive stops at a `tau` inside whatever it integrates.
+pub const TAU_MARGIN_TICKS: u64 = 1;
+
+/// What a running episode records of its samples.
+pub trait Record: Clone {
+    /// Sample `s`, whose mode-matched `|e_R|` is `e_r`.
+    fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64);
+}
+
+impl Record for EpisodeTally {
+    fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64) {
+        EpisodeTally::observe(self, s, e_r);
+    }
+}
+
+/// One episode in progress: the plant, the controller, the command feed,
+/// the last sample and what has been recorded of it.
+#[derive(Clone)]
+pub struct Run<'a, R: Record> {
+    plant: Plant<'a, PlankBlock, 4, 8, 2, 3>,
+    controller: AnyController<'a, 8, 3>,
+    feed: Feed<'a>,
+    sample: StateSample<8, 3>,
+    /// What the samples so far gave.
+    pub record: R,
+    /// `None` while running; then why it stopped (`Some(None)`: at `tf`).
+    pub stopped: Option<Option<PlantError>>,
+}
+
+impl<'a, R: Record> Run<'a, R> {
+    /// Episode `episode` of a cell of rate `rate` under `conditions`, at
+    /// its first sample.
+    pub fn new(
+        study: &'a Study,
+        rate: usize,
+        conditions: &'a Conditions<3>,
+        episode: u32,
+        record: R,
+    ) -> Self {
+        let w = &study.worlds[rate];
+        let plant = Plant::with(
+            w.setup.model.clone(),
+            study.runner(rate).sim,
+            &w.bundle,
+            study.initial_state(rate, episode),
+            conditions.actuation,
+        );
+        Run {
+            sample: plant.initial_sample(),
+            plant,
+            controller: AnyController::new(
+                conditions.actuation.controller,
+                &w.bundle,
+                w.scenario.control.unspecified,
+            ),
+            feed: Feed::Schedule(conditions.schedule.episode(episode)),
+            record,
+            stopped: None,
+        }
+    }
+
+    /// One tick ([`drive_tick`]); false once the episode has stopped.
+    pub fn tick(&mut self) -> bool {
+        if self.stopped.is_some() {
+            return false;
+        }
+        let bundle = self.plant.bundle();
+        let record = &mut self.record;
+        let mut observe = |s: &StateSample<8, 3>, _: Option<&_>| {
+            record.observe(s, mode_matched_error(bundle, s).1.norm());
+            ControlFlow::Continue(())
+        };
+        match drive_tick(
+            &mut self.plant,
+            &mut self.controller,
+            &mut self.feed,
+            &mut self.sample,
+            &mut observe,
+        ) {
+            ControlFlow::Continue(()) => true,
+            ControlFlow::Break(e) => {
+                self.stopped = Some(e);
+                false
+            }
+        }
+    }
+
+    /// Run to the end.
+    pub fn finish(mut self) -> Self {
+        while self.tick() {}
+        self
+    }
+
+    /// This run as `kind`'s from now on (see the module doc: only valid in
+    /// the shared prefix); `None` where it cannot fork.
+    fn fork_as(&self, kind: ControllerKind) -> Option<Self> {
+        Some(Run {
+            plant: self.plant.fork_as(kind),
+            controller: self.controller.fork_as(kind)?,
+            ..self.clone()
+        })
+    }
+
+    /// Still where RS and classic run alike: the plant has not jumped, and
+    /// the first nominal `tau` is more than [`TAU_MARGIN_TICKS`] ticks ahead.
+    fn shared(&self, tau: f64) -> bool {
+        let ahead = self.plant.tick() + TAU_MARGIN_TICKS;
+        self.stopped.is_none() && !self.plant.jumped() && self.plant.bundle().tick_time(ahead) < tau
+    }
+}
+
+/// Episode `episode` of the RS cell under `rs` and of the classic cell of
+/// the same rate and delay, their common prefix run once: both runs at
+/// their end, and the ticks they shared.
+pub fn pair<'a, R: Record>(
+    study: &'a Study,
+    rs: &'a Conditions<3>,
+    rate: usize,
+    episode: u32,
+    record: R,
+) -> (Run<'a, R>, Run<'a, R>, u64) {
+    debug_assert_eq!(rs.actuation.controller, ControllerKind::Rs);
+    let tau = study.worlds[rate]
+        .bundle
+        .events()
+        .first()
+        .map_or(f64::INFINITY, |e| e.tau);
+    let mut run = Run::new(study, rate, rs, episode, record);
+    let mut fork = run.clone();
+    while run.shared(tau) {
+        fork = run.clone();
+        run.tick();
+    }
+    let classic = fork
+        .fork_as(ControllerKind::Classic)
+        .expect("RS forks as classic");
+    let shared = classic.plant.tick();
+    (run.finish(), classic.finish(), shared)
+}
+
+/// The metrics of `episode` in every cell of one (rate, delay): `cells`
+/// in their order, RS and classic sharing their prefix when both are there.
+pub fn metrics_of_group(study: &Study, cells: &[Cell], episode: u32) -> Vec<EpisodeMetrics> {
+    let conditions: Vec<Conditions<3>> = cells.iter().map(|c| study.conditions(c)).collect();
+    let find = |k| cells.iter().position(|c| c.controller == k);
+    let mut out: Vec<Option<EpisodeMetrics>> = vec![None; cells.len()];
+    let done = |r: Run<'_, EpisodeTally>| r.record.finish(r.stopped.flatten().as_ref());
+    if let (Some(i), Some(j)) = (find(ControllerKind::Rs), find(ControllerKind::Classic)) {
+        let (a, b, _) = pair(
+            study,
+            &conditions[i],
+            cells[i].rate,
+            episode,
+            EpisodeTally::default(),
+        );
+        out[i] = Some(done(a));
+        out[j] = Some(done(b));
+    }
+    cells
+        .iter()
+        .zip(&conditions)
+        .zip(out)
+        .map(|((c, k), m)| {
+            m.unwrap_or_else(|| {
+                done(Run::new(study, c.rate, k, episode, EpisodeTally::default()).finish())
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::timing::TimingCmd;
+    use clap::Parser;
+
+    /// The tally and every sample's digest.
+    #[derive(Clone, Default)]
+    struct Digests {
+        tally: EpisodeTally,
+        digests: Vec<u64>,
+    }
+
+    impl Record for Digests {
+        fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64) {
+            self.tally.observe(s, e_r);
+            self.digests.push(s.science_digest());
+        }
+    }
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        cmd: TimingCmd,
+    }
+
+    fn study(args: &[&str]) -> Study {
+        let cli = Cli::parse_from([&["timing"][..], args].concat());
+        Study::resolve(&cli.cmd).unwrap()
+    }
+
+    #[test]
+    fn rs_and_classic_sharing_their_prefix_are_bit_identical_to_unshared_runs() {
+        // Delays inside the step and past it, lost commands, limits that
+        // clip; seeded episodes whose impacts come before and after tau.
+        let s = study(&[
+            // tau between two ticks (1.0 s at 437.5 Hz).
+            "--rates",
+            "437.5",
+            "--delays",
+            "0,2ms,5ms",
+            "--loss",
+            "0.1",
+            "--saturation",
+            "inf,inf,4",
+            "--episodes",
+            "3",
+        ]);
+        let bundle = &s.worlds[0].bundle;
+        let tau = bundle.events()[0].tau;
+        for group in s.cells.chunks(2) {
+            let (rs, classic) = (&group[0], &group[1]);
+            assert_eq!(
+                (rs.controller, classic.controller),
+                (ControllerKind::Rs, ControllerKind::Classic)
+            );
+            for e in 1..=3 {
+                let conditions = s.conditions(rs);
+                let (a, b, shared) = pair(&s, &conditions, rs.rate, e, Digests::default());
+                let alone = [rs, classic].map(|c| s.episode(c, e));
+                for ((run, out), cell) in [a, b].iter().zip(&alone).zip([rs, classic]) {
+                    let what = format!("{:?} {} episode {e}", cell.controller, cell.inject);
+                    assert_eq!(run.record.digests, out.digests(), "{what}");
+                    // Debug prints every f64 exactly (shortest round trip) and NaN as NaN.
+                    assert_eq!(
+                        format!(
+                            "{:?}",
+                            run.record
+                                .tally
+                                .finish(run.stopped.clone().flatten().as_ref())
+                        ),
+                        format!("{:?}", EpisodeMetrics::of(out)),
+                        "{what}"
+                    );
+                }
+                // The prefix is shared up to a few ticks before the first
+                // impact or tau: it is not vacuous.
+                let first = EpisodeMetrics::of(&alone[0]).first_impact.min(tau);
+                let until = ((first - bundle.tick_time(0)) / bundle.period()) as u64;
+                assert!(
+                    shared + TAU_MARGIN_TICKS + 2 >= until && shared <= until,
+                    "{} episode {e}: shared {shared} ticks, the first impact or tau at tick {until}",
+                    rs.inject
+                );
+            }
+        }
+        assert_eq!(
+            format!("{:?}", metrics_of_group(&s, &s.cells[2..4], 2)),
+            format!(
+                "{:?}",
+                [&s.cells[2], &s.cells[3]].map(|c| EpisodeMetrics::of(&s.episode(c, 2)))
+            )
+        );
+    }
+}
