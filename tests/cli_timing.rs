@@ -183,6 +183,14 @@ fn bad_timing_study_input_is_refused_in_one_line_naming_the_flag() {
             &["--jitter", "hgrm:/nonexistent.hgrm"],
             "--jitter: cannot read the .hgrm file",
         ),
+        (
+            &["--jitter", "trace:/nonexistent-run"],
+            "--jitter: cannot read /nonexistent-run",
+        ),
+        (
+            &["--jitter", "trace:Cargo.toml"],
+            "--jitter: Cargo.toml: line 1: expected the header",
+        ),
         (&["--rates", "0"], "--rates: 0 is not a control rate"),
         (
             &["--loss", "1.5"],

@@ -152,6 +152,14 @@ fn bad_timing_options_are_refused_in_one_line_naming_the_flag() {
             "--inject: cannot read the .hgrm file /nonexistent.hgrm",
         ),
         (
+            &["--inject", "trace:/nonexistent-run"],
+            "--inject: cannot read /nonexistent-run",
+        ),
+        (
+            &["--inject", "1ms+trace:Cargo.toml"],
+            "--inject: Cargo.toml: line 1: expected the header",
+        ),
+        (
             &["--loss", "1.5"],
             "--loss 1.5: must be a probability in [0, 1]",
         ),

@@ -295,4 +295,48 @@ mod tests {
             )
         );
     }
+
+    #[test]
+    fn a_study_cell_from_a_recorded_trace_of_one_period_is_the_one_period_cell_bit_for_bit() {
+        use refspread_plant::timing::{Status, TIMING_HEADER, TickTiming, timing_row};
+        // 50 ticks of exactly 1 ms (one period at 1 kHz): the trace wraps
+        // over the 3000-tick horizon.
+        let dir =
+            std::env::temp_dir().join(format!("refspread-trace-study-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut text = format!("{TIMING_HEADER}\n");
+        for k in 0..50 {
+            let r = TickTiming {
+                delay: 1e-3,
+                status: Status::Applied,
+                ..TickTiming::EMPTY
+            };
+            text += &timing_row(1, k, &r);
+            text.push('\n');
+        }
+        std::fs::write(dir.join("timing.csv"), text).unwrap();
+        let common = ["--rates", "1000", "--episodes", "2"];
+        let trace = format!("trace:{}", dir.display());
+        let traced = study(&[&common[..], &["--delays", "0", "--jitter", &trace]].concat());
+        let fixed = study(&[&common[..], &["--delays", "1ms"]].concat());
+        assert_eq!(traced.cells.len(), 2);
+        for (a, b) in traced.cells.iter().zip(&fixed.cells) {
+            for e in 1..=2 {
+                let (x, y) = (traced.episode(a, e), fixed.episode(b, e));
+                assert!(x.error.is_none(), "{:?}", x.error);
+                assert_eq!(x.digests(), y.digests(), "{:?} episode {e}", a.controller);
+            }
+        }
+        assert_eq!(
+            format!("{:?}", metrics_of_group(&traced, &traced.cells, 1)),
+            format!("{:?}", metrics_of_group(&fixed, &fixed.cells, 1))
+        );
+        // And it is not the undelayed cell.
+        let zero = study(&[&common[..], &["--delays", "0"]].concat());
+        assert_ne!(
+            traced.episode(&traced.cells[0], 1).digests(),
+            zero.episode(&zero.cells[0], 1).digests()
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -6,7 +6,7 @@
 //! (`--validate-pipeline`) draw from one distribution, bit for bit.
 
 use refspread::control::ControllerKind;
-use refspread_plant::timing::{Delay, Hgrm, parse_duration};
+use refspread_plant::timing::{DelaySource, Hgrm, parse_duration};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -95,17 +95,20 @@ pub enum Jitter {
     Exp(f64),
     /// `d` plus a draw of this recorded latency distribution.
     Hgrm(String, Arc<Hgrm>),
+    /// `d` plus the delay a realtime run recorded for each tick (its
+    /// `timing.csv` or its directory; lost where it was lost).
+    Trace(String),
 }
 
 impl Jitter {
-    /// Parse `none|uniform:W|normal:SD|exp:MEAN|hgrm:FILE`.
+    /// Parse `none|uniform:W|normal:SD|exp:MEAN|hgrm:FILE|trace:RUN`.
     pub fn parse(text: &str) -> Result<Jitter, String> {
         const FLAG: &str = "--jitter";
         let t = text.trim();
         if t == "none" {
             return Ok(Jitter::None);
         }
-        let expected = "expected none, uniform:W, normal:SD, exp:MEAN or hgrm:FILE";
+        let expected = "expected none, uniform:W, normal:SD, exp:MEAN, hgrm:FILE or trace:RUN";
         let Some((kind, arg)) = t.split_once(':') else {
             return Err(format!("{FLAG}: {text:?}: {expected}"));
         };
@@ -116,6 +119,7 @@ impl Jitter {
             "hgrm" => Hgrm::read(Path::new(arg))
                 .map(|h| Jitter::Hgrm(arg.to_owned(), Arc::new(h)))
                 .map_err(|e| format!("{FLAG}: {e}")),
+            "trace" => DelaySource::parse(t, FLAG).map(|_| Jitter::Trace(arg.to_owned())),
             _ => Err(format!("{FLAG}: {text:?}: {expected}")),
         }
     }
@@ -128,6 +132,7 @@ impl Jitter {
             Jitter::Normal(sd) => format!("normal:{}", duration(*sd)),
             Jitter::Exp(m) => format!("exp:{}", duration(*m)),
             Jitter::Hgrm(file, _) => format!("hgrm:{file}"),
+            Jitter::Trace(run) => format!("trace:{run}"),
         }
     }
 
@@ -145,6 +150,7 @@ impl Jitter {
             Jitter::Normal(sd) => format!("normal:{},{}", s(d), s(*sd)),
             Jitter::Exp(m) => format!("{}+exp:{}", s(d), s(*m)),
             Jitter::Hgrm(file, _) => format!("{}+hgrm:{file}", s(d)),
+            Jitter::Trace(run) => format!("{}+trace:{run}", s(d)),
         }
     }
 }
@@ -180,7 +186,7 @@ pub struct Cell {
     /// The cell's command-delay distribution as `--inject` text.
     pub inject: String,
     /// ... and parsed.
-    pub dist: Delay,
+    pub dist: DelaySource,
 }
 
 /// Every cell: rates outermost, then delays, then controllers.
@@ -194,7 +200,7 @@ pub fn cells(
     for rate in 0..rates.len() {
         for (delay, &d) in delays.iter().enumerate() {
             let inject = jitter.inject(d);
-            let dist = Delay::parse(&inject, "--delays/--jitter")?;
+            let dist = DelaySource::parse(&inject, "--delays/--jitter")?;
             for &controller in controllers {
                 out.push(Cell {
                     rate,
@@ -227,6 +233,7 @@ pub fn parse_controllers(text: &str) -> Result<Vec<ControllerKind>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use refspread_plant::timing::Delay;
 
     #[test]
     fn delays_are_an_even_range_or_a_list_and_never_negative() {

@@ -7,12 +7,14 @@
 //! 2. The grid ([`grid`]): every rate × delay (the centre of `--jitter`) ×
 //!    controller, each a command-delay distribution written as the
 //!    `--inject` text `refspread run` takes.
-//! 3. Every (cell, episode) runs in-process ([`crate::inprocess`], the one
-//!    episode loop of the plant, controller and analyzer components) on a
-//!    rayon pool: episode e starts from the seeded perturbation soak draws
-//!    for (seed, e) (or the `--case/--eps` one) and draws its command fates
-//!    from (seed, e) — the same in every cell, so cells differ only by
-//!    their timing.
+//! 3. Every (rate, delay, episode) runs in-process ([`episode`], on the one
+//!    tick loop of the plant and controller components,
+//!    [`crate::inprocess::drive_tick`]) on a rayon pool, RS and classic
+//!    sharing their common prefix up to the first event or `tau`, each
+//!    sample streamed into the metrics: episode e starts from the seeded
+//!    perturbation soak draws for (seed, e) (or the `--case/--eps` one) and
+//!    draws its command fates from (seed, e) — the same in every cell, so
+//!    cells differ only by their timing.
 //! 4. [`metrics`] per episode and per cell, the budget per rate and
 //!    controller; [`report`] writes timing.csv, timing.json, report.md and
 //!    the PNGs.
@@ -40,7 +42,7 @@ use refspread::scenario::Scenario;
 use refspread::sim::SimOptions;
 use refspread::study::{PlankBlockSetup, perturbed_state};
 use refspread::system::{PlankBlockSystem, System};
-use refspread_plant::timing::{DelaySource, Schedule};
+use refspread_plant::timing::Schedule;
 use refspread_plant::{Actuation, Perturbation, check_limits};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -93,7 +95,8 @@ pub struct TimingCmd {
     pub delays: String,
     /// How the delay varies around the cell's: none, uniform:W (width W centred on it, clipped
     /// at 0), normal:SD (truncated at 0), exp:MEAN (added to it), hgrm:FILE (an .hgrm file that
-    /// `run` or `soak` wrote, added to it).
+    /// `run` or `soak` wrote, added to it), trace:RUN (the per-tick delays and losses a realtime
+    /// run recorded, RUN/timing.csv, added to it: command k gets tick k's, wrapping past its end).
     #[arg(long, default_value = "none", allow_hyphen_values = true)]
     pub jitter: String,
     /// Probability in [0, 1] that a command is lost (the command in force is held).
@@ -304,7 +307,7 @@ impl Study {
                 limit: self.worlds[cell.rate].limit,
             },
             schedule: Schedule {
-                delay: DelaySource::Dist(cell.dist.clone()),
+                delay: cell.dist.clone(),
                 loss: self.loss,
                 seed: self.seed,
             },

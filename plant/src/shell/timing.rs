@@ -3,7 +3,7 @@
 //! loss, actuator limits, and where a realtime plant applies a command.
 
 use crate::Actuation;
-use crate::timing::{ApplyAt, Delay, DelaySource, Schedule};
+use crate::timing::{ApplyAt, DelaySource, Schedule};
 use refspread::bundle::LoadedBundle;
 use refspread::control::ControllerKind;
 use refspread::transport::Pacing;
@@ -18,8 +18,9 @@ pub struct TimingArgs {
     #[arg(long, default_value = "rs", value_name = "rs|classic")]
     pub controller: ControllerKind,
     /// A simulated command delay DIST: a duration (`2ms`), `uniform:LO..HI`, `normal:MEAN,SD`
-    /// (truncated at 0), `exp:MEAN`, `hgrm:FILE` (an .hgrm file a run wrote), or `BASE+DIST`.
-    /// Lockstep: the delay of every command (deterministic under --timing-seed); realtime: added
+    /// (truncated at 0), `exp:MEAN`, `hgrm:FILE` (an .hgrm file a run wrote), `BASE+DIST`, or
+    /// `trace:RUN` (the per-tick delays and losses a realtime run recorded: RUN/timing.csv,
+    /// command k gets tick k's, wrapping past its end). Lockstep: the delay of every command (deterministic under --timing-seed); realtime: added
     /// to the measured arrival ("what if my fieldbus added 2 ms").
     #[arg(long, value_name = "DIST", allow_hyphen_values = true)]
     pub inject: Option<String>,
@@ -67,8 +68,8 @@ impl TimingArgs {
         pacing: Pacing,
     ) -> Result<Timing<NU>, String> {
         let delay = match &self.inject {
-            Some(d) => Delay::parse(d, "--inject")?,
-            None => Delay::default(),
+            Some(d) => DelaySource::parse(d, "--inject")?,
+            None => DelaySource::default(),
         };
         let loss = self.loss.unwrap_or(0.0);
         if !(0.0..=1.0).contains(&loss) {
@@ -94,7 +95,7 @@ impl TimingArgs {
                 limit,
             },
             schedule: Schedule {
-                delay: DelaySource::Dist(delay),
+                delay,
                 loss,
                 seed: self.timing_seed,
             },

@@ -11,7 +11,12 @@
 //! * `hgrm:FILE` — the empirical distribution of an `.hgrm` file that
 //!   `refspread run` or `soak` wrote (`latency/round_trip.hgrm`), see
 //!   [`super::hgrm`];
-//! * `BASE+DIST` — a fixed `BASE` plus a draw of `DIST`.
+//! * `BASE+DIST` — a fixed `BASE` plus a draw of `DIST`;
+//! * `trace:RUN` and `BASE+trace:RUN` — not a distribution but the
+//!   per-tick delays and losses a realtime run recorded (`RUN`: its
+//!   `timing.csv` or its directory): command k gets tick k's, wrapping past
+//!   the record's end ([`super::DelaySource::parse`]; every flag that takes
+//!   a delay parses through it).
 
 use super::hgrm::Hgrm;
 use super::rng::SplitMix64;
@@ -135,7 +140,7 @@ impl Delay {
                 .map(|h| Delay::Hgrm(Arc::new(h)))
                 .map_err(|e| format!("{what}: {e}")),
             _ => Err(bad(
-                "expected a duration, uniform:LO..HI, normal:MEAN,SD, exp:MEAN, hgrm:FILE or BASE+DIST",
+                "expected a duration, uniform:LO..HI, normal:MEAN,SD, exp:MEAN, hgrm:FILE, trace:RUN or BASE+DIST",
             )),
         }
     }
@@ -184,7 +189,7 @@ impl Delay {
 
 /// `BASE+DIST`: split at the first `+` that is not part of a number's
 /// exponent (`1e+3us`) and whose left side is a plain duration.
-fn split_offset(t: &str) -> Option<(&str, &str)> {
+pub(super) fn split_offset(t: &str) -> Option<(&str, &str)> {
     t.char_indices()
         .filter(|&(i, c)| c == '+' && i > 0 && !matches!(t.as_bytes()[i - 1], b'e' | b'E'))
         .map(|(i, _)| (&t[..i], &t[i + 1..]))

@@ -14,9 +14,47 @@ use std::sync::Arc;
 pub enum DelaySource {
     /// A distribution, drawn per command from the episode's seeded stream.
     Dist(Delay),
-    /// The delays and losses a recorded run experienced, by tick (episode 1
-    /// of the file; cycled when the episode is longer).
-    Trace(Arc<Recorded>),
+    /// The delays and losses a recorded run experienced, by tick: command
+    /// k gets `base` plus the delay recorded for tick k of episode 1 of the
+    /// file, or is lost where that tick's command was. Past the record's
+    /// end the record wraps (tick k takes row `k mod n`), so that a trace
+    /// recorded at one rate or horizon drives any other.
+    Trace {
+        /// The record.
+        recorded: Arc<Recorded>,
+        /// Added to every recorded delay [s].
+        base: f64,
+    },
+}
+
+impl DelaySource {
+    /// Parse a delay's text form: `trace:RUN` (`RUN`: a `timing.csv` that
+    /// a realtime `refspread run` wrote, or the run directory holding it),
+    /// `BASE+trace:RUN`, or a distribution ([`Delay::parse`], the forms
+    /// listed in [`super::dist`]). `what` names the flag in errors.
+    pub fn parse(text: &str, what: &str) -> Result<DelaySource, String> {
+        let t = text.trim();
+        let (base, rest) = match super::dist::split_offset(t) {
+            Some((b, r)) if r.trim_start().starts_with("trace:") => {
+                (super::dist::parse_duration(b, what)?, r.trim_start())
+            }
+            _ => (0.0, t),
+        };
+        let Some(run) = rest.strip_prefix("trace:") else {
+            return Delay::parse(t, what).map(DelaySource::Dist);
+        };
+        let path = std::path::Path::new(run.trim());
+        let file = if path.is_dir() {
+            path.join("timing.csv")
+        } else {
+            path.to_path_buf()
+        };
+        let recorded = Recorded::read(&file).map_err(|e| format!("{what}: {e}"))?;
+        Ok(DelaySource::Trace {
+            recorded: Arc::new(recorded),
+            base,
+        })
+    }
 }
 
 impl Default for DelaySource {
@@ -90,7 +128,9 @@ impl EpisodeSchedule<'_> {
             // Drawn for a command that never came: the draw is the next
             // command's, as without the peek; a trace's delay is by tick.
             Some((_, f)) => match (&self.schedule.delay, f) {
-                (DelaySource::Trace(r), Fate::Delivered(_)) => r.fate(k),
+                (DelaySource::Trace { recorded, base }, Fate::Delivered(_)) => {
+                    traced(recorded, *base, k)
+                }
                 _ => f,
             },
         }
@@ -117,8 +157,16 @@ impl EpisodeSchedule<'_> {
         match &s.delay {
             DelaySource::Dist(d) if d.is_zero() => Fate::Delivered(0.0),
             DelaySource::Dist(d) => Fate::Delivered(d.sample(&mut self.rng)),
-            DelaySource::Trace(r) => r.fate(k),
+            DelaySource::Trace { recorded, base } => traced(recorded, *base, k),
         }
+    }
+}
+
+/// Command `k`'s fate in `recorded`, delayed by `base` more.
+fn traced(recorded: &Recorded, base: f64, k: u64) -> Fate {
+    match recorded.fate(k) {
+        Fate::Delivered(d) => Fate::Delivered(base + d),
+        Fate::Lost => Fate::Lost,
     }
 }
 
@@ -159,5 +207,64 @@ mod tests {
         assert_eq!(came, a[..came.len()]);
         assert!(Schedule::default().is_zero());
         assert_eq!(Schedule::default().episode(1).fate(0), Fate::Delivered(0.0));
+    }
+
+    #[test]
+    fn a_trace_gives_command_k_the_recorded_delay_of_tick_k_wrapping_past_its_end() {
+        use super::super::{Status, TIMING_HEADER, TickTiming, timing_row};
+        let dir = std::env::temp_dir().join(format!("refspread-trace-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let row = |delay: f64, status| TickTiming {
+            delay,
+            status,
+            ..TickTiming::EMPTY
+        };
+        let rows = [
+            row(2.5e-4, Status::Applied),
+            row(f64::NAN, Status::Lost),
+            row(1.25e-3, Status::Stale),
+        ];
+        let mut text = format!("{TIMING_HEADER}\n");
+        for (k, r) in rows.iter().enumerate() {
+            text += &timing_row(1, k as u64, r);
+            text.push('\n');
+        }
+        std::fs::write(dir.join("timing.csv"), text).unwrap();
+        let at = |s: &DelaySource| {
+            let sched = Schedule {
+                delay: s.clone(),
+                ..Schedule::default()
+            };
+            let mut e = sched.episode(1);
+            (0..5).map(|k| e.fate(k)).collect::<Vec<_>>()
+        };
+        // The run directory or its timing.csv.
+        let by_dir = DelaySource::parse(&format!("trace:{}", dir.display()), "x").unwrap();
+        let by_file =
+            DelaySource::parse(&format!("trace:{}/timing.csv", dir.display()), "x").unwrap();
+        let expected = [
+            Fate::Delivered(2.5e-4),
+            Fate::Lost,
+            Fate::Delivered(1.25e-3),
+            Fate::Delivered(2.5e-4),
+            Fate::Lost,
+        ];
+        assert_eq!(at(&by_dir), expected);
+        assert_eq!(at(&by_file), expected);
+        let offset = DelaySource::parse(&format!("1ms+trace:{}", dir.display()), "x").unwrap();
+        assert_eq!(
+            at(&offset)[..3],
+            [
+                Fate::Delivered(1e-3 + 2.5e-4),
+                Fate::Lost,
+                Fate::Delivered(1e-3 + 1.25e-3)
+            ]
+        );
+        let e = DelaySource::parse("trace:/nonexistent-run", "--inject").unwrap_err();
+        assert!(
+            e.starts_with("--inject: cannot read /nonexistent-run"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
