@@ -300,3 +300,96 @@ fn refused_options_are_one_line_with_exit_code_2() {
         }
     }
 }
+
+/// The column `name` of the first row of the plant's trace in `out`.
+fn first_trace_value(out: &std::path::Path, name: &str) -> f64 {
+    let text = std::fs::read_to_string(out.join("plant-trace.csv")).expect("plant-trace.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = header.iter().position(|c| *c == name).expect(name);
+    lines
+        .next()
+        .expect("a row")
+        .split(',')
+        .nth(col)
+        .expect(name)
+        .parse()
+        .expect(name)
+}
+
+#[test]
+fn the_tripod_is_measured_with_its_own_payload_and_its_case() {
+    let mut g = Guard::new("latency-tripod");
+    let base = format!("t{}-ltr", std::process::id());
+    let _files = RunFiles(base.clone());
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let args = [
+        "latency",
+        "--scenario",
+        "tripod",
+        "--case",
+        "tcase2",
+        "--max",
+        "--samples",
+        "300",
+        "--peers",
+        "none",
+        "--run-id",
+        &base,
+        "--out",
+        &out_s,
+        "--json",
+    ];
+    let j = g
+        .run("latency", &args, Duration::from_secs(180))
+        .ok()
+        .json();
+    assert_eq!(j["system"], "tripod", "{j}");
+    assert_eq!(j["scenario"], "tripod", "{j}");
+    // The ring carries the tripod's StateSample<14, 6> / Command<14, 6>.
+    assert_eq!(
+        j["payload"],
+        serde_json::json!({
+            "state_len": 14,
+            "input_len": 6,
+            "sample_bytes": std::mem::size_of::<StateSample<14, 6>>(),
+            "command_bytes": std::mem::size_of::<Command<14, 6>>(),
+        }),
+        "{j}"
+    );
+    for sys in SYSTEMS {
+        assert_system(&j, sys);
+    }
+    assert_eq!(j["raw_ring"]["ticks"], 300, "{j}");
+    assert_eq!(j["raw_ring"]["count"], 299, "{j}");
+    let bytes = &j["raw_ring"]["bytes_per_message"];
+    assert_eq!(
+        bytes["sample"].as_f64(),
+        j["payload"]["sample_bytes"].as_f64(),
+        "{j}"
+    );
+    assert_eq!(
+        bytes["command"].as_f64(),
+        j["payload"]["command_bytes"].as_f64(),
+        "{j}"
+    );
+    // In process and through the processes: one whole tripod episode, the
+    // pipeline's bit-identical to the in-process run.
+    assert_eq!(j["in_process"]["ticks"], 3001, "{j}");
+    assert_eq!(j["pipeline"]["ticks"], 3001, "{j}");
+    assert_eq!(j["pipeline"]["count"], 3000, "{j}");
+    let note = j["pipeline"]["note"].as_str().expect("note");
+    assert!(note.contains("bit-identical true"), "{note}");
+    // --case reached the run: x(t0) = alpha(t0) + eps d with tcase2's
+    // d = beta 0.2 (TRIPOD.md), from the start pose beta 0.3, gamma -0.2 at
+    // the scenario's eps 0.01; tcase1 (the scenario's own) would move gamma.
+    let beta0 = first_trace_value(&out, "beta");
+    let gamma0 = first_trace_value(&out, "gamma");
+    assert!(
+        (beta0 - (0.3 + 0.01 * 0.2)).abs() < 1e-12,
+        "beta(t0) {beta0}"
+    );
+    assert!((gamma0 + 0.2).abs() < 1e-12, "gamma(t0) {gamma0}");
+    assert_runs_gone(&base);
+}

@@ -186,8 +186,14 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
             "prepare",
             vec!["prepare", "--scenario", "tripod", "--case", "case1"],
         ),
-        ("latency", vec!["latency", "--scenario", "tripod"]),
-        ("soak", vec!["soak", "--scenario", "tripod"]),
+        (
+            "latency",
+            vec!["latency", "--scenario", "tripod", "--case", "case1"],
+        ),
+        (
+            "soak",
+            vec!["soak", "--scenario", "tripod", "--case", "case1"],
+        ),
         ("timing", vec!["timing", "--scenario", "tripod"]),
     ];
     let (exist, missing) = (quoted(exist), quoted(missing));

@@ -6,7 +6,7 @@
 //! after Ctrl-C).
 
 use crate::pipeline_support::{Guard, Launched, assert_run_gone, plant_trace};
-use crate::util::{refspread, scenario_file};
+use crate::util::{refspread, scenario_file, tripod_file};
 use serde_json::Value;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -333,6 +333,87 @@ fn a_lockstep_soak_computes_what_the_in_process_run_of_each_episode_computes() {
             i + 1
         );
     }
+    assert_run_gone(&id);
+}
+
+#[test]
+fn a_lockstep_tripod_soak_draws_the_tripods_perturbations_and_computes_its_in_process_run() {
+    let mut g = Guard::new("soak-tripod");
+    // 3 s: one tripod episode of 3.001 s.
+    let Launched { id, out, index } = g.start_launcher(
+        "soak",
+        "soak-tripod",
+        &[
+            "--scenario",
+            "tripod",
+            "--case",
+            "tcase2",
+            "--pacing",
+            "lockstep",
+            "--duration",
+            "3s",
+            "--seed",
+            "5",
+            "--json",
+        ],
+    );
+    let s = g.wait(index, Duration::from_secs(120)).ok().json();
+    assert_eq!(s["system"], "tripod", "{s}");
+    assert_eq!(s["scenario"], "tripod", "{s}");
+    let j = assert_consistent_report(&out, 1);
+    assert_eq!(j["system"], "tripod");
+    // The plant drew a blend a d_1 + (1 - a) d_2 of the tripod's seeded
+    // directions, tcase1 and tcase3 of TRIPOD.md (14 states).
+    let plant = read_json(&out.join("plant.json"));
+    let p = &plant["perturbations"][0];
+    let a = p["a"].as_f64().expect("a");
+    let tcase1 = [0., 0., 0., 0., 0., 0.2, 0., 0., 0., 0., 0., 0., 0., 0.];
+    let tcase3 = [
+        0.1, 0.05, 0.2, 0.1, 0.15, -0.1, 0., 0.05, 0.02, 0.1, 0.1, 0.1, 0.05, 0.,
+    ];
+    let d: Vec<f64> = p["direction"]
+        .as_array()
+        .expect("direction")
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(d.len(), 14, "{p}");
+    for (i, di) in d.iter().enumerate() {
+        let want = a * tcase1[i] + (1.0 - a) * tcase3[i];
+        assert!((di - want).abs() < 1e-15, "direction[{i}] {di} vs {want}");
+    }
+    // That episode, as a scenario file run in process with sampled closed-loop
+    // control, ends with the |e_R| the soak's analyzer reported.
+    let file = tripod_file(
+        &g.dir,
+        "episode-1",
+        &[
+            ("direction =", &format!("direction = {}", p["direction"])),
+            ("eps =", &format!("eps = {}", p["eps"])),
+        ],
+    );
+    let sim = refspread(&[
+        "simulate",
+        "--scenario",
+        &file,
+        "--control",
+        "sampled",
+        "--loop",
+        "closed",
+        "--times",
+        "3.0",
+        "--json",
+    ])
+    .ok()
+    .json();
+    let in_process = sim["samples"][0]["e_R_norm"].as_f64().unwrap();
+    let e = &j["episodes"]["list"][0];
+    let soaked = e["e_R_final"].as_f64().unwrap();
+    assert!(
+        (soaked - in_process).abs() <= 1e-12 * in_process,
+        "|e_R|(tf) soak {soaked}, in process {in_process}"
+    );
+    assert!(soaked < e["e_R_initial"].as_f64().unwrap(), "{e}");
     assert_run_gone(&id);
 }
 

@@ -214,3 +214,82 @@ fn reproduce_of_the_tripod_draws_the_impact_timeline_the_cone_predicts() {
         }
     }
 }
+
+/// The states of `simulate --scenario tripod --case tcase1 --eps 0.1 --loop
+/// closed --times <times>`, with `extra`.
+fn closed_loop_states(times: &str, extra: &[&str]) -> Vec<Vec<f64>> {
+    let mut args = vec![
+        "simulate",
+        "--scenario",
+        "tripod",
+        "--case",
+        "tcase1",
+        "--eps",
+        "0.1",
+        "--loop",
+        "closed",
+        "--times",
+        times,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let v = refspread(&args).ok().json();
+    v["samples"]
+        .as_array()
+        .expect("samples")
+        .iter()
+        .map(|s| nums(&s["x"]))
+        .collect()
+}
+
+#[test]
+fn sampled_rs_control_of_the_tripod_converges_to_continuous_control_at_first_order_in_the_period() {
+    // The zero-order hold of the contact feedback errs by O(h) per tick (the
+    // free-flight gains are zero, so before the impacts only the
+    // feedforward acts and the sampled run differs by far less). The error
+    // is the RMS over time of |x_s - x_c| on [1, 3] s, after the impacts,
+    // where it is largest; the impacts fall at a different phase of the tick
+    // at every rate, so one instant alone is noisy. The ladder starts at
+    // 1 kHz: at 250 Hz the held contact feedback makes a closed foot pull
+    // (the domain stop at t = 1.042 s), and the error is not small.
+    let times: Vec<String> = (0..=40)
+        .map(|k| format!("{:.2}", 1.0 + 0.05 * f64::from(k)))
+        .collect();
+    let times = times.join(",");
+    let continuous = closed_loop_states(&times, &[]);
+    let rates = [1000u32, 2000, 4000];
+    let errors: Vec<f64> = rates
+        .iter()
+        .map(|r| {
+            let r = r.to_string();
+            let sampled = closed_loop_states(&times, &["--control", "sampled", "--rate", &r]);
+            assert_eq!(sampled.len(), continuous.len());
+            let sq: f64 = sampled
+                .iter()
+                .zip(&continuous)
+                .map(|(s, c)| s.iter().zip(c).map(|(a, b)| (a - b).powi(2)).sum::<f64>())
+                .sum();
+            (sq / continuous.len() as f64).sqrt()
+        })
+        .collect();
+    // Measured: 1.06e-5, 4.13e-6, 2.60e-6 (and 1.08e-6 at 8 kHz).
+    assert!(
+        errors.windows(2).all(|w| w[1] < w[0]),
+        "the error must fall with h: {errors:?} at {rates:?} Hz"
+    );
+    let h: Vec<f64> = rates.iter().map(|r| 1.0 / f64::from(*r)).collect();
+    let (lx, ly): (Vec<f64>, Vec<f64>) =
+        h.iter().zip(&errors).map(|(h, e)| (h.ln(), e.ln())).unzip();
+    let n = lx.len() as f64;
+    let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
+    let order = lx
+        .iter()
+        .zip(&ly)
+        .map(|(x, y)| (x - mx) * (y - my))
+        .sum::<f64>()
+        / lx.iter().map(|x| (x - mx).powi(2)).sum::<f64>();
+    assert!(
+        (0.8..=1.3).contains(&order),
+        "order {order}, errors {errors:?} at {rates:?} Hz"
+    );
+}

@@ -467,3 +467,69 @@ fn a_run_whose_every_process_was_killed_leaves_nothing_the_next_run_with_its_id_
     assert_eq!(f.json()["bit_identical_to_in_process"], true);
     assert_run_gone(&id);
 }
+
+/// `e_R` of episode 1 at `tick` in the analyzer's `trace.csv`.
+fn e_r_at(out: &Path, tick: u64) -> f64 {
+    let text = std::fs::read_to_string(out.join("trace.csv")).expect("trace.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = header.iter().position(|c| *c == "e_R").expect("e_R column");
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .find(|f| f[0] == "1" && f[1] == tick.to_string())
+        .unwrap_or_else(|| panic!("no tick {tick} in trace.csv"))[col]
+        .parse()
+        .expect("e_R")
+}
+
+#[test]
+fn a_killed_tripod_controller_falls_back_on_feedforward_and_its_restart_resumes_closed_loop_control()
+ {
+    let mut g = Guard::new("fault-tripod");
+    // Killed 1.5 s in: in contact (tau = 1 s), where the contact gains act.
+    let (Launched { id, out, index: i }, killed) = start_and_kill(
+        &mut g,
+        "ftri",
+        &["--scenario", "tripod", "--pacing", "realtime", "--json"],
+        "controller",
+        Duration::from_millis(1500),
+    );
+    let f = g.wait(i, Duration::from_secs(90)).ok();
+    let j = f.json();
+    assert_eq!(j["system"], "tripod", "{j}");
+    assert!(f.stderr.contains("restarted it"), "{}", f.stderr);
+    assert_eq!(j["restarts"]["controller"], 1, "{j}");
+    assert_eq!(j["lost"], 0, "{j}");
+    assert_eq!(j["duplicate_ticks"], 0, "{j}");
+    assert_eq!(j["ticks"], 3001);
+    let died = fault(&j, "controller_died");
+    let resumed = fault(&j, "closed_loop_resumed");
+    let noticed_ms = (died["at_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
+    assert!(
+        noticed_ms < NOTICED_WITHIN_MS,
+        "noticed after {noticed_ms} ms: {j}"
+    );
+    // Feedforward exactly between the death and the restarted controller's first command.
+    let (t0, t1) = (
+        died["tick"].as_u64().unwrap(),
+        resumed["tick"].as_u64().unwrap(),
+    );
+    assert!(t1 > t0 && t1 < 3000, "{j}");
+    let prefix = assert_fallback_between(&plant_trace(&out), &out, t0, t1);
+    assert_eq!(j["fallback"].as_u64().unwrap(), t1 - t0 + prefix);
+    // Closed loop resumed: from the restart on |e_R| decays under the
+    // contact gains (measured: 2.3e-3 at the restart after 90 ms on
+    // feedforward, 2.9e-4 at tf); on feedforward alone it grows (the open-loop
+    // tripod ends at |e_R| = 2.15 from 0.03 at 1.5 s, `simulate --loop open`).
+    let (at_restart, end) = (e_r_at(&out, t1), e_r_at(&out, 3000));
+    assert!(
+        end < 0.5 * at_restart,
+        "|e_R| {at_restart} at the restart (tick {t1}), {end} at tf"
+    );
+    let final_ = j["e_R_final"].as_f64().unwrap();
+    assert!(
+        (final_ - end).abs() <= 1e-9 * end,
+        "e_R_final {final_}, trace {end}"
+    );
+    assert_run_gone(&id);
+}

@@ -32,6 +32,7 @@
 //!   in-process; bad timing options refused
 //! * [`pipeline_isolation`] — two runs at once; Ctrl-C and a killed controller leave nothing behind
 //! * [`pipeline_faults`]    — SIGKILL of the controller, analyzer or plant mid-run: noticed, survived, restarted, flushed
+//!   (the tripod too: its controller killed in contact, fallback, restart, closed loop resumed)
 //! * [`pipeline_bad_input`] — injected NaN / duplicate / out-of-order / foreign-schema messages refused and
 //!   counted, another version refused, truncated / corrupted / foreign Bundles refused in one line
 //! * [`pipeline_tripod`]    — the tripod through the three processes (`StateSample<14, 6>`): lockstep

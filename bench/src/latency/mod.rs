@@ -36,11 +36,12 @@ use crate::pipeline::spawn::{Children, Restart, Waited};
 use dist::hist;
 use payload::{Payload, payload_of};
 use peers::Transport;
+use refspread::bundle::LoadedBundle;
 use refspread::sim::SimOptions;
-use refspread::study::PlankBlockSetup;
+use refspread::system::Setup;
 use refspread::transport::{
-    MAX_RUN_ID_LEN, Pacing, Role, install_signal_handlers, open_bundle, pin_to_cpu,
-    remove_run_files, stop_requested, timer_floor, validate_run_id,
+    BundleVisitor, MAX_RUN_ID_LEN, Pacing, Role, install_signal_handlers, pin_to_cpu,
+    remove_run_files, stop_requested, timer_floor, validate_run_id, with_bundle,
 };
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -54,7 +55,7 @@ pub const DEFAULT_WAIT_SPIN_US: f64 = 0.0;
 pub const LONG_ABOUT: &str = "Measure the three-process pipeline against the floors of this machine, in ONE \
 invocation, with the same rate, pacing and CPU placement for all:\n\n  \
 (a) raw_ring    three processes with the pipeline's iceoryx2 ports, payloads (StateSample<NX,NU>, \
-Command<NX,NU> of the scenario's system: NX = 8, NU = 3 for the plank-block), buffers and event \
+Command<NX,NU> of the scenario's system: NX = 8, NU = 3 for the plank-block, 14 and 6 for the tripod), buffers and event \
 wake-ups, but no computation (the IPC floor)\n  \
 (a') peers      the same three nodes, bytes, pacing and pinning over other transports (--peers): uds (Unix \
 datagram sockets), udp (UDP on loopback), zenoh (peer mode, TCP on loopback), zenoh_shm (zenoh's \
@@ -78,13 +79,20 @@ refspread latency                               # lockstep (as fast as possible)
 refspread latency --pacing realtime --rate 1000 # 1 kHz on absolute deadlines, 3001 ticks each (~10 s)\n  \
 refspread latency --max --samples 3001 --json   # one episode each, one JSON object\n  \
 refspread latency --scenario my.toml --max      # the pipeline of a scenario file\n  \
+refspread latency --scenario tripod --case tcase2 --samples 3001  # the tripod (StateSample<14, 6>)\n  \
 refspread latency --wait-spin-us 20 --pin none  # spin-then-block waits, no pinning\n  \
 refspread latency --rt-priority 50              # SCHED_FIFO (needs CAP_SYS_NICE or RLIMIT_RTPRIO)")]
 pub struct LatencyArgs {
-    /// Built-in scenario (thesis, ground) or a scenario TOML file, run by the in-process and the
-    /// three-process pipeline; the raw ring sends its system's payload sizes [default: thesis].
+    /// Built-in scenario (thesis, ground, tripod) or a scenario TOML file, of any registered
+    /// system, run by the in-process and the three-process pipeline; the raw ring sends its
+    /// system's payload sizes [default: thesis].
     #[arg(long)]
     pub scenario: Option<String>,
+    /// Perturbation direction of the in-process and the three-process runs: case1, case2,
+    /// case3 for the plank-block [default: case3]; tcase1, tcase2, tcase3 for the tripod
+    /// [default: the scenario's].
+    #[arg(long)]
+    pub case: Option<String>,
     /// Control rate [Hz]: the realtime deadlines, the late threshold (0.2 period) and the
     /// pipeline's Bundle grid [default: the scenario's, 1000 for thesis].
     #[arg(long, conflicts_with = "max")]
@@ -116,7 +124,7 @@ pub struct LatencyArgs {
     /// loopback), zenoh_shm (the same, payloads in zenoh's shared memory); comma-separated, or none.
     #[arg(long, value_delimiter = ',', default_value = "uds,udp,zenoh,zenoh_shm")]
     pub peers: Vec<String>,
-    /// Print one JSON object (keys scenario, payload, raw_ring, uds, udp, zenoh, zenoh_shm, timer_only, in_process, pipeline, each with p50_us,
+    /// Print one JSON object (keys scenario, system, payload, raw_ring, uds, udp, zenoh, zenoh_shm, timer_only, in_process, pipeline, each with p50_us,
     /// p90_us, p99_us, p999_us, max_us, late_fraction; the rings and the pipeline also
     /// cpu_us_per_round_trip; ratio_p50_pipeline_over_raw, ratio_p50_pipeline_over_uds,
     /// ratio_p99_pipeline_over_uds (and so for every peer), ticks_per_s_lockstep, ...).
@@ -410,37 +418,82 @@ fn timer_only(m: &Measure, pins: [Option<usize>; 3], samples: u64) -> Result<Sys
     })
 }
 
-/// (c) The in-process crossbeam pipeline (three threads, unpaced) on the
-/// scenario's Bundle (the in-process runner is the plank-block's).
-fn in_process(m: &Measure, episodes: u32, period_ns: u64) -> Result<System, CliError> {
-    let (bundle, scenario) = open_bundle::<8, 3>(&m.bundle)?;
-    let setup = &PlankBlockSetup::new(&scenario).map_err(|e| CliError::bad(e.to_string()))?;
-    let runner = InProcess {
-        setup,
-        bundle: &bundle,
-        sim: SimOptions::default(),
-        strategy: scenario.control.unspecified,
-    };
-    let x0 = setup.initial_state(scenario.perturbation.eps, &scenario.perturbation.direction);
-    let mut rt = hist();
-    let (mut ticks, mut span_ns, mut steps) = (0u64, 0u64, 0u64);
-    let mut last = None;
-    for _ in 0..episodes {
-        check_stop()?;
-        let out = runner.run_threaded(x0);
-        for w in out.samples.windows(2) {
-            if w[1].command_tick == w[0].tick && w[1].command_received_ns != 0 {
-                rt.record(w[1].command_received_ns.saturating_sub(w[0].sent_ns).max(1))
-                    .ok();
+/// What the in-process episodes measured.
+struct Threaded {
+    /// Round trips [ns].
+    rt: hdrhistogram::Histogram<u64>,
+    ticks: u64,
+    /// First to last publication, summed over episodes [ns].
+    span_ns: u64,
+    steps: u64,
+    /// The analyzer's summary of the last episode.
+    last: Option<refspread_analyzer::Summary>,
+}
+
+/// `episodes` in-process episodes on the Bundle of system `Y`.
+struct Episodes(u32);
+
+impl BundleVisitor for Episodes {
+    type Output = Result<Threaded, CliError>;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        bundle: LoadedBundle<NX, NU>,
+        scenario: Y::Scenario,
+    ) -> refspread::transport::Result<Self::Output>
+    where
+        Y: refspread::system::System<NQ, NX, NC, NU>,
+    {
+        let setup = match Setup::<Y, NQ, NX, NC, NU>::new(&scenario) {
+            Ok(s) => s,
+            Err(e) => return Ok(Err(CliError::bad(e.to_string()))),
+        };
+        let runner = InProcess {
+            setup: &setup,
+            bundle: &bundle,
+            sim: SimOptions::default(),
+            strategy: setup.control().unspecified,
+        };
+        let (direction, eps) = setup.perturbation();
+        let x0 = setup.initial_state(eps, &direction);
+        let mut m = Threaded {
+            rt: hist(),
+            ticks: 0,
+            span_ns: 0,
+            steps: 0,
+            last: None,
+        };
+        for _ in 0..self.0 {
+            if let Err(e) = check_stop() {
+                return Ok(Err(e));
             }
+            let out = runner.run_threaded(x0);
+            for w in out.samples.windows(2) {
+                if w[1].command_tick == w[0].tick && w[1].command_received_ns != 0 {
+                    m.rt.record(w[1].command_received_ns.saturating_sub(w[0].sent_ns).max(1))
+                        .ok();
+                }
+            }
+            if let (Some(a), Some(b)) = (out.samples.first(), out.samples.last()) {
+                m.span_ns += b.sent_ns.saturating_sub(a.sent_ns);
+                m.steps += out.samples.len() as u64 - 1;
+            }
+            m.ticks += out.samples.len() as u64;
+            m.last = Some(out.summary);
         }
-        if let (Some(a), Some(b)) = (out.samples.first(), out.samples.last()) {
-            span_ns += b.sent_ns.saturating_sub(a.sent_ns);
-            steps += out.samples.len() as u64 - 1;
-        }
-        ticks += out.samples.len() as u64;
-        last = Some(out.summary);
+        Ok(Ok(m))
     }
+}
+
+/// (c) The in-process crossbeam pipeline (three threads, unpaced) on the
+/// scenario's Bundle, of whichever system its header names.
+fn in_process(m: &Measure, episodes: u32, period_ns: u64) -> Result<System, CliError> {
+    let Threaded {
+        rt,
+        ticks,
+        span_ns,
+        steps,
+        last,
+    } = with_bundle(&m.bundle, Episodes(episodes))??;
     let main = Dist::of(&rt, period_ns);
     let mut hops = serde_json::Map::new();
     if let Some(s) = &last {
@@ -655,6 +708,8 @@ struct Measure<'a> {
     rate: f64,
     /// The scenario's name.
     scenario: String,
+    /// Its registered system (`plank-block`, `tripod`).
+    system: &'static str,
     /// Its Bundle in `out`.
     bundle: PathBuf,
     /// The payload sizes of its system.
@@ -672,14 +727,11 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
     let args = &args;
     let scenario = ScenarioArgs {
         scenario: args.scenario.clone(),
+        case: args.case.clone(),
         rate: args.rate,
         ..ScenarioArgs::default()
     }
     .resolve()?;
-    // The raw ring and the in-process loop are the plank-block's (issue 14).
-    scenario
-        .clone()
-        .into_plank_block(args.scenario.as_deref().unwrap_or("thesis"))?;
     let rate = scenario.rate_hz();
     let peers = peers_of(&args.peers)?;
     let pins = args.process.apply()?;
@@ -725,6 +777,7 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
         args,
         rate,
         scenario: scenario.name().to_owned(),
+        system: scenario.system().name(),
         payload: payload_of(&bundle)?,
         bundle,
         out,
@@ -795,6 +848,7 @@ fn report_json(
     };
     let mut j = json!({
         "scenario": m.scenario,
+        "system": m.system,
         "payload": m.payload,
         "pacing": args.pacing.as_str(),
         "rate_hz": m.rate,
@@ -856,8 +910,9 @@ fn f(v: &Value) -> f64 {
 
 fn report_text(j: &Value, args: &LatencyArgs) -> String {
     let mut s = format!(
-        "refspread latency: scenario {} ({} + {} byte messages), {} at {} Hz, {} ticks per loop, pin {}, wait spin {} us, {}, load average {}\n\n",
+        "refspread latency: scenario {} (system {}, {} + {} byte messages), {} at {} Hz, {} ticks per loop, pin {}, wait spin {} us, {}, load average {}\n\n",
         j["scenario"].as_str().unwrap_or("?"),
+        j["system"].as_str().unwrap_or("?"),
         j["payload"]["sample_bytes"],
         j["payload"]["command_bytes"],
         j["pacing"].as_str().unwrap_or("?"),

@@ -3,7 +3,9 @@
 //! scenario's system sends, so its floor is that system's floor.
 
 use crate::error::CliError;
-use refspread::bundle::{BundleError, LoadedBundle};
+use refspread::bundle::BundleFile;
+use refspread::system::{System, SystemVisitor, dispatch};
+use refspread::transport::system_of;
 use refspread::wire::{Command, StateSample};
 use std::path::Path;
 
@@ -40,24 +42,24 @@ pub trait WithPayload {
     fn run<const NX: usize, const NU: usize>(self) -> Result<Self::Output, CliError>;
 }
 
-/// Run `f` with the payload types of the system whose Bundle is at `path`
-/// (its header's state and input lengths). The systems with a Bundle today,
-/// the plank-block and its floor variant, are (8, 3); a system with other
-/// sizes gets its arm here (or this match moves into the registry of
-/// systems).
+/// Run `f` with the payload types of the system whose Bundle is at `path`:
+/// the registered system its header names, with its sizes checked against
+/// the registry's ([`system_of`], [`dispatch`]).
 pub fn with_payload_of<F: WithPayload>(path: &Path, f: F) -> Result<F::Output, CliError> {
-    let (nx, nu) = match LoadedBundle::<8, 3>::open(path) {
-        Ok(_) => (8, 3),
-        Err(BundleError::Dimensions { nx, nu, .. }) => (nx, nu),
-        Err(e) => return Err(CliError::bad(e.to_string())),
-    };
-    match (nx, nu) {
-        (8, 3) => f.run::<8, 3>(),
-        _ => Err(CliError::bad(format!(
-            "{}: no system with state length {nx} and input length {nu} is known to `latency`",
-            path.display()
-        ))),
+    struct Sized<F>(F);
+    impl<F: WithPayload> SystemVisitor for Sized<F> {
+        type Output = Result<F::Output, CliError>;
+        fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+            self,
+        ) -> Self::Output
+        where
+            Y: System<NQ, NX, NC, NU>,
+        {
+            self.0.run::<NX, NU>()
+        }
     }
+    let file = BundleFile::open(path).map_err(|e| CliError::bad(e.to_string()))?;
+    dispatch(system_of(&file)?, Sized(f))
 }
 
 /// The payload sizes of the system whose Bundle is at `path`.
@@ -78,11 +80,12 @@ mod tests {
     use refspread::scenario::Scenario;
     use refspread::study::PlankBlockSetup;
 
-    /// The thesis's Bundle with its header's state and input lengths replaced.
-    fn bundle_with(nx: u32, nu: u32, name: &str) -> std::path::PathBuf {
+    /// The thesis's Bundle with its header's system and sizes replaced
+    /// (the payload is read from the header alone).
+    fn bundle_with(model: &str, (nx, nu, nc): (u32, u32, u32), name: &str) -> std::path::PathBuf {
         let setup = PlankBlockSetup::new(&Scenario::load("thesis").unwrap()).unwrap();
         let mut b = setup.bundle();
-        (b.nx, b.nu) = (nx, nu);
+        (b.model, b.nx, b.nu, b.nc) = (model.to_owned(), nx, nu, nc);
         let dir = std::env::temp_dir().join(format!("latency-payload-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join(name);
@@ -91,18 +94,23 @@ mod tests {
     }
 
     #[test]
-    fn the_payload_sizes_are_the_bundle_headers() {
-        let thesis = bundle_with(8, 3, "thesis.rkyv");
+    fn the_payload_sizes_are_those_of_the_system_the_bundle_header_names() {
+        let thesis = bundle_with("plank-block", (8, 3, 2), "thesis.rkyv");
         let p = payload_of(&thesis).unwrap();
         assert_eq!((p.state_len, p.input_len), (8, 3));
         // Every f64 of the state and the input is carried, in both messages.
         assert!(p.sample_bytes >= 8 * 8 + 3 * 8, "{p:?}");
         assert!(p.command_bytes >= 8 * 8 + 3 * 8, "{p:?}");
-        // A header naming sizes no system has is refused with those sizes,
-        // not read as the plank-block's.
-        let other = bundle_with(14, 6, "other.rkyv");
+        // A tripod header gives the tripod's StateSample<14, 6>.
+        let tripod = bundle_with("tripod", (14, 6, 3), "tripod.rkyv");
+        let p = payload_of(&tripod).unwrap();
+        assert_eq!((p.state_len, p.input_len), (14, 6));
+        assert!(p.sample_bytes >= 14 * 8 + 6 * 8, "{p:?}");
+        // A header whose sizes are not its system's is refused with both,
+        // not read as either system's.
+        let other = bundle_with("plank-block", (14, 6, 3), "other.rkyv");
         let e = payload_of(&other).unwrap_err().to_string();
-        assert!(e.contains("state length 14 and input length 6"), "{e}");
+        assert!(e.contains("nx=8 nu=3") && e.contains("nx=14 nu=6"), "{e}");
         std::fs::remove_dir_all(thesis.parent().unwrap()).unwrap();
     }
 }

@@ -30,7 +30,7 @@ use crate::pipeline::run::{ProcessArgs, RunArgs, default_run_id, role_command};
 use crate::pipeline::spawn::{Children, Restart, Waited};
 use refspread::transport::{
     Pacing, Role, Run, TimerFloor, allowed_cpus, default_out_dir, install_signal_handlers,
-    open_bundle, pin_to_cpu, remove_run_files, stop_requested, timer_floor, validate_run_id,
+    pin_to_cpu, remove_run_files, stop_requested, timer_floor, validate_run_id,
 };
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -87,9 +87,14 @@ pub struct SoakArgs {
     /// `realtime` (ticks on absolute deadlines at the control rate) or `lockstep`.
     #[arg(long, default_value = "realtime")]
     pub pacing: Pacing,
-    /// Built-in scenario (thesis, ground) or a scenario TOML file [default: thesis].
+    /// Built-in scenario (thesis, ground, tripod) or a scenario TOML file, of any registered
+    /// system [default: thesis].
     #[arg(long)]
     pub scenario: Option<String>,
+    /// The case whose scenario is soaked (its Bundle); each episode's perturbation is drawn
+    /// from --seed between the system's two seeded directions, whatever the case.
+    #[arg(long)]
+    pub case: Option<String>,
     /// Control rate [Hz] [default: the scenario's, 1000 for thesis].
     #[arg(long)]
     pub rate: Option<f64>,
@@ -128,7 +133,7 @@ pub struct SoakArgs {
     /// Seconds the processes wait for each other at start-up.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
-    /// Print one JSON object instead of the text summary (keys: ticks, lost, late, missed,
+    /// Print one JSON object instead of the text summary (keys: scenario, system, ticks, lost, late, missed,
     /// episodes {planned, completed, converged, not_tracking}, round_trip_us {p50, p99, max,
     /// ...}, rss_growth_kib {plant, controller, analyzer, launcher}, baseline, checks,
     /// interrupted, error, report: the path of soak.json with everything else), also when
@@ -246,6 +251,10 @@ pub struct Outcome {
     pub run_id: String,
     /// Output directory.
     pub out: PathBuf,
+    /// The scenario's name.
+    pub scenario: String,
+    /// Its registered system (`plank-block`, `tripod`).
+    pub system: &'static str,
     /// Control rate [Hz].
     pub rate_hz: f64,
     /// The CPU the hog spins on (`--stress`).
@@ -284,18 +293,15 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
     crate::output::ensure_dir(&out)?;
     let scenario = ScenarioArgs {
         scenario: args.scenario.clone(),
+        case: args.case.clone(),
         rate: args.rate,
         ..Default::default()
     }
     .resolve()?;
-    // The soak's loop is the plank-block's (issue 14).
-    scenario
-        .clone()
-        .into_plank_block(args.scenario.as_deref().unwrap_or("thesis"))?;
-    let bundle_path = PathBuf::from(prepare_bundle(&scenario, &out)?.path);
-    let (bundle, _) = open_bundle::<8, 3>(&bundle_path)?;
-    let rate_hz = bundle.rate_hz();
-    let ticks = u64::from(bundle.ticks());
+    let prepared = prepare_bundle(&scenario, &out)?;
+    let bundle_path = PathBuf::from(&prepared.path);
+    let rate_hz = prepared.rate_hz;
+    let ticks = u64::from(prepared.ticks);
     let period_ns = (1e9 / rate_hz).round() as u64;
     let episode_s = (ticks + 1) as f64 / rate_hz;
     let episodes = (args.duration.as_secs_f64() / episode_s).ceil().max(1.0);
@@ -376,6 +382,8 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         args: args.clone(),
         run_id: run_id.clone(),
         out: out.clone(),
+        scenario: scenario.name().to_owned(),
+        system: scenario.system().name(),
         rate_hz,
         episodes_planned: episodes,
         hog_cpu: args.stress.then_some(hog_cpu).flatten(),

@@ -159,6 +159,8 @@ pub fn soak_json(o: &Outcome) -> Value {
     });
     json!({
         "run_id": o.run_id,
+        "scenario": o.scenario,
+        "system": o.system,
         "pacing": o.args.pacing.as_str(),
         "rate_hz": o.rate_hz,
         "seed": o.args.seed,
@@ -460,6 +462,8 @@ pub fn summary_json(j: &Value, out: &Path) -> Value {
     };
     json!({
         "run_id": j["run_id"],
+        "scenario": j["scenario"],
+        "system": j["system"],
         "pacing": j["pacing"],
         "rate_hz": j["rate_hz"],
         "seed": j["seed"],

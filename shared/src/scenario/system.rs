@@ -186,11 +186,12 @@ pub const GENERIC_COMMANDS: &[&str] = &[
     "reproduce",
     "prepare",
     "run",
+    "latency",
+    "soak",
 ];
 
 /// The commands that take only a plank-block scenario.
-pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] =
-    &["compare-timestep", "latency", "soak", "timing", "replay"];
+pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] = &["compare-timestep", "timing", "replay"];
 
 /// `` `a`, `b` and `c` ``.
 fn list(names: &[&str]) -> String {
