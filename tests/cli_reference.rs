@@ -125,7 +125,7 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
     // check (probed with one bad flag it checks after loading the scenario).
     let out = dir.join("out");
     let out = out.to_str().unwrap();
-    let refusal = refspread(&["compare-timestep", "--scenario", "tripod"])
+    let refusal = refspread(&["timing", "--scenario", "tripod"])
         .refused(&["key system:", "plank-block"])
         .stderr;
     let (exist, missing) = refusal

@@ -118,3 +118,49 @@ fn compare_timestep_converges_to_the_event_based_drop_at_first_order() {
     assert_eq!(v["events"][0]["guard"].as_u64(), Some(1));
     assert_eq!(v["events"][0]["mode"].as_str(), Some("01"));
 }
+
+#[test]
+fn compare_timestep_refuses_the_tripod_naming_why_and_its_suggestion_runs_moreau_jean_for_it() {
+    // (F.5) is a plank-block state: the comparison has no tripod analogue.
+    refspread(&["compare-timestep", "--scenario", "tripod"]).refused(&[
+        "key system:",
+        "(F.5)",
+        "plank-block state",
+        "--engine timestep",
+    ]);
+    // The scheme is generic: for tcase2 at eps 0.1 Moreau-Jean sees the
+    // event-based impact sequence, foot 3 then feet 1 and 2 (0.4 ms apart,
+    // resolved by a 0.1 ms step). Open loop the body slides off the plank's
+    // end at 2.35 s: the plank is treated as unbounded.
+    let run = |engine: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "--scenario",
+            "tripod",
+            "--case",
+            "tcase2",
+            "--eps",
+            "0.1",
+            "--ignore-domain",
+            "--json",
+        ];
+        args.extend_from_slice(engine);
+        refspread(&args).ok().json()
+    };
+    let (ts, ev) = (run(&["--engine", "timestep", "--dt", "1e-4"]), run(&[]));
+    assert_eq!(ts["engine"].as_str(), Some("timestep"));
+    let (a, b) = (
+        ts["events"].as_array().unwrap(),
+        ev["events"].as_array().unwrap(),
+    );
+    assert_eq!(a.len(), 3, "{a:?}");
+    assert_eq!(b.len(), 3, "{b:?}");
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["guard"], y["guard"], "{a:?} vs {b:?}");
+        assert_eq!(x["mode"], y["mode"], "{a:?} vs {b:?}");
+        assert!(
+            (x["t"].as_f64().unwrap() - y["t"].as_f64().unwrap()).abs() < 2e-4,
+            "{a:?} vs {b:?}"
+        );
+    }
+}

@@ -82,12 +82,31 @@ fn closed_loop_rs_control_reduces_the_contact_error_of_tcase1() {
         refspread(&args).ok().json()
     };
     let e_r = |v: &Value, i: usize| v["samples"][i]["e_R_norm"].as_f64().unwrap();
+    let eps_z = |v: &Value, i: usize| {
+        nums(&v["samples"][i]["eps_z"])
+            .iter()
+            .map(|z| z * z)
+            .sum::<f64>()
+            .sqrt()
+    };
     let (open, closed) = (run("open"), run("closed"));
-    // Closed loop the error decays after the impacts and ends below the open
-    // loop's, which grows. (The per-mode bound exp(-(t - 1.2)) of
-    // docs/tripod.md does not hold for the norm at eps = 0.1: measured
-    // 4.77e-3 -> 2.19e-3 from 1.2 s to 3 s, a ratio of 0.46 against
-    // exp(-1.8) = 0.165; open question, written down in the issue note.)
+    // Closed loop the error decays after the impacts at the rate of the
+    // closed-loop linearization along the reference in mode 111, which the
+    // local model propagates (eps z, with the same contact gains): from 1.2 s
+    // to 3 s |eps z| falls by 0.463 and the plant's |e_R| by 0.460 at eps = 0.1
+    // (0.4627 at eps = 0.01: the gap is O(eps)). Not by exp(-1.8) = 0.165,
+    // the decoupled PD picture (slow roots beyond -kp/kd = -1/s): the body's
+    // x_l is coupled to the plank's phi (gravity along the tilted plank, the
+    // body's weight about the hinge), and x_l's error grows from 7.4e-4 to
+    // 1.8e-3 m while alpha's falls six-fold (docs/tripod.md).
+    let (measured, predicted) = (
+        e_r(&closed, 1) / e_r(&closed, 0),
+        eps_z(&closed, 1) / eps_z(&closed, 0),
+    );
+    assert!(
+        (measured - predicted).abs() <= 0.02 * predicted,
+        "|e_R| fell by {measured}, the closed-loop local model predicts {predicted}"
+    );
     assert!(
         e_r(&closed, 1) < e_r(&closed, 0),
         "closed: {} -> {}",

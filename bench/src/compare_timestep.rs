@@ -8,9 +8,10 @@ use serde_json::json;
 
 use crate::simulate::free::{self, ContactsArg};
 
-use crate::common::{ScenarioArg, load_scenario, prepare};
+use crate::common::{ScenarioArg, load_system_scenario, prepare};
 use crate::error::{CliError, sim_error};
 use crate::output::{g, num, print_json, table};
+use refspread::scenario::{Scenario, ScenarioError, SystemScenario};
 
 /// The initial state of (F.5): the block dropped from rest, rotated by 0.4 rad.
 pub const F5_X0: [f64; 8] = [0.8, 2.0, 0.4, -0.2, 0.0, 0.0, 0.0, 0.0];
@@ -73,7 +74,7 @@ impl CompareTimestepCmd {
                 )));
             }
         }
-        let scenario = load_scenario(&self.scenario.scenario, None)?;
+        let scenario = plank_block_drop(&self.scenario.scenario)?;
         let setup = prepare(&scenario)?;
         let x0 = SVector::<f64, 8>::from(F5_X0);
         let grid: Vec<f64> = (1..=150).map(|k| k as f64 * 0.01).collect();
@@ -168,5 +169,27 @@ impl CompareTimestepCmd {
             .collect();
         print!("{}", table(&["h [s]", "max |q_MJ - q_event|"], &er));
         Ok(())
+    }
+}
+
+/// The plank-block scenario `name`, or a one-line refusal naming `system`:
+/// the comparison is the thesis's (F.5) drop, whose `x0` is a plank-block
+/// state. The Moreau-Jean scheme itself is generic in the system
+/// (`simulate --engine timestep` runs it for the tripod).
+fn plank_block_drop(name: &str) -> Result<Scenario, CliError> {
+    match load_system_scenario(name, None)? {
+        SystemScenario::PlankBlock(s) => Ok(*s),
+        other => Err(ScenarioError::new(
+            name,
+            Some("system"),
+            format!(
+                "compare-timestep compares the engines on the thesis's open-loop drop (F.5), \
+                 whose x0 = (0.8, 2, 0.4, -0.2, 0, 0, 0, 0) is a plank-block state; system = {:?} \
+                 has no (F.5): run its Moreau-Jean scheme with `simulate --scenario {name} \
+                 --engine timestep` against `simulate --scenario {name}`",
+                other.system().name()
+            ),
+        )
+        .into()),
     }
 }
