@@ -1,6 +1,7 @@
 //! refspread functional core.
 pub mod bundle;
 pub mod control;
+pub mod design;
 pub mod homogenization;
 pub mod hybrid;
 pub mod math;

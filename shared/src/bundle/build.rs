@@ -82,7 +82,7 @@ where
             .map(|key| {
                 let seg = reference.segment(key).expect("listed key");
                 let (ticks, knots) = (n as usize + 1, m as usize + 1);
-                let has_gain = gains.gain(key, &seg.state(t0)).is_some();
+                let has_gain = gains.gain(key, t0, &seg.state(t0)).is_some();
                 let row = SegmentRecord::tick_row(NX, NU, has_gain);
                 let mut rec = SegmentRecord {
                     macro_index: key.macro_index,
@@ -98,7 +98,7 @@ where
                     rec.ticks.extend(seg.input(t).iter());
                     if has_gain {
                         let g = gains
-                            .gain(key, &a)
+                            .gain(key, t, &a)
                             .expect("a feedback segment has a gain at every tick");
                         flat(&g, &mut rec.ticks);
                     }

@@ -55,7 +55,7 @@ impl<'a, const NX: usize, const NU: usize> RsLaw<'a, NX, NU> {
     /// in segments without feedback).
     pub fn feedback(&self, key: SegmentKey, t: f64, x: &SVector<f64, NX>) -> SVector<f64, NU> {
         let alpha = self.reference.state(key, t);
-        match self.gains.and_then(|g| g.gain(key, &alpha)) {
+        match self.gains.and_then(|g| g.gain(key, t, &alpha)) {
             Some(k) => -(k * (x - alpha)),
             None => SVector::zeros(),
         }

@@ -71,7 +71,7 @@ where
         let lin = self
             .model
             .linearize(key.mode, &alpha, &self.reference.input(key, t));
-        let v = match self.feedback.and_then(|f| f.gain(key, &alpha)) {
+        let v = match self.feedback.and_then(|f| f.gain(key, t, &alpha)) {
             Some(k) => -(k * z),
             None => SVector::zeros(),
         };
