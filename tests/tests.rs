@@ -42,6 +42,7 @@
 //!   Bundle is refused naming both hashes
 
 mod cli_errors;
+mod cli_gains;
 mod cli_help;
 mod cli_jump_gains;
 mod cli_latency;

@@ -5,9 +5,12 @@
 //! ([`Cli`]), the dispatch and the exit codes (0 success, 1 internal
 //! failure, 2 refused input; see [`error`]).
 
+pub mod certify;
 pub mod common;
 pub mod compare_timestep;
+pub mod design_gains;
 pub mod error;
+pub mod gains_file;
 pub mod inprocess;
 pub mod jump_gains;
 pub mod latency;
@@ -67,6 +70,8 @@ pub enum Command {
     Reference(reference::ReferenceCmd),
     Simulate(simulate::SimulateCmd),
     JumpGains(jump_gains::JumpGainsCmd),
+    DesignGains(design_gains::DesignGainsCmd),
+    Certify(certify::CertifyCmd),
     Sweep(sweep::SweepCmd),
     CompareTimestep(compare_timestep::CompareTimestepCmd),
     Reproduce(reproduce::ReproduceCmd),
@@ -104,6 +109,8 @@ impl Cli {
             Command::Reference(c) => c.run(),
             Command::Simulate(c) => c.run(),
             Command::JumpGains(c) => c.run(),
+            Command::DesignGains(c) => c.run(),
+            Command::Certify(c) => c.run(),
             Command::Sweep(c) => c.run(),
             Command::CompareTimestep(c) => c.run(),
             Command::Reproduce(c) => c.run(),

@@ -27,6 +27,7 @@ use crate::common::{
     law, load_system_scenario, local_trajectory, sim_options, state_names,
 };
 use crate::error::{CliError, sim_error};
+use crate::gains_file::GainsArg;
 use crate::output::{Csv, ensure_dir, f, g, num, print_json, table, vec_json};
 
 pub mod free;
@@ -99,6 +100,8 @@ refspread simulate --case case1 --engine timestep --dt 1e-4  # Moreau-Jean (F.2)
 pub struct SimulateCmd {
     #[command(flatten)]
     scenario: ScenarioArg,
+    #[command(flatten)]
+    gains: GainsArg,
     /// Perturbation direction of Section 5.2 (default: the scenario's
     /// `perturbation.direction`, which for `thesis` is case1 (5.27)).
     #[arg(long, value_enum)]
@@ -233,17 +236,22 @@ impl<const NX: usize, const NU: usize> Run<NX, NU> {
 struct Simulate<'a> {
     cmd: &'a SimulateCmd,
     eps: f64,
+    /// The designed gains table to use instead of the hand gains.
+    gains: Option<PathBuf>,
 }
 
 impl SetupVisitor for Simulate<'_> {
     type Output = Result<(), CliError>;
     fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
         self,
-        setup: Setup<Y, NQ, NX, NC, NU>,
+        mut setup: Setup<Y, NQ, NX, NC, NU>,
     ) -> Self::Output
     where
         Y: System<NQ, NX, NC, NU>,
     {
+        if let Some(path) = &self.gains {
+            setup.designed = Some(crate::gains_file::load(&setup, path)?);
+        }
         self.cmd.simulate(&setup, self.eps)
     }
 }
@@ -314,7 +322,17 @@ impl SimulateCmd {
                 "--controller classic runs the pipeline's components: add --control sampled (the continuous law is the thesis's RS law)",
             ));
         }
-        prepare(&scenario, Simulate { cmd: self, eps })?
+        if self.gains.gains.is_some() && self.loop_ != SimLoop::Closed {
+            return Err(CliError::bad(
+                "--gains replaces the feedback gains: add --loop closed",
+            ));
+        }
+        // A scenario's `[control] gains` applies in closed loop only.
+        let gains = match self.loop_ {
+            SimLoop::Closed => self.gains.gains.clone().or(scenario.gains_file().cloned()),
+            _ => None,
+        };
+        prepare(&scenario, Simulate { cmd: self, eps, gains })?
     }
 
     /// The run on the prepared system.

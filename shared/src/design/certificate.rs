@@ -3,7 +3,7 @@
 //!
 //! * flow: `Vdot = z^T M z` with `M = Pdot + A_cl^T P + P A_cl`, `A_cl = A - B K`,
 //!   negative definite along each measurable segment, checked on a 1 ms
-//!   grid refined where the margin nears 0;
+//!   grid, refined 16-fold in the cells where the margin is nearest to 0;
 //! * jump: `G_s^T P(tau+) G_s - P(tau-)` negative semidefinite for each of
 //!   the `c!` sequences `s` (every cone).
 //!
@@ -35,8 +35,8 @@ use nalgebra::{DMatrix, SMatrix};
 pub const FLOW_GRID: f64 = 1e-3;
 /// Sub-points per grid cell where the margin is refined.
 pub const REFINE: usize = 16;
-/// Grid cells whose margin is above this [1/s] (nearing 0) are refined.
-pub const REFINE_BELOW: f64 = -0.05;
+/// The number of grid cells, those with the margins nearest to 0, refined.
+pub const REFINE_CELLS: usize = 8;
 /// Jump margins up to this (rounding of products of singular matrices) hold.
 pub const JUMP_TOL: f64 = 1e-9;
 
@@ -138,7 +138,11 @@ struct Segment<'a, const NX: usize, const NU: usize> {
 impl<const NX: usize, const NU: usize> Segment<'_, NX, NU> {
     /// `P` on the reduced coordinates at `t`, given `A_cl` there and
     /// (for the frozen candidate) at `t +- DELTA`.
-    fn p(&self, t: f64, a_cl: &dyn Fn(f64) -> SMatrix<f64, NX, NX>) -> (DMatrix<f64>, DMatrix<f64>) {
+    fn p(
+        &self,
+        t: f64,
+        a_cl: &dyn Fn(f64) -> SMatrix<f64, NX, NX>,
+    ) -> (DMatrix<f64>, DMatrix<f64>) {
         let c = &self.coordinates;
         match self.candidate {
             Candidate::Table(table) => {
@@ -170,8 +174,22 @@ where
 {
     let (t0, tf, tau) = (reference.t0, reference.tf, jumps.tau);
     let keys = [
-        (SegmentKey { macro_index: 0, mode: jumps.before }, t0, tau),
-        (SegmentKey { macro_index: 1, mode: jumps.after }, tau, tf),
+        (
+            SegmentKey {
+                macro_index: 0,
+                mode: jumps.before,
+            },
+            t0,
+            tau,
+        ),
+        (
+            SegmentKey {
+                macro_index: 1,
+                mode: jumps.after,
+            },
+            tau,
+            tf,
+        ),
     ];
     let label = |k: SegmentKey| k.mode.label(jumps.guards);
     let a_cl = |key: SegmentKey, t: f64| {
@@ -219,12 +237,15 @@ where
         let coarse: Vec<f64> = (0..n)
             .map(|j| consider(from + (j as f64 + 0.5) * cell, &mut worst))
             .collect();
-        let worst_cell = ((worst.1 - from) / cell).floor() as usize;
-        for (j, &m) in coarse.iter().enumerate() {
-            if m > REFINE_BELOW || j == worst_cell.min(n - 1) {
-                for i in 0..REFINE {
-                    consider(from + (j as f64 + i as f64 / REFINE as f64) * cell, &mut worst);
-                }
+        // Refine the cells nearest to 0: the REFINE_CELLS highest coarse margins.
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| coarse[b].total_cmp(&coarse[a]));
+        for &j in order.iter().take(REFINE_CELLS) {
+            for i in 0..=REFINE {
+                consider(
+                    from + (j as f64 + i as f64 / REFINE as f64) * cell,
+                    &mut worst,
+                );
             }
         }
         flow.push(FlowMargin {
@@ -267,7 +288,11 @@ where
             f.segment,
             f.worst_t,
             f.margin,
-            if f.definite { "" } else { " (P is not positive definite there)" }
+            if f.definite {
+                ""
+            } else {
+                " (P is not positive definite there)"
+            }
         )
     };
     let worst = match worst_jump {

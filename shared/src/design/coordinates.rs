@@ -38,9 +38,8 @@ impl<const NX: usize, const NU: usize> Coordinates<NX, NU> {
     where
         S: MechanicalSystem<NQ, NC, NU>,
     {
-        let mut inputs = SVector::<f64, NU>::from_fn(|j, _| {
-            if hand.row(j).amax() > 0.0 { 1.0 } else { 0.0 }
-        });
+        let mut inputs =
+            SVector::<f64, NU>::from_fn(|j, _| if hand.row(j).amax() > 0.0 { 1.0 } else { 0.0 });
         if inputs.sum() == 0.0 {
             inputs.fill(1.0);
         }

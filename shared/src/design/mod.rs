@@ -20,7 +20,7 @@ mod coordinates;
 mod riccati;
 mod setup;
 mod table;
-mod weights;
+pub(crate) mod weights;
 
 #[cfg(test)]
 mod tests;

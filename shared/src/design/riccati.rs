@@ -38,7 +38,9 @@ pub enum DesignError {
     #[error("segment {0} has no feedback in the scenario's [control]; nothing to design")]
     NoFeedback(String),
     /// The linearization or the Riccati solution is not finite.
-    #[error("the Riccati solution of segment {segment} is not finite at t = {t:.4} s (singular linearization?)")]
+    #[error(
+        "the Riccati solution of segment {segment} is not finite from t = {t:.4} s backward: the weights ask for gains too high for its 0.1 ms RK4 step (raise --r) or the linearization is singular there"
+    )]
     NotFinite {
         /// The segment's mode label.
         segment: String,
@@ -46,7 +48,9 @@ pub enum DesignError {
         t: f64,
     },
     /// The constrained directions of a contact mode move along the segment.
-    #[error("the constrained directions of mode {0} change along the reference; the reduced coordinates are fixed per segment")]
+    #[error(
+        "the constrained directions of mode {0} change along the reference; the reduced coordinates are fixed per segment"
+    )]
     MovingConstraints(String),
 }
 
@@ -153,8 +157,17 @@ where
             (pi * l.a * pi, pi * l.b)
         };
         let q = pi * weights.q_matrix() * pi;
-        let (times, p) = riccati_backward(lin, &q, &r_inv, from, to, &(pi * p_end * pi), KNOT_STEP, SUBSTEPS);
-        if let Some(j) = p.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        let (times, p) = riccati_backward(
+            lin,
+            &q,
+            &r_inv,
+            from,
+            to,
+            &(pi * p_end * pi),
+            KNOT_STEP,
+            SUBSTEPS,
+        );
+        if let Some(j) = p.iter().rposition(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(DesignError::NotFinite {
                 segment: label(key),
                 t: times[j],
@@ -164,7 +177,8 @@ where
             .iter()
             .zip(&p)
             .map(|(&t, p)| {
-                let l = model.linearize(key.mode, &reference.state(key, t), &reference.input(key, t));
+                let l =
+                    model.linearize(key.mode, &reference.state(key, t), &reference.input(key, t));
                 r_inv * (pi * l.b).transpose() * p
             })
             .collect();

@@ -23,8 +23,22 @@ where
 {
     let (r, j) = (&setup.reference, &setup.jump_gains);
     [
-        (SegmentKey { macro_index: 0, mode: j.before }, r.t0, j.tau),
-        (SegmentKey { macro_index: 1, mode: j.after }, j.tau, r.tf),
+        (
+            SegmentKey {
+                macro_index: 0,
+                mode: j.before,
+            },
+            r.t0,
+            j.tau,
+        ),
+        (
+            SegmentKey {
+                macro_index: 1,
+                mode: j.after,
+            },
+            j.tau,
+            r.tf,
+        ),
     ]
 }
 

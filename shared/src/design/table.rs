@@ -89,7 +89,12 @@ pub struct GainTable<const NX: usize, const NU: usize> {
 }
 
 impl<const NX: usize, const NU: usize> GainSchedule<NX, NU> for GainTable<NX, NU> {
-    fn gain(&self, key: SegmentKey, t: f64, _alpha: &SVector<f64, NX>) -> Option<SMatrix<f64, NU, NX>> {
+    fn gain(
+        &self,
+        key: SegmentKey,
+        t: f64,
+        _alpha: &SVector<f64, NX>,
+    ) -> Option<SMatrix<f64, NU, NX>> {
         self.segment(key).map(|s| s.k_at(t))
     }
 }
@@ -101,7 +106,9 @@ pub enum TableError {
     #[error("not a gains table ({0})")]
     Format(String),
     /// Designed for another scenario.
-    #[error("designed for scenario `{file}` (system {system}, design hash {file_hash:016x}), not for `{this}` (design hash {this_hash:016x}): the model or reference differ; run design-gains for this scenario")]
+    #[error(
+        "designed for scenario `{file}` (system {system}, design hash {file_hash:016x}), not for `{this}` (design hash {this_hash:016x}): the model or reference differ; run design-gains for this scenario"
+    )]
     Scenario {
         /// The file's scenario.
         file: String,
@@ -115,7 +122,9 @@ pub enum TableError {
         this_hash: u64,
     },
     /// A segment missing or not covering its part of `[t0, tf]`.
-    #[error("segment {segment} covers [{from}, {to}] s, but the horizon needs [{need_from}, {need_to}] s")]
+    #[error(
+        "segment {segment} covers [{from}, {to}] s, but the horizon needs [{need_from}, {need_to}] s"
+    )]
     Coverage {
         /// The segment's mode label.
         segment: String,
@@ -180,7 +189,9 @@ impl<const NX: usize, const NU: usize> GainTable<NX, NU> {
     /// The gains file (TOML; `guards` labels the modes).
     pub fn to_toml(&self, guards: usize) -> String {
         let row_major = |m: &[f64], rows: usize, cols: usize| -> Vec<f64> {
-            (0..rows * cols).map(|i| m[(i % cols) * rows + i / cols]).collect()
+            (0..rows * cols)
+                .map(|i| m[(i % cols) * rows + i / cols])
+                .collect()
         };
         let raw = RawTable {
             format: FORMAT.into(),
@@ -198,8 +209,14 @@ impl<const NX: usize, const NU: usize> GainTable<NX, NU> {
                     macro_index: s.key.macro_index,
                     mode: s.key.mode.label(guards),
                     t: s.times.clone(),
-                    k: s.k.iter().map(|k| row_major(k.as_slice(), NU, NX)).collect(),
-                    p: s.p.iter().map(|p| row_major(p.as_slice(), NX, NX)).collect(),
+                    k: s.k
+                        .iter()
+                        .map(|k| row_major(k.as_slice(), NU, NX))
+                        .collect(),
+                    p: s.p
+                        .iter()
+                        .map(|p| row_major(p.as_slice(), NX, NX))
+                        .collect(),
                 })
                 .collect(),
         };
@@ -208,15 +225,18 @@ impl<const NX: usize, const NU: usize> GainTable<NX, NU> {
 
     /// Parse a gains file.
     pub fn from_toml(text: &str) -> Result<Self, TableError> {
-        let raw: RawTable = toml::from_str(text).map_err(|e| {
-            TableError::Format(e.message().to_owned())
-        })?;
+        let raw: RawTable =
+            toml::from_str(text).map_err(|e| TableError::Format(e.message().to_owned()))?;
         let bad = |m: String| TableError::Format(m);
         if raw.format != FORMAT {
             return Err(bad(format!("format `{}`, expected `{FORMAT}`", raw.format)));
         }
-        let hash = u64::from_str_radix(&raw.design_hash, 16)
-            .map_err(|_| bad(format!("design_hash `{}` is not 16 hex digits", raw.design_hash)))?;
+        let hash = u64::from_str_radix(&raw.design_hash, 16).map_err(|_| {
+            bad(format!(
+                "design_hash `{}` is not 16 hex digits",
+                raw.design_hash
+            ))
+        })?;
         let weights = Weights::from_diagonals(&raw.q, &raw.r, &raw.qf)
             .map_err(|e| bad(format!("weights: {e}")))?;
         let mut segments = Vec::new();
@@ -230,22 +250,36 @@ impl<const NX: usize, const NU: usize> GainTable<NX, NU> {
                 )));
             }
             let matrix = |v: &Vec<f64>, rows: usize, cols: usize| {
-                (v.len() == rows * cols).then(|| {
-                    nalgebra::DMatrix::from_row_slice(rows, cols, v)
-                })
+                (v.len() == rows * cols).then(|| nalgebra::DMatrix::from_row_slice(rows, cols, v))
             };
-            let k = s
-                .k
-                .iter()
-                .map(|v| matrix(v, NU, NX).map(|m| SMatrix::<f64, NU, NX>::from_column_slice(m.as_slice())))
-                .collect::<Option<Vec<_>>>()
-                .ok_or_else(|| bad(format!("segment {}: k rows need {} entries", s.mode, NU * NX)))?;
-            let p = s
-                .p
-                .iter()
-                .map(|v| matrix(v, NX, NX).map(|m| SMatrix::<f64, NX, NX>::from_column_slice(m.as_slice())))
-                .collect::<Option<Vec<_>>>()
-                .ok_or_else(|| bad(format!("segment {}: p rows need {} entries", s.mode, NX * NX)))?;
+            let k =
+                s.k.iter()
+                    .map(|v| {
+                        matrix(v, NU, NX)
+                            .map(|m| SMatrix::<f64, NU, NX>::from_column_slice(m.as_slice()))
+                    })
+                    .collect::<Option<Vec<_>>>()
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "segment {}: k rows need {} entries",
+                            s.mode,
+                            NU * NX
+                        ))
+                    })?;
+            let p =
+                s.p.iter()
+                    .map(|v| {
+                        matrix(v, NX, NX)
+                            .map(|m| SMatrix::<f64, NX, NX>::from_column_slice(m.as_slice()))
+                    })
+                    .collect::<Option<Vec<_>>>()
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "segment {}: p rows need {} entries",
+                            s.mode,
+                            NX * NX
+                        ))
+                    })?;
             segments.push(GainSegment::new(
                 SegmentKey {
                     macro_index: s.macro_index,

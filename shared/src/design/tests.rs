@@ -1,11 +1,14 @@
-//! Tests of the gain design and the certificate.
+//! Tests of the gain design and the certificate on the plank-block.
 
 use super::*;
-use crate::control::RsLaw;
+use crate::control::{GainSchedule, RsLaw};
 use crate::scenario::{Case, Scenario};
 use crate::sim::{EventSimulator, SimOptions};
 use crate::study::{PlankBlockSetup, run_episode};
+use nalgebra::{DMatrix, SMatrix};
+use std::sync::OnceLock;
 
+/// The thesis scenario with the same `(kp, kd)` in free motion and contact.
 fn thesis(kp: f64, kd: f64) -> PlankBlockSetup {
     let mut sc = Scenario::builtin("thesis").unwrap();
     sc.control.free.kp = kp;
@@ -15,34 +18,205 @@ fn thesis(kp: f64, kd: f64) -> PlankBlockSetup {
     PlankBlockSetup::new(&sc).unwrap()
 }
 
-fn e_r(s: &PlankBlockSetup, gains: &dyn crate::control::GainSchedule<8, 3>, case: Case, times: &[f64]) -> (Vec<f64>, Option<String>) {
-    let mut sim = EventSimulator::new(s.model.clone(), SimOptions::default());
-    let mut law = RsLaw::new(&s.reference, gains, s.scenario.control.unspecified);
-    let ep = run_episode(&mut sim, &s.reference, &mut law, &s.initial_state(1.0, &case.direction()), times);
-    (ep.samples.iter().map(|x| x.e_r.norm()).collect(), ep.stopped.map(|e| e.to_string()))
+/// The K = 40 setup and the default design on it, computed once.
+fn designed() -> &'static (PlankBlockSetup, GainTable<8, 3>) {
+    static D: OnceLock<(PlankBlockSetup, GainTable<8, 3>)> = OnceLock::new();
+    D.get_or_init(|| {
+        let s = thesis(40.0, 40.0);
+        let t = design_table(&s, "thesis", &Weights::defaults(&s.reference)).unwrap();
+        (s, t)
+    })
+}
+
+/// `exp(m)` by scaling and squaring of the Taylor series (to rounding).
+fn expm(m: &DMatrix<f64>) -> DMatrix<f64> {
+    let norm = m.abs().row_sum().max();
+    let squarings = (norm / 0.25).log2().ceil().max(0.0) as i32;
+    let a = m / 2f64.powi(squarings);
+    let id = DMatrix::<f64>::identity(m.nrows(), m.ncols());
+    let (mut sum, mut term) = (id.clone(), id);
+    for j in 1..=24 {
+        term = &term * &a / j as f64;
+        sum += &term;
+    }
+    for _ in 0..squarings {
+        sum = &sum * &sum;
+    }
+    sum
 }
 
 #[test]
-fn explore() {
-    let s = thesis(40.0, 40.0);
-    let t = std::time::Instant::now();
+fn riccati_agrees_with_the_hamiltonian_exponential() {
+    // Frozen coefficients (the free-flight linearization at t0) make the
+    // Riccati equation exactly solvable: with the Hamiltonian
+    // H = [[A, -S], [-Q, -A^T]], S = B R^-1 B^T, one knot interval back
+    // [X; Y] = exp(-H h) [I; P(t + h)] and P(t) = Y X^-1.
+    let (s, _) = designed();
+    let key = crate::reference::SegmentKey {
+        macro_index: 0,
+        mode: crate::hybrid::Mode::FREE,
+    };
+    let t0 = s.reference.t0;
+    let l = s.model.linearize(
+        key.mode,
+        &s.reference.state(key, t0),
+        &s.reference.input(key, t0),
+    );
     let w = Weights::defaults(&s.reference);
-    eprintln!("weights {:?}", w);
-    let table = design_table(&s, "thesis", &w).unwrap();
-    eprintln!("design {:?}", t.elapsed());
-    for seg in &table.segments {
-        let mid = seg.times.len() / 2;
-        eprintln!("seg {:?} K(mid) = {:.2}", seg.key, seg.k[mid]);
-        eprintln!("K(start) = {:.2}", seg.k[0]);
+    let (q, r_inv) = (
+        w.q_matrix(),
+        SMatrix::<f64, 3, 3>::from_diagonal(&w.r.map(|r| 1.0 / r)),
+    );
+    let (times, p) = riccati_backward(
+        |_| (l.a, l.b),
+        &q,
+        &r_inv,
+        0.0,
+        1.0,
+        &w.qf_matrix(),
+        2e-3,
+        20,
+    );
+    let d = |m: &SMatrix<f64, 8, 8>| DMatrix::from_column_slice(8, 8, m.as_slice());
+    let sm = l.b * r_inv * l.b.transpose();
+    let mut h = DMatrix::<f64>::zeros(16, 16);
+    h.view_mut((0, 0), (8, 8)).copy_from(&d(&l.a));
+    h.view_mut((0, 8), (8, 8)).copy_from(&-d(&sm));
+    h.view_mut((8, 0), (8, 8)).copy_from(&-d(&q));
+    h.view_mut((8, 8), (8, 8)).copy_from(&-d(&l.a.transpose()));
+    let mut exact = d(&w.qf_matrix());
+    let mut worst = 0.0f64;
+    for k in (0..times.len() - 1).rev() {
+        let phi = expm(&(&h * -(times[k + 1] - times[k])));
+        let x = phi.view((0, 0), (8, 8)) + phi.view((0, 8), (8, 8)) * &exact;
+        let y = phi.view((8, 0), (8, 8)) + phi.view((8, 8), (8, 8)) * &exact;
+        exact = y * x.try_inverse().unwrap();
+        let diff = (d(&p[k]) - &exact).amax() / exact.amax();
+        assert!(diff.is_finite(), "knot {k}: {diff}");
+        worst = worst.max(diff);
     }
-    let t = std::time::Instant::now();
-    let c = certify_setup(&s, Some(&table));
-    eprintln!("cert {:?} {:?}", t.elapsed(), c);
-    let c = certify_setup(&s, None);
-    eprintln!("cert hand {:?}", c);
-    let times = [1.8, 3.0];
-    for case in [Case::Case1, Case::Case2, Case::Case3] {
-        eprintln!("{case:?} hand {:?}", e_r(&s, &s.gains, case, &times));
-        eprintln!("{case:?} lqr {:?}", e_r(&s, &table, case, &times));
+    eprintln!("Riccati RK4 vs exp(H h): max relative difference {worst:.2e}");
+    assert!(worst < 1e-8, "{worst:e}");
+}
+
+#[test]
+fn designed_gains_satisfy_the_jump_condition_in_every_cone_and_are_certified() {
+    let (s, table) = designed();
+    let c = certify_setup(s, Some(table));
+    eprintln!("{c:#?}");
+    assert_eq!(c.jump.len(), 2);
+    for j in &c.jump {
+        assert!(j.margin <= certificate::JUMP_TOL, "{j:?}");
     }
+    for f in &c.flow {
+        assert!(f.margin < 0.0 && f.definite, "{f:?}");
+    }
+    assert!(c.certified, "{}", c.worst);
+    // P(tau-) dominates each cone's G_s^T P(tau+) G_s directly, too.
+    let (ante, post) = (&table.segments[0], &table.segments[1]);
+    let tau = s.jump_gains.tau;
+    for sg in &s.jump_gains.sequences {
+        let gap = ante.p_at(tau) - sg.gain.transpose() * post.p_at(tau) * sg.gain;
+        assert!(gap.symmetric_eigenvalues().min() >= -1e-9 * ante.p_at(tau).amax());
+    }
+}
+
+#[test]
+fn a_negative_kd_fails_the_certificate_at_a_named_place() {
+    let bad = thesis(40.0, -5.0);
+    let c = certify_setup(&bad, None);
+    eprintln!("{c:#?}");
+    assert!(!c.certified);
+    assert!(
+        c.worst.contains("mode 00") || c.worst.contains("mode 11"),
+        "{}",
+        c.worst
+    );
+    assert!(c.flow.iter().any(|f| f.margin > 0.0));
+}
+
+/// `|e_R|` at `times` of the continuous RS law with `gains` at eps = 1, and
+/// whether the plant left the validity domain.
+fn tracking(
+    s: &PlankBlockSetup,
+    gains: &dyn GainSchedule<8, 3>,
+    case: Case,
+    times: &[f64],
+) -> (Vec<f64>, bool) {
+    let mut sim = EventSimulator::new(s.model.clone(), SimOptions::default());
+    let mut law = RsLaw::new(&s.reference, gains, s.scenario.control.unspecified);
+    let x0 = s.initial_state(1.0, &case.direction());
+    let ep = run_episode(&mut sim, &s.reference, &mut law, &x0, times);
+    (
+        ep.samples.iter().map(|x| x.e_r.norm()).collect(),
+        ep.stopped.is_some(),
+    )
+}
+
+#[test]
+fn designed_gains_track_case2_and_case3_better_than_k40() {
+    let (s, table) = designed();
+    for case in [Case::Case2, Case::Case3] {
+        let (hand, hand_off) = tracking(s, &s.gains, case, &[1.8, 3.0]);
+        let (lqr, lqr_off) = tracking(s, table, case, &[1.8, 3.0]);
+        eprintln!("{case:?}: K = 40 {hand:?} (left the plank: {hand_off}), designed {lqr:?}");
+        assert!(
+            !lqr_off && lqr.len() == 2,
+            "{case:?}: designed gains left the domain"
+        );
+        assert!(
+            hand_off || lqr[1] < hand[1],
+            "{case:?}: {lqr:?} vs {hand:?}"
+        );
+    }
+}
+
+#[test]
+fn the_gains_file_round_trips_and_refuses_another_scenario_or_a_short_table() {
+    let (s, table) = designed();
+    let text = table.to_toml(2);
+    let back = GainTable::<8, 3>::from_toml(&text).unwrap();
+    assert_eq!(&back, table, "bit-identical round trip");
+    assert!(check_table(s, "thesis", &back).is_ok());
+    // Another plank stiffness: another model, another design hash.
+    let mut other = Scenario::builtin("thesis").unwrap();
+    other.plank.stiffness *= 1.5;
+    let o = PlankBlockSetup::new(&other).unwrap();
+    let e = check_table(&o, "stiff", &back).unwrap_err().to_string();
+    assert!(
+        e.contains("designed for scenario `thesis`") && e.contains("`stiff`"),
+        "{e}"
+    );
+    // The gains and perturbation do not enter the hash.
+    let k400 = thesis(400.0, 400.0);
+    assert!(check_table(&k400, "k400", &back).is_ok());
+    // A table that stops short of tf.
+    let mut short = back.clone();
+    let post = &mut short.segments[1];
+    let n = post.times.len() - 10;
+    post.times.truncate(n);
+    post.k.truncate(n);
+    post.p.truncate(n);
+    let e = check_table(s, "thesis", &short).unwrap_err().to_string();
+    assert!(e.contains("segment 11") && e.contains("needs ["), "{e}");
+}
+
+#[test]
+fn weights_refuse_r_not_positive_definite_and_negative_q() {
+    let q = [1.0; 8];
+    assert!(matches!(
+        Weights::<8, 3>::from_diagonals(&q, &[1.0, 0.0, 1.0], &q),
+        Err(WeightsError::NotPositiveDefinite { index: 1, .. })
+    ));
+    let mut neg = q;
+    neg[3] = -1.0;
+    assert!(matches!(
+        Weights::<8, 3>::from_diagonals(&neg, &[1.0; 3], &q),
+        Err(WeightsError::Negative {
+            flag: "q",
+            index: 3,
+            ..
+        })
+    ));
+    assert!(Weights::<8, 3>::from_diagonals(&q, &[1.0; 3], &q).is_ok());
 }

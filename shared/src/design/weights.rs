@@ -6,10 +6,8 @@
 use crate::reference::ExtendedReference;
 use nalgebra::{SMatrix, SVector};
 
-/// The relative input weight of the default `R`: an input of the size of
-/// the largest feedforward costs `1/RHO_DEFAULT` times a state error of the
-/// size of the reference's largest excursion.
-pub const RHO_DEFAULT: f64 = 1e-4;
+/// The relative input weight of the default `R` (1: Bryson's rule as is).
+pub const RHO_DEFAULT: f64 = 1.0;
 
 /// Diagonal weights of the cost `z(tf)^T Q_f z(tf) + int z^T Q z + v^T R v dt`.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,7 +34,9 @@ pub enum WeightsError {
         got: usize,
     },
     /// `Q` or `Q_f` with a negative (or non-finite) entry.
-    #[error("--{flag}: entry {index} is {value}; Q and Q_f must be positive semidefinite (every diagonal entry >= 0)")]
+    #[error(
+        "--{flag}: entry {index} is {value}; Q and Q_f must be positive semidefinite (every diagonal entry >= 0)"
+    )]
     Negative {
         /// `q` or `qf`.
         flag: &'static str,
@@ -46,7 +46,9 @@ pub enum WeightsError {
         value: f64,
     },
     /// `R` with an entry that is not positive.
-    #[error("--r: entry {index} is {value}; R must be positive definite (every diagonal entry > 0)")]
+    #[error(
+        "--r: entry {index} is {value}; R must be positive definite (every diagonal entry > 0)"
+    )]
     NotPositiveDefinite {
         /// 0-based entry.
         index: usize,
@@ -58,24 +60,22 @@ pub enum WeightsError {
 impl<const NX: usize, const NU: usize> Weights<NX, NU> {
     /// The defaults: `Q = diag(1/c_q^2 (positions), 1/c_v^2 (velocities))`
     /// with `c_q` the reference's largest displacement from `alpha(t0)` and
-    /// `c_v` its largest speed (over every segment, sampled at 1 ms), `R =
+    /// `c_v` its largest speed (the nominal reference, sampled at 1 ms), `R =
     /// RHO_DEFAULT / c_u^2 I` with `c_u` the largest feedforward entry, and
     /// `Q_f = Q`.
     pub fn defaults(reference: &ExtendedReference<NX, NU>) -> Self {
         let nq = NX / 2;
         let (mut cq, mut cv, mut cu) = (0.0f64, 0.0f64, 0.0f64);
         let n = ((reference.tf - reference.t0) / 1e-3).ceil() as usize;
-        for key in reference.keys() {
-            let a0 = reference.state(key, reference.t0);
-            for j in 0..=n {
-                let t = reference.t0 + (reference.tf - reference.t0) * j as f64 / n as f64;
-                let (a, u) = (reference.state(key, t), reference.input(key, t));
-                for i in 0..nq {
-                    cq = cq.max((a[i] - a0[i]).abs());
-                    cv = cv.max(a[nq + i].abs());
-                }
-                cu = cu.max(u.amax());
+        let a0 = reference.nominal_state(reference.t0);
+        for j in 0..=n {
+            let t = reference.t0 + (reference.tf - reference.t0) * j as f64 / n as f64;
+            let (a, u) = (reference.nominal_state(t), reference.nominal_input(t));
+            for i in 0..nq {
+                cq = cq.max((a[i] - a0[i]).abs());
+                cv = cv.max(a[nq + i].abs());
             }
+            cu = cu.max(u.amax());
         }
         let floor = |c: f64| if c > 1e-9 { c } else { 1.0 };
         let q = SVector::from_fn(|i, _| {
@@ -103,11 +103,19 @@ impl<const NX: usize, const NU: usize> Weights<NX, NU> {
         take("r", r, NU)?;
         take("qf", qf, NX)?;
         for (flag, v) in [("q", q), ("qf", qf)] {
-            if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !(**x >= 0.0 && x.is_finite())) {
+            if let Some((index, &value)) = v
+                .iter()
+                .enumerate()
+                .find(|(_, x)| !(**x >= 0.0 && x.is_finite()))
+            {
                 return Err(WeightsError::Negative { flag, index, value });
             }
         }
-        if let Some((index, &value)) = r.iter().enumerate().find(|(_, x)| !(**x > 0.0 && x.is_finite())) {
+        if let Some((index, &value)) = r
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !(**x > 0.0 && x.is_finite()))
+        {
             return Err(WeightsError::NotPositiveDefinite { index, value });
         }
         Ok(Self {

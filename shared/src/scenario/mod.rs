@@ -91,6 +91,12 @@ pub struct Scenario {
     pub control: Control,
     /// Initial-state perturbation, (5.27).
     pub perturbation: Perturbation,
+    /// A designed gains table (`control.gains = "FILE"`, relative to the
+    /// scenario file's directory; `refspread design-gains`) used instead of
+    /// the hand gains by `simulate`. Not part of the canonical JSON or the
+    /// hash: the table carries its own design hash.
+    #[serde(skip)]
+    pub gains_file: Option<std::path::PathBuf>,
 }
 
 /// The mechanical model (`model = "plank-block" | "ground"`).

@@ -156,7 +156,7 @@ pub(super) fn parse(
         end,
     };
 
-    let control = match top.table(
+    let control_table = top.table(
         "control",
         &[
             "rate_hz",
@@ -164,8 +164,20 @@ pub(super) fn parse(
             "contact",
             "unspecified",
             "contact_mapping",
+            "gains",
         ],
-    )? {
+    )?;
+    // `control.gains`: a designed gains table, relative to the scenario's directory.
+    let gains_file = match &control_table {
+        Some(c) => c.string("gains")?.map(|g| {
+            std::path::Path::new(origin)
+                .parent()
+                .unwrap_or(std::path::Path::new(""))
+                .join(g)
+        }),
+        None => None,
+    };
+    let control = match control_table {
         None => DEFAULT_CONTROL,
         Some(c) => Control {
             rate_hz: c.number("rate_hz")?.unwrap_or(DEFAULT_CONTROL.rate_hz),
@@ -203,6 +215,7 @@ pub(super) fn parse(
         reference,
         control,
         perturbation,
+        gains_file,
     })
 }
 

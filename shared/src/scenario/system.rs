@@ -115,6 +115,15 @@ impl SystemScenario {
         }
     }
 
+    /// `[control] gains`: a designed gains table (plank-block scenarios;
+    /// the tripod's scenario has no such key).
+    pub fn gains_file(&self) -> Option<&std::path::PathBuf> {
+        match self {
+            Self::PlankBlock(s) => s.gains_file.as_ref(),
+            Self::Tripod(_) => None,
+        }
+    }
+
     /// The scenario's `name`.
     pub fn name(&self) -> &str {
         match self {

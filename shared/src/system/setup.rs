@@ -2,7 +2,7 @@
 
 use super::{PlankBlockSystem, System, TripodSystem};
 use crate::bundle::{BuildOptions, Bundle, build};
-use crate::control::RsLaw;
+use crate::control::{GainSchedule, RsLaw};
 use crate::homogenization::{EventGains, HomogenizationError, LocalModel};
 use crate::hybrid::HybridModel;
 use crate::reference::ExtendedReference;
@@ -54,6 +54,9 @@ where
     pub gains: Y::Gains,
     /// Jump gains of the nominal event.
     pub jump_gains: EventGains<NX>,
+    /// Designed gains (`crate::design`, `--gains FILE`) used instead of
+    /// [`Self::gains`] when present.
+    pub designed: Option<crate::design::GainTable<NX, NU>>,
 }
 
 /// The plank-block of a scenario with its reference, gains and jump gains.
@@ -78,6 +81,7 @@ where
             impact,
             gains,
             jump_gains,
+            designed: None,
         })
     }
 
@@ -87,6 +91,15 @@ where
         scenario: &Y::Scenario,
     ) -> Result<HybridModel<Y::Mechanics, NQ, NX, NC, NU>, SetupError> {
         Y::model(scenario)
+    }
+
+    /// The RS feedback gains in use: the designed table if there is one,
+    /// else the scenario's hand gains.
+    pub fn feedback(&self) -> &dyn GainSchedule<NX, NU> {
+        match &self.designed {
+            Some(t) => t,
+            None => &self.gains,
+        }
     }
 
     /// The control rate and unspecified-mode strategy of the scenario.
@@ -110,7 +123,7 @@ where
         build(
             &self.model,
             &self.reference,
-            &self.gains,
+            self.feedback(),
             std::slice::from_ref(&self.jump_gains),
             &options,
         )
@@ -132,7 +145,7 @@ where
             model: &self.model,
             reference: &self.reference,
             gains: std::slice::from_ref(&self.jump_gains),
-            feedback: if closed { Some(&self.gains) } else { None },
+            feedback: if closed { Some(self.feedback()) } else { None },
         }
     }
 
@@ -140,7 +153,7 @@ where
     /// feedforward alone (open loop) or with the feedback gains.
     pub fn law(&self, closed: bool) -> RsLaw<'_, NX, NU> {
         if closed {
-            RsLaw::new(&self.reference, &self.gains, self.control().unspecified)
+            RsLaw::new(&self.reference, self.feedback(), self.control().unspecified)
         } else {
             RsLaw::open_loop(&self.reference)
         }

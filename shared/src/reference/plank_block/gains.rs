@@ -79,7 +79,12 @@ impl PlankBlockGains {
 }
 
 impl GainSchedule<8, 3> for PlankBlockGains {
-    fn gain(&self, key: SegmentKey, _t: f64, alpha: &SVector<f64, 8>) -> Option<SMatrix<f64, 3, 8>> {
+    fn gain(
+        &self,
+        key: SegmentKey,
+        _t: f64,
+        alpha: &SVector<f64, 8>,
+    ) -> Option<SMatrix<f64, 3, 8>> {
         match key.mode {
             Mode::FREE => Some(self.free_gain(alpha[3])),
             m if m == Mode::full(2) => Some(self.contact_gain(alpha[0], alpha[3])),

@@ -82,7 +82,12 @@ impl TripodGains {
 }
 
 impl GainSchedule<14, 6> for TripodGains {
-    fn gain(&self, key: SegmentKey, _t: f64, alpha: &SVector<f64, 14>) -> Option<SMatrix<f64, 6, 14>> {
+    fn gain(
+        &self,
+        key: SegmentKey,
+        _t: f64,
+        alpha: &SVector<f64, 14>,
+    ) -> Option<SMatrix<f64, 6, 14>> {
         let q = alpha.fixed_rows::<7>(0).into_owned();
         match key.mode {
             Mode::FREE => Some(self.free_gain(&q)),

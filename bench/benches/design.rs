@@ -1,0 +1,40 @@
+//! Criterion benchmark of the gain design and the certificate (issue 16):
+//! targets 1 s for the plank-block, 5 s for the tripod. BENCHMARKS.md has
+//! the results; `cargo bench -p refspread-bench --bench design`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use refspread::design::{Weights, certify_setup, design_table};
+use refspread::scenario::{Scenario, SystemScenario};
+use refspread::study::{PlankBlockSetup, TripodSetup};
+use std::hint::black_box;
+
+fn all(c: &mut Criterion) {
+    let mut g = c.benchmark_group("design");
+    g.sample_size(10);
+    let pb = PlankBlockSetup::new(&Scenario::builtin("thesis").unwrap()).unwrap();
+    let w = Weights::defaults(&pb.reference);
+    g.bench_function("plank-block design + certify", |b| {
+        b.iter(|| {
+            let t = design_table(&pb, "thesis", &w).unwrap();
+            black_box(certify_setup(&pb, Some(&t)).certified)
+        })
+    });
+    g.bench_function("plank-block certify hand gains", |b| {
+        b.iter(|| black_box(certify_setup(&pb, None).certified))
+    });
+    let SystemScenario::Tripod(tripod) = SystemScenario::load("tripod").unwrap() else {
+        unreachable!("the built-in tripod scenario")
+    };
+    let tr = TripodSetup::new(&tripod).unwrap();
+    let wt = Weights::defaults(&tr.reference);
+    g.bench_function("tripod design + certify", |b| {
+        b.iter(|| {
+            let t = design_table(&tr, "tripod", &wt).unwrap();
+            black_box(certify_setup(&tr, Some(&t)).certified)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, all);
+criterion_main!(benches);
