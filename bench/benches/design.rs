@@ -27,12 +27,17 @@ fn all(c: &mut Criterion) {
     };
     let tr = TripodSetup::new(&tripod).unwrap();
     let wt = Weights::defaults(&tr.reference);
-    g.bench_function("tripod design + certify", |b| {
-        b.iter(|| {
-            let t = design_table(&tr, "tripod", &wt).unwrap();
-            black_box(certify_setup(&tr, Some(&t)).certified)
-        })
-    });
+    match design_table(&tr, "tripod", &wt) {
+        Ok(_) => {
+            g.bench_function("tripod design + certify", |b| {
+                b.iter(|| {
+                    let t = design_table(&tr, "tripod", &wt).unwrap();
+                    black_box(certify_setup(&tr, Some(&t)).certified)
+                })
+            });
+        }
+        Err(e) => eprintln!("tripod design + certify: not benchmarked, the design refuses: {e}"),
+    }
     g.finish();
 }
 

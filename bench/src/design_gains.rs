@@ -88,7 +88,8 @@ impl SetupVisitor for Run<'_> {
         Y: System<NQ, NX, NC, NU>,
     {
         let d = Weights::<NX, NU>::defaults(&setup.reference);
-        let pick = |v: &Option<Vec<f64>>, default: &[f64]| v.clone().unwrap_or(default.to_vec());
+        let pick =
+            |v: &Option<Vec<f64>>, default: &[f64]| v.clone().unwrap_or_else(|| default.to_vec());
         let qf_default = pick(&self.cmd.q, d.qf.as_slice());
         let weights = Weights::<NX, NU>::from_diagonals(
             &pick(&self.cmd.q, d.q.as_slice()),
