@@ -229,7 +229,7 @@ where
         let mut consider = |t: f64, worst: &mut (f64, f64, bool)| {
             let (m, d) = margin_at(t);
             definite &= d;
-            if !(m <= worst.0) {
+            if m.is_nan() || m > worst.0 {
                 *worst = (m, t, d);
             }
             m
