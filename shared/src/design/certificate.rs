@@ -3,7 +3,7 @@
 //!
 //! * flow: `Vdot = z^T M z` with `M = Pdot + A_cl^T P + P A_cl`, `A_cl = A - B K`,
 //!   negative definite along each measurable segment, checked on a 1 ms
-//!   grid, refined 16-fold in the cells where the margin is nearest to 0;
+//!   grid, refined 16-fold inside the cells where the margin is nearest to 0;
 //! * jump: `G_s^T P(tau+) G_s - P(tau-)` negative semidefinite for each of
 //!   the `c!` sequences `s` (every cone).
 //!
@@ -237,11 +237,14 @@ where
         let coarse: Vec<f64> = (0..n)
             .map(|j| consider(from + (j as f64 + 0.5) * cell, &mut worst))
             .collect();
-        // Refine the cells nearest to 0: the REFINE_CELLS highest coarse margins.
+        // Refine the cells nearest to 0 (the REFINE_CELLS highest coarse
+        // margins) inside the cell only: a segment's end point is the event
+        // tau, where P(tau-) is the jump bound (semidefinite, checked by the
+        // jump part), not a point of the flow.
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&a, &b| coarse[b].total_cmp(&coarse[a]));
         for &j in order.iter().take(REFINE_CELLS) {
-            for i in 0..=REFINE {
+            for i in 1..REFINE {
                 consider(
                     from + (j as f64 + i as f64 / REFINE as f64) * cell,
                     &mut worst,

@@ -25,8 +25,13 @@ pub const JUMP_BOUND: &str = "sum over sequences: P(tau-) = sum_s G_s^T P(tau+) 
 
 /// Knot spacing of the designed tables [s] (linear interpolation between knots).
 pub const KNOT_STEP: f64 = 2e-3;
-/// RK4 steps per knot interval (a step of 0.1 ms).
+/// RK4 steps per knot interval at least (a step of 0.1 ms).
 pub const SUBSTEPS: usize = 20;
+/// Step doubling accepts a knot interval when its `m`- and `2m`-step
+/// solutions differ by at most this relative to `|P|`.
+pub const DOUBLING_TOL: f64 = 1e-10;
+/// At most this many RK4 steps per knot interval.
+pub const MAX_SUBSTEPS: usize = 20_000;
 
 /// Why a design failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -39,7 +44,7 @@ pub enum DesignError {
     NoFeedback(String),
     /// The linearization or the Riccati solution is not finite.
     #[error(
-        "the Riccati solution of segment {segment} is not finite from t = {t:.4} s backward: the weights ask for gains too high for its 0.1 ms RK4 step (raise --r) or the linearization is singular there"
+        "the Riccati solution of segment {segment} is not finite from t = {t:.4} s backward: the weights ask for gains too high for its RK4 steps (raise --r) or the linearization is singular there"
     )]
     NotFinite {
         /// The segment's mode label.
@@ -55,9 +60,18 @@ pub enum DesignError {
 }
 
 /// `P(t)` at knots from `t_start` to `t_end` (ascending), by classical RK4
-/// backward from `P(t_end) = p_end`, `substeps` steps per knot interval of
-/// at most `knot_step`. `lin(t)` gives `(A(t), B(t))`; `s = B R^-1 B^T` is
-/// formed with `r_inv`.
+/// backward from `P(t_end) = p_end`, at least `substeps` steps per knot
+/// interval of at most `knot_step`. `lin(t)` gives `(A(t), B(t))`; `s = B
+/// R^-1 B^T` is formed with `r_inv`.
+///
+/// Backward from its terminal condition the solution first falls, within a
+/// millisecond, by orders of magnitude in some entries towards the
+/// closed loop's cost-to-go; a fixed 0.1 ms step left a relative error of
+/// 1e-8 (mode 00) and 4e-7 (mode 11) there against the exact solution of
+/// frozen coefficients. So the knot intervals from the terminal end are
+/// step-doubled (`m` and `2m` steps, `m` doubled until they agree to
+/// [`DOUBLING_TOL`] relative) until one is accepted at `substeps`; from
+/// there on the transient has passed and every interval takes `substeps`.
 #[allow(clippy::too_many_arguments)]
 pub fn riccati_backward<const NX: usize, const NU: usize, F>(
     mut lin: F,
@@ -73,11 +87,7 @@ where
     F: FnMut(f64) -> (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>),
 {
     let n = (((t_end - t_start) / knot_step).ceil() as usize).max(1);
-    let h = (t_end - t_start) / (n * substeps) as f64;
-    // dP/dt = -(A^T P + P A - P S P + Q).
-    let rate = |(a, s): &(SMatrix<f64, NX, NX>, SMatrix<f64, NX, NX>), p: &SMatrix<f64, NX, NX>| {
-        -(a.transpose() * p + p * a - p * s * p + q)
-    };
+    let knot_h = (t_end - t_start) / n as f64;
     let mut at = |t: f64| {
         let (a, b) = lin(t);
         (a, b * r_inv * b.transpose())
@@ -85,27 +95,69 @@ where
     let mut p = *p_end;
     let mut knots = vec![p];
     let mut times = vec![t_end];
-    let mut hi = at(t_end);
-    for j in (0..n * substeps).rev() {
-        let t1 = t_start + (j + 1) as f64 * h;
-        let t0 = t_start + j as f64 * h;
-        let mid = at(0.5 * (t0 + t1));
-        let lo = at(t0);
-        let k1 = rate(&hi, &p);
-        let k2 = rate(&mid, &(p - k1 * (0.5 * h)));
-        let k3 = rate(&mid, &(p - k2 * (0.5 * h)));
-        let k4 = rate(&lo, &(p - k3 * h));
-        p -= (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-        p = (p + p.transpose()) * 0.5;
-        hi = lo;
-        if j % substeps == 0 {
-            knots.push(p);
-            times.push(t0);
+    let (mut steps, mut transient) = (substeps, true);
+    for i in (0..n).rev() {
+        let (lo, hi) = (
+            t_start + i as f64 * knot_h,
+            t_start + (i + 1) as f64 * knot_h,
+        );
+        if transient {
+            loop {
+                let coarse = rk4_interval(&mut at, q, &p, lo, hi, steps);
+                let fine = rk4_interval(&mut at, q, &p, lo, hi, 2 * steps);
+                let err = (fine - coarse).amax() / fine.amax().max(f64::MIN_POSITIVE);
+                // NaN: not finite, left to the caller's check.
+                if !(err > DOUBLING_TOL) || 2 * steps > MAX_SUBSTEPS {
+                    p = fine;
+                    transient = steps > substeps;
+                    steps = (steps / 2).max(substeps);
+                    break;
+                }
+                steps *= 2;
+            }
+        } else {
+            p = rk4_interval(&mut at, q, &p, lo, hi, substeps);
         }
+        knots.push(p);
+        times.push(lo);
     }
     knots.reverse();
     times.reverse();
     (times, knots)
+}
+
+/// `P(lo)` from `P(hi) = p` by `steps` classical RK4 steps of
+/// `dP/dt = -(A^T P + P A - P S P + Q)`, `at(t) = (A(t), S(t))`.
+fn rk4_interval<const NX: usize, F>(
+    at: &mut F,
+    q: &SMatrix<f64, NX, NX>,
+    p: &SMatrix<f64, NX, NX>,
+    lo: f64,
+    hi: f64,
+    steps: usize,
+) -> SMatrix<f64, NX, NX>
+where
+    F: FnMut(f64) -> (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NX>),
+{
+    let rate = |(a, s): &(SMatrix<f64, NX, NX>, SMatrix<f64, NX, NX>), p: &SMatrix<f64, NX, NX>| {
+        -(a.transpose() * p + p * a - p * s * p + q)
+    };
+    let h = (hi - lo) / steps as f64;
+    let mut p = *p;
+    let mut upper = at(hi);
+    for j in (0..steps).rev() {
+        let (t0, t1) = (lo + j as f64 * h, lo + (j + 1) as f64 * h);
+        let mid = at(0.5 * (t0 + t1));
+        let lower = at(t0);
+        let k1 = rate(&upper, &p);
+        let k2 = rate(&mid, &(p - k1 * (0.5 * h)));
+        let k3 = rate(&mid, &(p - k2 * (0.5 * h)));
+        let k4 = rate(&lower, &(p - k3 * h));
+        p -= (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        p = (p + p.transpose()) * 0.5;
+        upper = lower;
+    }
+    p
 }
 
 /// Design the time-varying LQR gains of `reference` (one nominal event with

@@ -45,57 +45,99 @@ fn expm(m: &DMatrix<f64>) -> DMatrix<f64> {
     sum
 }
 
-#[test]
-fn riccati_agrees_with_the_hamiltonian_exponential() {
-    // Frozen coefficients (the free-flight linearization at t0) make the
-    // Riccati equation exactly solvable: with the Hamiltonian
-    // H = [[A, -S], [-Q, -A^T]], S = B R^-1 B^T, one knot interval back
-    // [X; Y] = exp(-H h) [I; P(t + h)] and P(t) = Y X^-1.
-    let (s, _) = designed();
-    let key = crate::reference::SegmentKey {
-        macro_index: 0,
-        mode: crate::hybrid::Mode::FREE,
-    };
-    let t0 = s.reference.t0;
-    let l = s.model.linearize(
-        key.mode,
-        &s.reference.state(key, t0),
-        &s.reference.input(key, t0),
-    );
-    let w = Weights::defaults(&s.reference);
-    let (q, r_inv) = (
-        w.q_matrix(),
-        SMatrix::<f64, 3, 3>::from_diagonal(&w.r.map(|r| 1.0 / r)),
-    );
+/// The largest relative difference between `riccati_backward` (RK4, the
+/// design's knots and steps) with the frozen `(A, B)` over `[0, span]` and
+/// the exact solution: with the Hamiltonian `H = [[A, -S], [-Q, -A^T]]`,
+/// `S = B R^-1 B^T`, one knot interval back `[X; Y] = exp(-H h) [I; P(t + h)]`
+/// and `P(t) = Y X^-1`.
+///
+/// `S` (~7e7: `R^-1 ~ c_u^2`) and `Q` (~0.3) differ by eight orders, so `H`
+/// is first balanced by `T = diag(I, c I)`, `c = sqrt(|Q| / |S|)`: the similar
+/// `T^-1 H T = [[A, -c S], [-Q / c, -A^T]]` has both off-diagonal blocks
+/// ~ `sqrt(|Q| |S|)` and propagates `P / c`. Unbalanced, `|H h| ~ 1e5` takes
+/// 19 squarings whose rounding, amplified by the Hamiltonian's unstable
+/// half, overflows `Y X^-1`.
+fn riccati_vs_exponential(
+    a: &SMatrix<f64, 8, 8>,
+    b: &SMatrix<f64, 8, 3>,
+    q: &SMatrix<f64, 8, 8>,
+    r_inv: &SMatrix<f64, 3, 3>,
+    p_end: &SMatrix<f64, 8, 8>,
+    span: f64,
+) -> f64 {
     let (times, p) = riccati_backward(
-        |_| (l.a, l.b),
-        &q,
-        &r_inv,
+        |_| (*a, *b),
+        q,
+        r_inv,
         0.0,
-        1.0,
-        &w.qf_matrix(),
-        2e-3,
-        20,
+        span,
+        p_end,
+        riccati::KNOT_STEP,
+        riccati::SUBSTEPS,
     );
     let d = |m: &SMatrix<f64, 8, 8>| DMatrix::from_column_slice(8, 8, m.as_slice());
-    let sm = l.b * r_inv * l.b.transpose();
+    let sm = b * r_inv * b.transpose();
+    let c = (q.amax() / sm.amax()).sqrt();
     let mut h = DMatrix::<f64>::zeros(16, 16);
-    h.view_mut((0, 0), (8, 8)).copy_from(&d(&l.a));
-    h.view_mut((0, 8), (8, 8)).copy_from(&-d(&sm));
-    h.view_mut((8, 0), (8, 8)).copy_from(&-d(&q));
-    h.view_mut((8, 8), (8, 8)).copy_from(&-d(&l.a.transpose()));
-    let mut exact = d(&w.qf_matrix());
+    h.view_mut((0, 0), (8, 8)).copy_from(&d(a));
+    h.view_mut((0, 8), (8, 8)).copy_from(&(-d(&sm) * c));
+    h.view_mut((8, 0), (8, 8)).copy_from(&(-d(q) / c));
+    h.view_mut((8, 8), (8, 8)).copy_from(&-d(&a.transpose()));
+    let mut exact = d(p_end) / c;
     let mut worst = 0.0f64;
     for k in (0..times.len() - 1).rev() {
         let phi = expm(&(&h * -(times[k + 1] - times[k])));
         let x = phi.view((0, 0), (8, 8)) + phi.view((0, 8), (8, 8)) * &exact;
         let y = phi.view((8, 0), (8, 8)) + phi.view((8, 8), (8, 8)) * &exact;
         exact = y * x.try_inverse().unwrap();
-        let diff = (d(&p[k]) - &exact).amax() / exact.amax();
+        let diff = (d(&p[k]) - &exact * c).amax() / (&exact * c).amax();
         assert!(diff.is_finite(), "knot {k}: {diff}");
         worst = worst.max(diff);
     }
-    eprintln!("Riccati RK4 vs exp(H h): max relative difference {worst:.2e}");
+    worst
+}
+
+#[test]
+fn riccati_agrees_with_the_hamiltonian_exponential() {
+    // Frozen coefficients make the Riccati equation exactly solvable. Each
+    // segment in the design's own regime: its mode's linearization (at the
+    // segment's start) on its coordinates, and its terminal condition (the
+    // post segment from Q_f on the reduced coordinates of mode 11, the
+    // ante segment from the jump bound P(tau-)).
+    let (s, table) = designed();
+    let w = Weights::defaults(&s.reference);
+    let tau = s.jump_gains.tau;
+    let mut worst = 0.0f64;
+    for (seg, from, p_end) in [
+        (
+            &table.segments[0],
+            s.reference.t0,
+            table.segments[0].p_at(tau),
+        ),
+        (&table.segments[1], tau, w.qf_matrix()),
+    ] {
+        let key = seg.key;
+        let alpha = s.reference.state(key, from);
+        let hand = s.gains.gain(key, from, &alpha).unwrap();
+        let c = Coordinates::of(&s.model, key.mode, &alpha, &hand);
+        let pi = c.projector;
+        let l = s
+            .model
+            .linearize(key.mode, &alpha, &s.reference.input(key, from));
+        let diff = riccati_vs_exponential(
+            &(pi * l.a * pi),
+            &(pi * l.b),
+            &(pi * w.q_matrix() * pi),
+            &c.input_weight_inverse(&w.r),
+            &(pi * p_end * pi),
+            1.0,
+        );
+        eprintln!(
+            "segment {}: Riccati RK4 vs exp(H h), max relative difference {diff:.2e}",
+            key.mode.label(2)
+        );
+        worst = worst.max(diff);
+    }
     assert!(worst < 1e-8, "{worst:e}");
 }
 
