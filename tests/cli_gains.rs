@@ -97,3 +97,30 @@ fn bad_weights_and_foreign_or_short_tables_are_refused_in_one_line() {
     .refused(&["--gains", "segment 11", "needs ["]);
     refspread(&["certify", "--gains", "no/such/gains.toml"]).refused(&["--gains", "cannot read"]);
 }
+
+#[test]
+fn prepare_and_run_carry_the_designed_gains_in_the_bundle() {
+    let dir = scratch("gains-bundle");
+    let gains = dir.join("gains.toml").to_string_lossy().into_owned();
+    refspread(&["design-gains", "--out", &gains]).ok();
+    let out = |name: &str| dir.join(name).to_string_lossy().into_owned();
+    let (hand_dir, designed_dir) = (out("hand"), out("designed"));
+    let hand = refspread(&["prepare", "--out", &hand_dir, "--json"])
+        .ok()
+        .json();
+    let designed = refspread(&["prepare", "--gains", &gains, "--out", &designed_dir, "--json"])
+        .ok()
+        .json();
+    // The same scenario (hash), other per-tick gains (content).
+    assert_eq!(hand["scenario_hash"], designed["scenario_hash"]);
+    assert_ne!(hand["content_hash"], designed["content_hash"], "{designed}");
+    // A given Bundle already carries its gains.
+    refspread(&[
+        "run",
+        "--bundle",
+        designed["path"].as_str().unwrap(),
+        "--gains",
+        &gains,
+    ])
+    .refused(&["--gains", "already carries its gains"]);
+}

@@ -2,6 +2,7 @@
 //! every process can memory-map it.
 
 use crate::error::CliError;
+use crate::gains_file::GainsArg;
 use refspread::bundle::{LoadedBundle, bundle_file_name};
 use refspread::scenario::SystemScenario;
 use refspread::system::{Setup, SetupVisitor, System, prepare};
@@ -27,6 +28,8 @@ pub struct ScenarioArgs {
     /// scenario's, 1000 for thesis].
     #[arg(long)]
     pub rate: Option<f64>,
+    #[command(flatten)]
+    pub gains: GainsArg,
 }
 
 impl ScenarioArgs {
@@ -56,9 +59,14 @@ impl ScenarioArgs {
         let s = s
             .with_overrides(self.case.as_deref(), self.eps, self.rate)
             .map_err(|e| CliError::bad(format!("--case: {e} for scenario {name}")))?;
-        // Validate the modified scenario like a file.
-        system_scenario_from_json(&s.canonical_json(), name)
-            .map_err(|e| CliError::bad(format!("{e} (after applying --case/--eps/--rate)")))
+        // Validate the modified scenario like a file (its canonical JSON has
+        // no `[control] gains`: a gains table is not part of the scenario's hash).
+        let mut valid = system_scenario_from_json(&s.canonical_json(), name)
+            .map_err(|e| CliError::bad(format!("{e} (after applying --case/--eps/--rate)")))?;
+        if let (SystemScenario::PlankBlock(v), Some(g)) = (&mut valid, s.gains_file()) {
+            v.gains_file = Some(g.clone());
+        }
+        Ok(valid)
     }
 }
 
@@ -92,18 +100,33 @@ pub struct Prepared {
     pub scenario: String,
 }
 
-/// Design everything for `scenario` and write its Bundle into `dir`.
+/// Design everything for `scenario` and write its Bundle into `dir`, with
+/// the feedback gains of the scenario's `[control] gains` table if it has one.
 pub fn prepare_bundle(scenario: &SystemScenario, dir: &Path) -> Result<Prepared, CliError> {
-    struct Write<'a>(&'a Path, String);
+    prepare_bundle_with(scenario, None, dir)
+}
+
+/// [`prepare_bundle`], with the designed gains table `gains` (`--gains FILE`)
+/// instead of the scenario's, if given: the Bundle then carries `K(t)` of
+/// the table per tick (the controller reads its gains from the Bundle).
+pub fn prepare_bundle_with(
+    scenario: &SystemScenario,
+    gains: Option<&Path>,
+    dir: &Path,
+) -> Result<Prepared, CliError> {
+    struct Write<'a>(&'a Path, String, Option<&'a Path>);
     impl SetupVisitor for Write<'_> {
         type Output = Result<Prepared, CliError>;
         fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
             self,
-            setup: Setup<Y, NQ, NX, NC, NU>,
+            mut setup: Setup<Y, NQ, NX, NC, NU>,
         ) -> Self::Output
         where
             Y: System<NQ, NX, NC, NU>,
         {
+            if let Some(g) = self.2 {
+                setup.designed = Some(crate::gains_file::load(&setup, g)?);
+            }
             let path = self.0.join(bundle_file_name(Y::hash64(&setup.scenario)));
             setup
                 .bundle()
@@ -121,14 +144,15 @@ pub fn prepare_bundle(scenario: &SystemScenario, dir: &Path) -> Result<Prepared,
             })
         }
     }
-    prepare(scenario, Write(dir, scenario.name().to_owned()))
+    let gains = gains.or(scenario.gains_file().map(PathBuf::as_path));
+    prepare(scenario, Write(dir, scenario.name().to_owned(), gains))
         .map_err(|e| CliError::bad(e.to_string()))?
 }
 
 /// `refspread prepare`: write the Bundle, print its path and hashes.
 pub fn main(args: &PrepareArgs) -> Result<(), CliError> {
     let scenario = args.scenario.resolve()?;
-    let p = prepare_bundle(&scenario, &args.out)?;
+    let p = prepare_bundle_with(&scenario, args.scenario.gains.gains.as_deref(), &args.out)?;
     if args.json {
         println!(
             "{}",

@@ -17,7 +17,7 @@
 //!    in-process direct run of the same scenario; print the latency table
 //!    and the science summary, or one JSON object (`--json`).
 
-use super::prepare::{ScenarioArgs, prepare_bundle};
+use super::prepare::{ScenarioArgs, prepare_bundle_with};
 use super::report::{
     ScenarioSummary, add_reliability, compare_with_in_process, read_plant_trace, read_run_files,
     run_json, run_text,
@@ -233,6 +233,12 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     // The Bundle.
     let bundle_path = match &args.bundle {
         Some(p) => {
+            if args.scenario.gains.gains.is_some() {
+                return Err(CliError::bad(format!(
+                    "--gains: the Bundle {} already carries its gains; drop --gains, or --bundle to build one (or `refspread prepare --gains FILE`)",
+                    p.display()
+                )));
+            }
             if args.scenario.any() {
                 let wanted = args.scenario.resolve()?.hash64();
                 let got = BundleFile::open(p)
@@ -250,7 +256,7 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
         }
         None => {
             let scenario = args.scenario.resolve()?;
-            PathBuf::from(prepare_bundle(&scenario, &out)?.path)
+            PathBuf::from(prepare_bundle_with(&scenario, args.scenario.gains.gains.as_deref(), &out)?.path)
         }
     };
     with_bundle(

@@ -115,7 +115,7 @@ fn extremes(m: &DMatrix<f64>) -> (f64, f64) {
 /// The normalized flow margin of `(P, M)`: `lambda_max(M) / lambda_max(P)`
 /// when `P` is positive definite, else the larger of `lambda_max(M)` and
 /// `-lambda_min(P)` over `|P|` (positive).
-fn flow_margin(p: &DMatrix<f64>, m: &DMatrix<f64>) -> (f64, bool) {
+pub(super) fn flow_margin(p: &DMatrix<f64>, m: &DMatrix<f64>) -> (f64, bool) {
     let (pmin, pmax) = extremes(p);
     let (_, mmax) = extremes(m);
     if !(pmin.is_finite() && mmax.is_finite()) {

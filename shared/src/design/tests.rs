@@ -177,6 +177,26 @@ fn a_negative_kd_fails_the_certificate_at_a_named_place() {
     assert!(c.flow.iter().any(|f| f.margin > 0.0));
 }
 
+#[test]
+fn a_decreasing_but_indefinite_v_is_not_a_flow_certificate() {
+    // V = z^T P z with P = diag(1, -1) and Vdot = z^T M z, M = -I: V
+    // decreases along every solution, but it is unbounded below, so z may
+    // grow along the second axis. lambda_max(M) / lambda_max(P) = -1 would
+    // pass; only the definiteness check fails it. (A saddle hand gain, kp =
+    // -40, is no sharper test: its frozen-Lyapunov M is not negative
+    // definite either, the flow margin stays +92 /s without the check.)
+    let p = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, -1.0]));
+    let m = -DMatrix::<f64>::identity(2, 2);
+    let (margin, definite) = certificate::flow_margin(&p, &m);
+    assert!(margin > 0.0, "{margin}");
+    assert!(!definite);
+    // The same M with a positive definite P holds, with margin -1 / 2.
+    let p = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 2.0]));
+    let (margin, definite) = certificate::flow_margin(&p, &m);
+    assert!(definite);
+    assert!((margin + 0.5).abs() < 1e-15, "{margin}");
+}
+
 /// `|e_R|` at `times` of the continuous RS law with `gains` at eps = 1, and
 /// whether the plant left the validity domain.
 fn tracking(
