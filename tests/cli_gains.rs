@@ -96,6 +96,10 @@ fn bad_weights_and_foreign_or_short_tables_are_refused_in_one_line() {
     ])
     .refused(&["--gains", "segment 11", "needs ["]);
     refspread(&["certify", "--gains", "no/such/gains.toml"]).refused(&["--gains", "cannot read"]);
+    refspread(&["design-gains", "--scenario", "tripod", "--out", &out])
+        .refused(&["--scenario tripod", "plank-block only"]);
+    refspread(&["certify", "--scenario", "tripod"])
+        .refused(&["--scenario tripod", "plank-block only"]);
 }
 
 #[test]
@@ -108,9 +112,16 @@ fn prepare_and_run_carry_the_designed_gains_in_the_bundle() {
     let hand = refspread(&["prepare", "--out", &hand_dir, "--json"])
         .ok()
         .json();
-    let designed = refspread(&["prepare", "--gains", &gains, "--out", &designed_dir, "--json"])
-        .ok()
-        .json();
+    let designed = refspread(&[
+        "prepare",
+        "--gains",
+        &gains,
+        "--out",
+        &designed_dir,
+        "--json",
+    ])
+    .ok()
+    .json();
     // The same scenario (hash), other per-tick gains (content).
     assert_eq!(hand["scenario_hash"], designed["scenario_hash"]);
     assert_ne!(hand["content_hash"], designed["content_hash"], "{designed}");

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use refspread::design::{GainTable, check_table};
-use refspread::system::{Setup, System};
+use refspread::scenario::SystemScenario;
+use refspread::system::{Setup, System, SystemId};
 
 use crate::error::CliError;
 
@@ -34,4 +35,18 @@ where
     let table = GainTable::from_toml(&text).map_err(|e| bad(&e))?;
     check_table(setup, Y::name(&setup.scenario), &table).map_err(|e| bad(&e))?;
     Ok(table)
+}
+
+/// Refuse a scenario of a system the gain design does not handle yet: the
+/// tripod's Riccati solution is not finite with the default weights and its
+/// hand gains have no finite frozen-Lyapunov `P` (docs/gains.md).
+pub fn designed_system(cmd: &str, scenario: &SystemScenario) -> Result<(), CliError> {
+    match scenario.system() {
+        SystemId::PlankBlock => Ok(()),
+        other => Err(CliError::bad(format!(
+            "--scenario {}: {cmd} handles the plank-block only; the {} is not designed or certified yet (docs/gains.md)",
+            scenario.name(),
+            other.name()
+        ))),
+    }
 }

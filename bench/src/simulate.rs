@@ -332,7 +332,14 @@ impl SimulateCmd {
             SimLoop::Closed => self.gains.gains.clone().or(scenario.gains_file().cloned()),
             _ => None,
         };
-        prepare(&scenario, Simulate { cmd: self, eps, gains })?
+        prepare(
+            &scenario,
+            Simulate {
+                cmd: self,
+                eps,
+                gains,
+            },
+        )?
     }
 
     /// The run on the prepared system.

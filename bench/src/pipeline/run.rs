@@ -256,7 +256,9 @@ pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
         }
         None => {
             let scenario = args.scenario.resolve()?;
-            PathBuf::from(prepare_bundle_with(&scenario, args.scenario.gains.gains.as_deref(), &out)?.path)
+            PathBuf::from(
+                prepare_bundle_with(&scenario, args.scenario.gains.gains.as_deref(), &out)?.path,
+            )
         }
     };
     with_bundle(
