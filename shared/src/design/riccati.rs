@@ -107,7 +107,7 @@ where
                 let fine = rk4_interval(&mut at, q, &p, lo, hi, 2 * steps);
                 let err = (fine - coarse).amax() / fine.amax().max(f64::MIN_POSITIVE);
                 // NaN: not finite, left to the caller's check.
-                if !(err > DOUBLING_TOL) || 2 * steps > MAX_SUBSTEPS {
+                if err.is_nan() || err <= DOUBLING_TOL || 2 * steps > MAX_SUBSTEPS {
                     p = fine;
                     transient = steps > substeps;
                     steps = (steps / 2).max(substeps);
