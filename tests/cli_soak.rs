@@ -311,21 +311,7 @@ fn a_lockstep_soak_computes_what_the_in_process_run_of_each_episode_computes() {
             &format!("episode-{}", i + 1),
             &[("direction =", &direction), ("eps =", &eps)],
         );
-        let sim = refspread(&[
-            "simulate",
-            "--scenario",
-            &file,
-            "--control",
-            "sampled",
-            "--loop",
-            "closed",
-            "--times",
-            "3.0",
-            "--json",
-        ])
-        .ok()
-        .json();
-        let in_process = sim["samples"][0]["e_R_norm"].as_f64().unwrap();
+        let in_process = sampled_closed_loop_e_r_at_3s(&file);
         let soaked = e["e_R_final"].as_f64().unwrap();
         assert!(
             (soaked - in_process).abs() <= 1e-12 * in_process,
@@ -392,21 +378,7 @@ fn a_lockstep_tripod_soak_draws_the_tripods_perturbations_and_computes_its_in_pr
             ("eps =", &format!("eps = {}", p["eps"])),
         ],
     );
-    let sim = refspread(&[
-        "simulate",
-        "--scenario",
-        &file,
-        "--control",
-        "sampled",
-        "--loop",
-        "closed",
-        "--times",
-        "3.0",
-        "--json",
-    ])
-    .ok()
-    .json();
-    let in_process = sim["samples"][0]["e_R_norm"].as_f64().unwrap();
+    let in_process = sampled_closed_loop_e_r_at_3s(&file);
     let e = &j["episodes"]["list"][0];
     let soaked = e["e_R_final"].as_f64().unwrap();
     assert!(
@@ -495,4 +467,24 @@ fn a_bad_duration_is_refused_in_one_line() {
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert_eq!(r.stderr.trim().lines().count(), 1, "{}", r.stderr);
     assert!(r.stderr.contains("--duration"), "{}", r.stderr);
+}
+
+/// `|e_R|(3 s)` of `simulate --scenario FILE --control sampled --loop closed`:
+/// what a soak episode of that scenario file must end with.
+fn sampled_closed_loop_e_r_at_3s(file: &str) -> f64 {
+    let sim = refspread(&[
+        "simulate",
+        "--scenario",
+        file,
+        "--control",
+        "sampled",
+        "--loop",
+        "closed",
+        "--times",
+        "3.0",
+        "--json",
+    ])
+    .ok()
+    .json();
+    sim["samples"][0]["e_R_norm"].as_f64().unwrap()
 }

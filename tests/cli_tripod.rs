@@ -59,27 +59,15 @@ fn tcase2_lands_foot_3_first_then_feet_1_and_2_at_the_times_the_cone_predicts() 
 
 #[test]
 fn closed_loop_rs_control_reduces_the_contact_error_of_tcase1() {
+    // Open loop the body drifts off the plank's left end (x = -0.007 m
+    // at 2.31 s): the plank is treated as unbounded to see the drift.
     let run = |l: &str| {
-        let mut args = vec![
-            "simulate",
-            "--scenario",
-            "tripod",
-            "--case",
-            "tcase1",
-            "--eps",
-            "0.1",
-            "--loop",
-            l,
-            "--times",
-            "1.2,3",
-            "--json",
-        ];
-        // Open loop the body drifts off the plank's left end (x = -0.007 m
-        // at 2.31 s): the plank is treated as unbounded to see the drift.
-        if l == "open" {
-            args.push("--ignore-domain");
-        }
-        refspread(&args).ok().json()
+        let extra: &[&str] = if l == "open" {
+            &["--ignore-domain"]
+        } else {
+            &[]
+        };
+        simulate_tcase1(l, "1.2,3", extra)
     };
     let e_r = |v: &Value, i: usize| v["samples"][i]["e_R_norm"].as_f64().unwrap();
     let eps_z = |v: &Value, i: usize| {
@@ -234,9 +222,9 @@ fn reproduce_of_the_tripod_draws_the_impact_timeline_the_cone_predicts() {
     }
 }
 
-/// The states of `simulate --scenario tripod --case tcase1 --eps 0.1 --loop
-/// closed --times <times>`, with `extra`.
-fn closed_loop_states(times: &str, extra: &[&str]) -> Vec<Vec<f64>> {
+/// `simulate --scenario tripod --case tcase1 --eps 0.1 --loop <l> --times
+/// <times> --json`, with `extra`.
+fn simulate_tcase1(l: &str, times: &str, extra: &[&str]) -> Value {
     let mut args = vec![
         "simulate",
         "--scenario",
@@ -246,14 +234,18 @@ fn closed_loop_states(times: &str, extra: &[&str]) -> Vec<Vec<f64>> {
         "--eps",
         "0.1",
         "--loop",
-        "closed",
+        l,
         "--times",
         times,
         "--json",
     ];
     args.extend_from_slice(extra);
-    let v = refspread(&args).ok().json();
-    v["samples"]
+    refspread(&args).ok().json()
+}
+
+/// The closed-loop states of [`simulate_tcase1`] at `times`.
+fn closed_loop_states(times: &str, extra: &[&str]) -> Vec<Vec<f64>> {
+    simulate_tcase1("closed", times, extra)["samples"]
         .as_array()
         .expect("samples")
         .iter()
