@@ -130,7 +130,10 @@ impl<'a, R: Record> Run<'a, R> {
         Some(Run {
             plant: self.plant.fork_as(kind),
             controller: self.controller.fork_as(kind)?,
-            ..self.clone()
+            feed: self.feed.clone(),
+            sample: self.sample,
+            record: self.record.clone(),
+            stopped: self.stopped.clone(),
         })
     }
 
