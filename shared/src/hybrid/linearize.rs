@@ -4,7 +4,7 @@
 //! implicit function theorem for the constrained dynamics.
 
 use super::{HybridModel, Mode};
-use crate::math::{SpdFactor, lift};
+use crate::math::lift;
 use crate::model::MechanicalSystem;
 use nalgebra::{Const, SMatrix, SVector, U1};
 use num_dual::{Derivative, DualSVec64};
@@ -74,33 +74,44 @@ where
         x: &SVector<f64, NX>,
         u: &SVector<f64, NU>,
     ) -> Option<Linearization<NX, NU>> {
-        let d = self.dynamics(mode, x, u)?;
         let (q, v) = Self::split(x);
-        // D_x F at the solution, by forward-mode AD with (u, vdot, lambda) fixed.
-        let (qd, vd) = Self::split(&seeded(x));
-        let ad = lift(&d.acceleration);
-        let mut f1 = self.system.mass_matrix_times(&qd, &ad)
-            - self.system.bias_forces(&qd, &vd)
-            - self.system.input_times(&qd, &lift::<DualSVec64<NX>, NU>(u));
+        let (d, m, terms) = self.dynamics_with_terms(mode, &q, &v, u)?;
+        // D_x F at the solution, by forward-mode AD with (u, vdot, lambda)
+        // fixed, in two passes of NQ directions: `q` seeded (`v` constant),
+        // then `v` seeded (`q` constant), where only `H`, the curvature and
+        // `xi` depend on `v`. Each derivative entry is the same chain rule as
+        // with all NX directions seeded at once, without the other half's
+        // zeros carried along.
+        let ad = lift::<DualSVec64<NQ>, NQ>(&d.acceleration);
+        let (qd, vq) = (seeded(&q), lift::<DualSVec64<NQ>, NQ>(&v));
+        let mut f1q = self.system.mass_matrix_times(&qd, &ad)
+            - self.system.bias_forces(&qd, &vq)
+            - self.system.input_times(&qd, &lift::<DualSVec64<NQ>, NU>(u));
+        let (qv, vd) = (lift::<DualSVec64<NQ>, NQ>(&q), seeded(&v));
+        let f1v = -self.system.bias_forces(&qv, &vd);
         // In free flight there are no contact terms (and `saddle` ignores W).
-        let (mut f2x, mut w) = (SMatrix::<f64, NC, NX>::zeros(), SMatrix::zeros());
+        let mut f2x = SMatrix::<f64, NC, NX>::zeros();
+        let w = terms.contacts.map_or(SMatrix::zeros(), |c| c.jacobian);
         if mode != Mode::FREE {
-            let (w_lambda, w_a, xi) =
-                self.system
-                    .contact_products(&qd, &lift(&d.contact_forces), &ad, &vd);
-            f1 -= w_lambda;
-            f2x = derivatives(&(w_a + self.constraint_bias(&qd, &vd, &xi)));
-            w = self.system.contact_jacobian(&q);
+            let lambda = lift(&d.contact_forces);
+            let (w_lambda, w_a, xi) = self.system.contact_products(&qd, &lambda, &ad, &vq);
+            f1q -= w_lambda;
+            f2x.fixed_columns_mut::<NQ>(0)
+                .copy_from(&derivatives(&(w_a + self.constraint_bias(&qd, &vq, &xi))));
+            let (_, w_a, xi) = self.system.contact_products(&qv, &lambda, &ad, &vd);
+            f2x.fixed_columns_mut::<NQ>(NQ)
+                .copy_from(&derivatives(&(w_a + self.constraint_bias(&qv, &vd, &xi))));
         }
-        let f1x = derivatives(&f1);
+        let mut f1x = SMatrix::<f64, NQ, NX>::zeros();
+        f1x.fixed_columns_mut::<NQ>(0).copy_from(&derivatives(&f1q));
+        f1x.fixed_columns_mut::<NQ>(NQ).copy_from(&derivatives(&f1v));
 
-        let m = SpdFactor::new(&self.system.mass_matrix(&q))?;
         let (vdot_x, _) = Self::saddle(mode, &m, &w, &-f1x, &-f2x)?;
         let (vdot_u, _) = Self::saddle(
             mode,
             &m,
             &w,
-            &self.system.input_matrix(&q),
+            &terms.input,
             &SMatrix::<f64, NC, NU>::zeros(),
         )?;
         let mut a = SMatrix::<f64, NX, NX>::zeros();
@@ -193,6 +204,48 @@ mod tests {
                 );
                 let (_, ad_b) = num_dual::jacobian(
                     |ud: SVector<DualSVec64<3>, 3>| m.vector_field(mode, &lift(&x), &ud),
+                    &u,
+                );
+                let lin = m.linearize(mode, &x, &u);
+                assert_eq!(lin.f, m.vector_field(mode, &x, &u), "mode {mode}");
+                let err_a = (lin.a - ad_a).amax();
+                let err_b = (lin.b - ad_b).amax();
+                assert!(
+                    err_a < 1e-12 * (1.0 + ad_a.amax()),
+                    "mode {mode}: A {err_a:e}"
+                );
+                assert!(
+                    err_b < 1e-12 * (1.0 + ad_b.amax()),
+                    "mode {mode}: B {err_b:e}"
+                );
+            }
+        }
+    }
+
+    /// The same for the tripod (c = 3, every mode), at random states.
+    #[test]
+    fn tripod_implicit_linearization_matches_ad_through_the_solves() {
+        use crate::model::Tripod;
+        use crate::scenario::TripodScenario;
+        let m = HybridModel::<Tripod, 7, 14, 3, 6>::new(Tripod::from_scenario(
+            &TripodScenario::builtin(),
+        ));
+        let r = crate::math::samples(21, 3 * 20, -1.0, 1.0);
+        for e in r.chunks(20) {
+            let x = SVector::<f64, 14>::from_fn(|i, _| match i {
+                0 => 1.5 + e[0],
+                2 => 0.4 + 0.2 * e[2],
+                3..=6 => 0.5 * e[i],
+                _ => e[i],
+            });
+            let u = SVector::<f64, 6>::from_fn(|i, _| 20.0 * e[14 + i]);
+            for mode in (0..8).map(Mode) {
+                let (_, ad_a) = num_dual::jacobian(
+                    |xd: SVector<DualSVec64<14>, 14>| m.vector_field(mode, &xd, &lift(&u)),
+                    &x,
+                );
+                let (_, ad_b) = num_dual::jacobian(
+                    |ud: SVector<DualSVec64<6>, 6>| m.vector_field(mode, &lift(&x), &ud),
                     &u,
                 );
                 let lin = m.linearize(mode, &x, &u);

@@ -2,7 +2,7 @@
 
 use super::Mode;
 use crate::math::{Real, SpdFactor};
-use crate::model::MechanicalSystem;
+use crate::model::{EquationTerms, MechanicalSystem};
 use nalgebra::{SMatrix, SVector};
 
 /// Baumgarte constraint stabilization (F.1): `xi_dot + 2 eta beta xi + eta^2 h = 0`
@@ -88,26 +88,46 @@ where
         u: &SVector<T, NU>,
     ) -> Option<ConstrainedDynamics<T, NQ, NC>> {
         let (q, v) = Self::split(x);
-        let m = SpdFactor::new(&self.system.mass_matrix(&q))?;
-        let rhs = self.system.bias_forces(&q, &v) + self.system.input_matrix(&q) * u;
-        if mode == Mode::FREE {
-            return Some(ConstrainedDynamics {
+        self.dynamics_with_terms(mode, &q, &v, u).map(|(d, ..)| d)
+    }
+
+    /// [`Self::dynamics`] at `(q, v)`, with the factored mass matrix and the
+    /// terms it was computed from (the linearization reuses them).
+    #[allow(clippy::type_complexity)]
+    pub(crate) fn dynamics_with_terms<T: Real>(
+        &self,
+        mode: Mode,
+        q: &SVector<T, NQ>,
+        v: &SVector<T, NQ>,
+        u: &SVector<T, NU>,
+    ) -> Option<(
+        ConstrainedDynamics<T, NQ, NC>,
+        SpdFactor<T, NQ>,
+        EquationTerms<T, NQ, NC, NU>,
+    )> {
+        let terms = self.system.equation_terms(q, v, mode != Mode::FREE);
+        let m = SpdFactor::new(&terms.mass)?;
+        let rhs = terms.bias + terms.input * u;
+        let Some(c) = &terms.contacts else {
+            let d = ConstrainedDynamics {
                 acceleration: m.solve(&rhs),
                 contact_forces: SVector::zeros(),
-            });
-        }
-        let w = self.system.contact_jacobian(&q);
+            };
+            return Some((d, m, terms));
+        };
+        let xi = c.jacobian.transpose() * v;
         let (acceleration, contact_forces) = Self::saddle(
             mode,
             &m,
-            &w,
+            &c.jacobian,
             &rhs,
-            &-self.constraint_bias(&q, &v, &(w.transpose() * v)),
+            &-self.baumgarte_bias(c.curvature, &xi, c.distances),
         )?;
-        Some(ConstrainedDynamics {
+        let d = ConstrainedDynamics {
             acceleration,
             contact_forces,
-        })
+        };
+        Some((d, m, terms))
     }
 
     /// The terms of the stabilized contact constraint (F.1) other than
@@ -118,10 +138,22 @@ where
         v: &SVector<T, NQ>,
         xi: &SVector<T, NC>,
     ) -> SVector<T, NC> {
+        self.baumgarte_bias(
+            self.system.contact_curvature(q, v),
+            xi,
+            self.system.contact_distances(q),
+        )
+    }
+
+    /// [`Self::constraint_bias`] from the curvature `(d/dt W^T) v`, `xi` and `h`.
+    fn baumgarte_bias<T: Real>(
+        &self,
+        curvature: SVector<T, NC>,
+        xi: &SVector<T, NC>,
+        distances: SVector<T, NC>,
+    ) -> SVector<T, NC> {
         let (eta, beta) = (self.baumgarte.eta, self.baumgarte.beta);
-        self.system.contact_curvature(q, v)
-            + xi * T::from(2.0 * eta * beta)
-            + self.system.contact_distances(q) * T::from(eta * eta)
+        curvature + xi * T::from(2.0 * eta * beta) + distances * T::from(eta * eta)
     }
 
     /// Solve the saddle-point system of (5.12) in `mode` for `K` right-hand

@@ -32,6 +32,30 @@ use nalgebra::{SMatrix, SVector};
 #[error("{0}")]
 pub struct DomainViolation(pub String);
 
+/// The terms of (2.4) at one state ([`MechanicalSystem::equation_terms`]).
+#[derive(Debug, Clone, Copy)]
+pub struct EquationTerms<T: Real, const NQ: usize, const NC: usize, const NU: usize> {
+    /// `M(q)`.
+    pub mass: SMatrix<T, NQ, NQ>,
+    /// `H(q, v)`.
+    pub bias: SVector<T, NQ>,
+    /// `S(q)`.
+    pub input: SMatrix<T, NQ, NU>,
+    /// The contact terms, when asked for.
+    pub contacts: Option<ContactTerms<T, NQ, NC>>,
+}
+
+/// The contact terms of (5.12) at one state.
+#[derive(Debug, Clone, Copy)]
+pub struct ContactTerms<T: Real, const NQ: usize, const NC: usize> {
+    /// `W(q)`.
+    pub jacobian: SMatrix<T, NQ, NC>,
+    /// `(d/dt W^T) v`.
+    pub curvature: SVector<T, NC>,
+    /// `h(q)`.
+    pub distances: SVector<T, NC>,
+}
+
 /// The terms of the constrained Euler-Lagrange equations (2.4) of one system.
 pub trait MechanicalSystem<const NQ: usize, const NC: usize, const NU: usize>:
     Send + Sync + Clone
@@ -71,6 +95,28 @@ pub trait MechanicalSystem<const NQ: usize, const NC: usize, const NU: usize>:
     ) -> (SVector<T, NQ>, SVector<T, NC>, SVector<T, NC>) {
         let w = self.contact_jacobian(q);
         (w * lambda, w.transpose() * a, w.transpose() * v)
+    }
+    /// `M`, `H` and `S` at `(q, v)`, and with `contacts` also `W`, `(d/dt
+    /// W^T) v` and `h`: every term the mode vector field (5.11) needs, in
+    /// one call. By default through the single-term methods; a system whose
+    /// terms share work (the tripod's sines and cosines) computes them
+    /// together, with the same arithmetic as its single-term methods.
+    fn equation_terms<T: Real>(
+        &self,
+        q: &SVector<T, NQ>,
+        v: &SVector<T, NQ>,
+        contacts: bool,
+    ) -> EquationTerms<T, NQ, NC, NU> {
+        EquationTerms {
+            mass: self.mass_matrix(q),
+            bias: self.bias_forces(q, v),
+            input: self.input_matrix(q),
+            contacts: contacts.then(|| ContactTerms {
+                jacobian: self.contact_jacobian(q),
+                curvature: self.contact_curvature(q, v),
+                distances: self.contact_distances(q),
+            }),
+        }
     }
     /// Total mechanical energy (kinetic plus potential), for conservation checks.
     fn energy(&self, q: &SVector<f64, NQ>, v: &SVector<f64, NQ>) -> f64;

@@ -120,6 +120,26 @@ impl<T: Real> Kinematics<T> {
         SMatrix::<T, 3, 4>::new(z, -sa, ca * cb, z, z, ca, sa * cb, -o, o, z, -sb, z)
     }
 
+    /// `w` with `A^T w = r`, where `A` is the first three columns of
+    /// [`Self::relative_axes`] (`e_z`, `R_z e_y`, `R_z R_y e_x`): `w_z =
+    /// r_0`; then `(-sin alpha, cos alpha) . (w_x, w_y) = r_1` and `(cos
+    /// alpha, sin alpha) . (w_x, w_y) = (r_2 + sin beta r_0) / cos beta`, a
+    /// rotation by alpha. Singular (not finite) at `cos beta = 0`.
+    pub fn relative_axes_transpose_solve(&self, r: &Vector3<T>) -> Vector3<T> {
+        let (sa, ca, sb, cb) = (self.sa, self.ca, self.sb, self.cb);
+        let (p, c) = (r[1], (r[2] + sb * r[0]) / cb);
+        Vector3::new(ca * c - sa * p, sa * c + ca * p, r[0])
+    }
+
+    /// `R_P v` (the inverse of [`Self::to_plank`]).
+    pub fn from_plank(&self, v: &Vector3<T>) -> Vector3<T> {
+        Vector3::new(
+            self.cp * v[0] - self.sp * v[2],
+            v[1],
+            self.sp * v[0] + self.cp * v[2],
+        )
+    }
+
     /// `R_P^T v`.
     pub fn to_plank(&self, v: &Vector3<T>) -> Vector3<T> {
         Vector3::new(

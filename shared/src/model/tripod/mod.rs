@@ -33,7 +33,7 @@ mod tests;
 
 pub use world::WorldTripod;
 
-use super::{DomainViolation, MechanicalSystem};
+use super::{ContactTerms, DomainViolation, EquationTerms, MechanicalSystem};
 use crate::hybrid::Mode;
 use crate::math::Real;
 use crate::scenario::TripodScenario;
@@ -105,6 +105,26 @@ impl Tripod {
         k.p + k.local_rotation() * Vector3::from(self.feet[i])
     }
 
+    /// The inverse dynamics on the six body rows: the input `u` (world-axis
+    /// force and torque) whose generalized forces `S(q) u` equal `M(q) a -
+    /// H(q, v)` in the rows of `x_l, ..., gamma` (the reference's ante-event
+    /// feedforward, TRIPOD.md step 2). Those rows of `S` are block diagonal,
+    /// `R_P^T` for the force and `A^T R_P^T` for the torque (`A` the first
+    /// three columns of `R_l J_Omega`), and are inverted in closed form, with
+    /// `M a` by the sparse product; not finite at `cos beta = 0`.
+    pub fn body_feedforward<T: Real>(
+        &self,
+        q: &SVector<T, 7>,
+        v: &SVector<T, 7>,
+        a: &SVector<T, 7>,
+    ) -> SVector<T, 6> {
+        let k = Kinematics::new(q);
+        let r = self.mass_matrix_times_at(&k, a) - self.bias_forces_at(&k, q, v);
+        let force = k.from_plank(&Vector3::new(r[0], r[1], r[2]));
+        let torque = k.from_plank(&k.relative_axes_transpose_solve(&Vector3::new(r[3], r[4], r[5])));
+        SVector::<T, 6>::from_fn(|i, _| if i < 3 { force[i] } else { torque[i - 3] })
+    }
+
     /// Why foot `i` at plank-frame `(x, y)` is off the plank's top surface
     /// `[0, L_P] x [-W_P/2, W_P/2]`, if it is.
     pub fn off_plank(&self, i: usize, x: f64, y: f64) -> Option<String> {
@@ -127,9 +147,10 @@ impl Tripod {
     }
 }
 
-impl MechanicalSystem<7, 3, 6> for Tripod {
-    fn mass_matrix<T: Real>(&self, q: &SVector<T, 7>) -> SMatrix<T, 7, 7> {
-        let k = Kinematics::new(q);
+/// The terms of (2.4) from one [`Kinematics`] (its sines and cosines are
+/// computed once per state; [`MechanicalSystem::equation_terms`] shares them).
+impl Tripod {
+    fn mass_matrix_at<T: Real>(&self, k: &Kinematics<T>) -> SMatrix<T, 7, 7> {
         let mb = self.body_mass;
         let mut m = SMatrix::<T, 7, 7>::zeros();
         // m_B J_p^T J_p: the identity on p_l and the lever on phi.
@@ -155,8 +176,7 @@ impl MechanicalSystem<7, 3, 6> for Tripod {
     }
 
     /// `m_B J_p^T (J_p a) + J_Omega^T J_B (J_Omega a) + J_h a_phi e_phi`.
-    fn mass_matrix_times<T: Real>(&self, q: &SVector<T, 7>, a: &SVector<T, 7>) -> SVector<T, 7> {
-        let k = Kinematics::new(q);
+    fn mass_matrix_times_at<T: Real>(&self, k: &Kinematics<T>, a: &SVector<T, 7>) -> SVector<T, 7> {
         let linear = (Vector3::new(a[0], a[1], a[2]) + k.lever * a[PHI]) * T::from(self.body_mass);
         let spin = k
             .angular_velocity(a)
@@ -171,8 +191,12 @@ impl MechanicalSystem<7, 3, 6> for Tripod {
         out
     }
 
-    fn bias_forces<T: Real>(&self, q: &SVector<T, 7>, v: &SVector<T, 7>) -> SVector<T, 7> {
-        let k = Kinematics::new(q);
+    fn bias_forces_at<T: Real>(
+        &self,
+        k: &Kinematics<T>,
+        q: &SVector<T, 7>,
+        v: &SVector<T, 7>,
+    ) -> SVector<T, 7> {
         let g = self.gravity;
         let inertia = Vector3::from(self.body_inertia).map(T::from);
         let omega = k.angular_velocity(v);
@@ -197,8 +221,7 @@ impl MechanicalSystem<7, 3, 6> for Tripod {
 
     /// `[J_p^T R_P^T, J_Omega^T R_B^T]`; `R_B J_Omega = R_P R_l J_Omega`
     /// is [`Kinematics::relative_axes`] turned into world axes.
-    fn input_matrix<T: Real>(&self, q: &SVector<T, 7>) -> SMatrix<T, 7, 6> {
-        let k = Kinematics::new(q);
+    fn input_matrix_at<T: Real>(&self, k: &Kinematics<T>) -> SMatrix<T, 7, 6> {
         let mut s = SMatrix::<T, 7, 6>::zeros();
         let rel = k.relative_axes();
         for j in 0..3 {
@@ -216,6 +239,68 @@ impl MechanicalSystem<7, 3, 6> for Tripod {
             }
         }
         s
+    }
+
+    fn contact_distances_at<T: Real>(&self, k: &Kinematics<T>) -> SVector<T, 3> {
+        let surface = 0.5 * self.plank_size[2];
+        SVector::<T, 3>::from_fn(|i, _| k.point_height(&self.feet[i]) - surface)
+    }
+
+    fn contact_jacobian_at<T: Real>(&self, k: &Kinematics<T>) -> SMatrix<T, 7, 3> {
+        let mut w = SMatrix::<T, 7, 3>::zeros();
+        for (i, f) in self.feet.iter().enumerate() {
+            let (hb, hg) = k.point_height_gradient(f);
+            w[(2, i)] = T::one();
+            w[(4, i)] = hb;
+            w[(5, i)] = hg;
+        }
+        w
+    }
+
+    fn contact_curvature_at<T: Real>(&self, k: &Kinematics<T>, v: &SVector<T, 7>) -> SVector<T, 3> {
+        let (bd, gd) = (v[4], v[5]);
+        SVector::<T, 3>::from_fn(|i, _| {
+            let (hbb, hbg, hgg) = k.point_height_hessian(&self.feet[i]);
+            hbb * bd * bd + hbg * bd * gd * 2.0 + hgg * gd * gd
+        })
+    }
+}
+
+impl MechanicalSystem<7, 3, 6> for Tripod {
+    fn mass_matrix<T: Real>(&self, q: &SVector<T, 7>) -> SMatrix<T, 7, 7> {
+        self.mass_matrix_at(&Kinematics::new(q))
+    }
+
+    fn mass_matrix_times<T: Real>(&self, q: &SVector<T, 7>, a: &SVector<T, 7>) -> SVector<T, 7> {
+        self.mass_matrix_times_at(&Kinematics::new(q), a)
+    }
+
+    fn bias_forces<T: Real>(&self, q: &SVector<T, 7>, v: &SVector<T, 7>) -> SVector<T, 7> {
+        self.bias_forces_at(&Kinematics::new(q), q, v)
+    }
+
+    fn input_matrix<T: Real>(&self, q: &SVector<T, 7>) -> SMatrix<T, 7, 6> {
+        self.input_matrix_at(&Kinematics::new(q))
+    }
+
+    /// One [`Kinematics`] for every term.
+    fn equation_terms<T: Real>(
+        &self,
+        q: &SVector<T, 7>,
+        v: &SVector<T, 7>,
+        contacts: bool,
+    ) -> EquationTerms<T, 7, 3, 6> {
+        let k = Kinematics::new(q);
+        EquationTerms {
+            mass: self.mass_matrix_at(&k),
+            bias: self.bias_forces_at(&k, q, v),
+            input: self.input_matrix_at(&k),
+            contacts: contacts.then(|| ContactTerms {
+                jacobian: self.contact_jacobian_at(&k),
+                curvature: self.contact_curvature_at(&k, v),
+                distances: self.contact_distances_at(&k),
+            }),
+        }
     }
 
     fn input_times<T: Real>(&self, q: &SVector<T, 7>, u: &SVector<T, 6>) -> SVector<T, 7> {
@@ -257,30 +342,15 @@ impl MechanicalSystem<7, 3, 6> for Tripod {
     }
 
     fn contact_distances<T: Real>(&self, q: &SVector<T, 7>) -> SVector<T, 3> {
-        let k = Kinematics::new(q);
-        let surface = 0.5 * self.plank_size[2];
-        SVector::<T, 3>::from_fn(|i, _| k.point_height(&self.feet[i]) - surface)
+        self.contact_distances_at(&Kinematics::new(q))
     }
 
     fn contact_jacobian<T: Real>(&self, q: &SVector<T, 7>) -> SMatrix<T, 7, 3> {
-        let k = Kinematics::new(q);
-        let mut w = SMatrix::<T, 7, 3>::zeros();
-        for (i, f) in self.feet.iter().enumerate() {
-            let (hb, hg) = k.point_height_gradient(f);
-            w[(2, i)] = T::one();
-            w[(4, i)] = hb;
-            w[(5, i)] = hg;
-        }
-        w
+        self.contact_jacobian_at(&Kinematics::new(q))
     }
 
     fn contact_curvature<T: Real>(&self, q: &SVector<T, 7>, v: &SVector<T, 7>) -> SVector<T, 3> {
-        let k = Kinematics::new(q);
-        let (bd, gd) = (v[4], v[5]);
-        SVector::<T, 3>::from_fn(|i, _| {
-            let (hbb, hbg, hgg) = k.point_height_hessian(&self.feet[i]);
-            hbb * bd * bd + hbg * bd * gd * 2.0 + hgg * gd * gd
-        })
+        self.contact_curvature_at(&Kinematics::new(q), v)
     }
 
     /// Kinetic energy plus gravity (body at world height `p_z = sin(phi) x_l
@@ -321,8 +391,14 @@ impl MechanicalSystem<7, 3, 6> for Tripod {
                 q[4], q[5], q[PHI]
             )));
         }
+        // One rotation for every closed foot (`foot_position`, shared).
+        let rotation = (mode != Mode::FREE).then(|| {
+            let k = Kinematics::new(q);
+            (k.p, k.local_rotation())
+        });
         for i in (0..3).filter(|&i| mode.is_closed(i)) {
-            let f = self.foot_position(q, i);
+            let (p, r) = rotation.expect("a closed foot");
+            let f = p + r * Vector3::from(self.feet[i]);
             if let Some(why) = self.off_plank(i, f[0], f[1]) {
                 return Err(DomainViolation(format!(
                     "{why}, where the contact model holds"

@@ -230,3 +230,45 @@ fn validity_refuses_a_closed_foot_off_the_plank() {
         .unwrap_err();
     assert!(e.0.contains("turned over"), "{e}");
 }
+
+/// The closed-form body inverse dynamics against the general solve it
+/// replaced: `S_body u = (M a - H)_body` by Gaussian elimination on the
+/// full matrices, at random states and accelerations.
+#[test]
+fn body_feedforward_equals_the_general_solve_of_the_body_rows() {
+    let t = tripod();
+    let accelerations = samples(11, 7 * 40, -3.0, 3.0);
+    for ((q, v), a) in random_states(9, 40).into_iter().zip(accelerations.chunks(7)) {
+        let a = SVector::<f64, 7>::from_column_slice(a);
+        let rhs = t.mass_matrix(&q) * a - t.bias_forces(&q, &v);
+        let body = t.input_matrix(&q).fixed_rows::<6>(0).into_owned();
+        let general = crate::math::lu_solve(&body, &rhs.fixed_rows::<6>(0).into_owned()).unwrap();
+        let closed = t.body_feedforward(&q, &v, &a);
+        let err = (closed - general).amax();
+        assert!(
+            err < 1e-12 * general.amax(),
+            "at {q}: {closed} vs {general} ({err:e})"
+        );
+        // And it solves the six body rows (the design's equations).
+        let residual = (body * closed - rhs.fixed_rows::<6>(0)).amax();
+        assert!(residual < 1e-12 * (1.0 + rhs.amax()), "{residual:e}");
+    }
+}
+
+/// `equation_terms` shares one evaluation of the kinematics between the
+/// terms and must give exactly the single-term methods' values.
+#[test]
+fn equation_terms_equal_the_single_terms_bit_for_bit() {
+    let t = tripod();
+    for (q, v) in random_states(13, 20) {
+        let e = t.equation_terms(&q, &v, true);
+        assert_eq!(e.mass, t.mass_matrix(&q));
+        assert_eq!(e.bias, t.bias_forces(&q, &v));
+        assert_eq!(e.input, t.input_matrix(&q));
+        let c = e.contacts.expect("asked for");
+        assert_eq!(c.jacobian, t.contact_jacobian(&q));
+        assert_eq!(c.curvature, t.contact_curvature(&q, &v));
+        assert_eq!(c.distances, t.contact_distances(&q));
+        assert!(t.equation_terms(&q, &v, false).contacts.is_none());
+    }
+}

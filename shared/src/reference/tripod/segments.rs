@@ -9,8 +9,8 @@
 
 use super::{Input, State, TripodModel};
 use crate::hybrid::Mode;
-use crate::math::{Real, lu_solve};
-use crate::model::{MechanicalSystem, Tripod};
+use crate::math::Real;
+use crate::model::Tripod;
 use crate::reference::{Quintic, Segment, inverse_dynamics_along};
 use crate::sim::DenseTrajectory;
 use nalgebra::{SMatrix, SVector, Vector2};
@@ -82,14 +82,11 @@ impl FreeSegment {
     }
 
     /// The inverse dynamics `S(q) mu = M(q) qddot - H(q, qdot)` on the six
-    /// body rows (the 6x6 body block of `S` is invertible away from
-    /// `beta = +-pi/2`); the plank row then holds by itself, because the
-    /// plank follows (D.3) and the actuator is grounded.
+    /// body rows ([`Tripod::body_feedforward`]: the 6x6 body block of `S` is
+    /// invertible away from `beta = +-pi/2`); the plank row then holds by
+    /// itself, because the plank follows (D.3) and the actuator is grounded.
     fn feedforward<T: Real>(sys: &Tripod, m: &Motion<T>) -> SVector<T, 6> {
-        let rhs = sys.mass_matrix(&m.q) * m.a - sys.bias_forces(&m.q, &m.v);
-        let body = sys.input_matrix(&m.q).fixed_rows::<6>(0).into_owned();
-        lu_solve(&body, &rhs.fixed_rows::<6>(0).into_owned())
-            .unwrap_or_else(|| SVector::from_element(T::from(f64::NAN)))
+        sys.body_feedforward(&m.q, &m.v, &m.a)
     }
 }
 
