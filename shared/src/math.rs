@@ -70,6 +70,17 @@ impl<T: Real, const N: usize> SpdFactor<T, N> {
         Some(Self { l })
     }
 
+    /// The factor with lower triangle `l` (positive diagonal), computed
+    /// elsewhere (a system's structured [`crate::model::MechanicalSystem::mass_factor`]).
+    pub fn from_lower(l: SMatrix<T, N, N>) -> Self {
+        Self { l }
+    }
+
+    /// The lower triangle `L` of `A = L L^T`.
+    pub fn lower(&self) -> &SMatrix<T, N, N> {
+        &self.l
+    }
+
     /// `A^-1 b` for every column of `b`.
     pub fn solve<const K: usize>(&self, b: &SMatrix<T, N, K>) -> SMatrix<T, N, K> {
         let l = &self.l;

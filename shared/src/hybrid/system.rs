@@ -94,6 +94,7 @@ where
     /// [`Self::dynamics`] at `(q, v)`, with the factored mass matrix and the
     /// terms it was computed from (the linearization reuses them).
     #[allow(clippy::type_complexity)]
+    #[inline(always)]
     pub(crate) fn dynamics_with_terms<T: Real>(
         &self,
         mode: Mode,
@@ -106,7 +107,7 @@ where
         EquationTerms<T, NQ, NC, NU>,
     )> {
         let terms = self.system.equation_terms(q, v, mode != Mode::FREE);
-        let m = SpdFactor::new(&terms.mass)?;
+        let m = self.system.mass_factor(&terms.mass)?;
         let rhs = terms.bias + terms.input * u;
         let Some(c) = &terms.contacts else {
             let d = ConstrainedDynamics {
@@ -160,6 +161,7 @@ where
     /// sides: `M a - W lambda = r1`, `W_i^T a = r2_i` for every closed
     /// contact `i` and `lambda_i = 0` for every open one, by the Schur
     /// complement on the Delassus matrix `G = W^T M^-1 W`.
+    #[inline(always)]
     pub(crate) fn saddle<T: Real, const K: usize>(
         mode: Mode,
         m: &SpdFactor<T, NQ>,
@@ -238,7 +240,9 @@ where
         q: &SVector<T, NQ>,
         v: &SVector<T, NQ>,
     ) -> (SVector<T, NQ>, SVector<T, NC>) {
-        let m = SpdFactor::new(&self.system.mass_matrix(q))
+        let m = self
+            .system
+            .mass_factor(&self.system.mass_matrix(q))
             .expect("mass matrix must be positive definite");
         let w = self.system.contact_jacobian(q);
         let y = m.solve(&w);

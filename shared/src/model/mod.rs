@@ -24,7 +24,7 @@ pub use superfluous::{SuperfluousCheck, superfluous_contact_angle};
 pub use tripod::{Tripod, TripodState, WorldTripod};
 
 use crate::hybrid::Mode;
-use crate::math::Real;
+use crate::math::{Real, SpdFactor};
 use nalgebra::{SMatrix, SVector};
 
 /// The model's validity domain was left (e.g. the block slid off the plank).
@@ -101,6 +101,7 @@ pub trait MechanicalSystem<const NQ: usize, const NC: usize, const NU: usize>:
     /// one call. By default through the single-term methods; a system whose
     /// terms share work (the tripod's sines and cosines) computes them
     /// together, with the same arithmetic as its single-term methods.
+    #[inline(always)]
     fn equation_terms<T: Real>(
         &self,
         q: &SVector<T, NQ>,
@@ -117,6 +118,14 @@ pub trait MechanicalSystem<const NQ: usize, const NC: usize, const NU: usize>:
                 distances: self.contact_distances(q),
             }),
         }
+    }
+    /// The Cholesky factor of `mass = M(q)`; by default the general one
+    /// ([`SpdFactor::new`]). A system whose `M` has structural zeros may skip
+    /// them: the general factorization only subtracts exact zeros there, so
+    /// the factor is the same bit for bit.
+    #[inline]
+    fn mass_factor<T: Real>(&self, mass: &SMatrix<T, NQ, NQ>) -> Option<SpdFactor<T, NQ>> {
+        SpdFactor::new(mass)
     }
     /// Total mechanical energy (kinetic plus potential), for conservation checks.
     fn energy(&self, q: &SVector<f64, NQ>, v: &SVector<f64, NQ>) -> f64;

@@ -10,7 +10,7 @@
 use super::corners::BlockCorners;
 use super::{DomainViolation, MechanicalSystem};
 use crate::hybrid::Mode;
-use crate::math::Real;
+use crate::math::{Real, SpdFactor};
 use crate::scenario::Scenario;
 use nalgebra::{Matrix4, Matrix4x2, Matrix4x3, Vector2, Vector4};
 
@@ -120,6 +120,22 @@ impl MechanicalSystem<4, 2, 3> for PlankBlock {
             jb,
             m44,
         )
+    }
+
+    /// The Cholesky factor of (5.3). Its zeros `M_10 = M_20 = M_21 = 0`
+    /// give `L_10 = L_20 = L_21 = 0`, and the general factorization's other
+    /// steps reduce to the ones below (it subtracts only those zeros'
+    /// products), so the factor equals [`SpdFactor::new`]'s bit for bit.
+    #[inline]
+    fn mass_factor<T: Real>(&self, m: &Matrix4<T>) -> Option<SpdFactor<T, 4>> {
+        let root = |d: T| (d > T::zero() && d.is_finite()).then(|| d.sqrt());
+        let (l00, l11, l22) = (root(m[(0, 0)])?, root(m[(1, 1)])?, root(m[(2, 2)])?);
+        let (l30, l31, l32) = (m[(3, 0)] / l00, m[(3, 1)] / l11, m[(3, 2)] / l22);
+        let l33 = root(m[(3, 3)] - l30 * l30 - l31 * l31 - l32 * l32)?;
+        let z = T::zero();
+        Some(SpdFactor::from_lower(Matrix4::new(
+            l00, z, z, z, z, l11, z, z, z, z, l22, z, l30, l31, l32, l33,
+        )))
     }
 
     /// (5.4) with linear damping `-b_P phidot` (ERRATA on (C.11)).
@@ -294,6 +310,33 @@ mod tests {
         let m = pb.mass_matrix(&Vector4::new(2.0, 0.15, 0.0, -0.3));
         assert_eq!(m, m.transpose());
         assert!(m.cholesky().is_some());
+    }
+
+    /// The structured factor of (5.3) against the general Cholesky, bit for
+    /// bit, at random configurations of random plank-blocks (and so are the
+    /// solves through it).
+    #[test]
+    fn structured_mass_factor_equals_the_general_cholesky_bit_for_bit() {
+        let r = crate::math::samples(17, 8 * 200, 0.0, 1.0);
+        for e in r.chunks(8) {
+            let pb = PlankBlock {
+                block_mass: 0.1 + 5.0 * e[0],
+                block_inertia: 0.01 + e[1],
+                plank_inertia: 0.1 + 3.0 * e[2],
+                ..thesis()
+            };
+            let q = Vector4::new(4.0 * e[3] - 1.0, 2.0 * e[4] - 1.0, e[5], e[6] - 0.5);
+            let m = pb.mass_matrix(&q);
+            let general = SpdFactor::new(&m).unwrap();
+            let structured = pb.mass_factor(&m).unwrap();
+            assert_eq!(structured.lower(), general.lower(), "at {q}");
+            let b = Vector4::new(e[7], -1.0, 2.0, 0.5 - e[0]);
+            assert_eq!(structured.solve(&b), general.solve(&b));
+        }
+        // Not positive definite: refused as the general factorization does.
+        let mut m = thesis().mass_matrix(&Vector4::new(1.0, 0.2, 0.0, 0.1));
+        m[(3, 3)] = 0.0;
+        assert!(thesis().mass_factor(&m).is_none() && SpdFactor::new(&m).is_none());
     }
 
     #[test]
