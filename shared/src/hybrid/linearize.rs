@@ -104,16 +104,12 @@ where
         }
         let mut f1x = SMatrix::<f64, NQ, NX>::zeros();
         f1x.fixed_columns_mut::<NQ>(0).copy_from(&derivatives(&f1q));
-        f1x.fixed_columns_mut::<NQ>(NQ).copy_from(&derivatives(&f1v));
+        f1x.fixed_columns_mut::<NQ>(NQ)
+            .copy_from(&derivatives(&f1v));
 
         let (vdot_x, _) = Self::saddle(mode, &m, &w, &-f1x, &-f2x)?;
-        let (vdot_u, _) = Self::saddle(
-            mode,
-            &m,
-            &w,
-            &terms.input,
-            &SMatrix::<f64, NC, NU>::zeros(),
-        )?;
+        let (vdot_u, _) =
+            Self::saddle(mode, &m, &w, &terms.input, &SMatrix::<f64, NC, NU>::zeros())?;
         let mut a = SMatrix::<f64, NX, NX>::zeros();
         a.fixed_view_mut::<NQ, NQ>(0, NQ)
             .copy_from(&SMatrix::<f64, NQ, NQ>::identity());

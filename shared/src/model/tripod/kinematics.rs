@@ -132,7 +132,7 @@ impl<T: Real> Kinematics<T> {
     }
 
     /// `R_P v` (the inverse of [`Self::to_plank`]).
-    pub fn from_plank(&self, v: &Vector3<T>) -> Vector3<T> {
+    pub fn plank_to_world(&self, v: &Vector3<T>) -> Vector3<T> {
         Vector3::new(
             self.cp * v[0] - self.sp * v[2],
             v[1],

@@ -120,8 +120,9 @@ impl Tripod {
     ) -> SVector<T, 6> {
         let k = Kinematics::new(q);
         let r = self.mass_matrix_times_at(&k, a) - self.bias_forces_at(&k, q, v);
-        let force = k.from_plank(&Vector3::new(r[0], r[1], r[2]));
-        let torque = k.from_plank(&k.relative_axes_transpose_solve(&Vector3::new(r[3], r[4], r[5])));
+        let force = k.plank_to_world(&Vector3::new(r[0], r[1], r[2]));
+        let torque =
+            k.plank_to_world(&k.relative_axes_transpose_solve(&Vector3::new(r[3], r[4], r[5])));
         SVector::<T, 6>::from_fn(|i, _| if i < 3 { force[i] } else { torque[i - 3] })
     }
 

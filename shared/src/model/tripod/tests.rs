@@ -238,7 +238,10 @@ fn validity_refuses_a_closed_foot_off_the_plank() {
 fn body_feedforward_equals_the_general_solve_of_the_body_rows() {
     let t = tripod();
     let accelerations = samples(11, 7 * 40, -3.0, 3.0);
-    for ((q, v), a) in random_states(9, 40).into_iter().zip(accelerations.chunks(7)) {
+    for ((q, v), a) in random_states(9, 40)
+        .into_iter()
+        .zip(accelerations.chunks(7))
+    {
         let a = SVector::<f64, 7>::from_column_slice(a);
         let rhs = t.mass_matrix(&q) * a - t.bias_forces(&q, &v);
         let body = t.input_matrix(&q).fixed_rows::<6>(0).into_owned();
