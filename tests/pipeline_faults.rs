@@ -203,17 +203,29 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
 #[test]
 fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouched_episodes_stay_bit_identical()
  {
-    let mut g = Guard::new("fault-ctl-ls");
+    killed_controller_in_lockstep("fault-ctl-ls", 40, &[]);
+}
+
+/// A lockstep run of `episodes` episodes over the transport `extra` names,
+/// its controller SIGKILLed 300 ms in: the death is noticed within
+/// [`NOTICED_WITHIN_MS`], the restarted controller resumes closed loop, no
+/// command is lost, and every episode the fault did not touch is
+/// bit-identical to the in-process run (1 to 3 are touched).
+pub fn killed_controller_in_lockstep(tag: &str, episodes: u32, extra: &[&str]) {
+    let mut g = Guard::new(tag);
+    let n = episodes.to_string();
+    let mut args = vec!["--episodes", n.as_str(), "--json"];
+    args.extend_from_slice(extra);
     let (Launched { id, out, index: i }, killed) = start_and_kill(
         &mut g,
         "fctlls",
-        &["--episodes", "40", "--json"],
+        &args,
         "controller",
         Duration::from_millis(300),
     );
     let j = g.wait(i, Duration::from_secs(60)).ok().json();
     assert_eq!(j["lost"], 0, "{j}");
-    assert_eq!(j["episodes"], 40, "{j}");
+    assert_eq!(j["episodes"], episodes, "{j}");
     assert_eq!(j["restarts"]["controller"], 1, "{j}");
     let died = fault(&j, "controller_died");
     let noticed_ms = (died["at_ns"].as_u64().unwrap() - killed) as f64 / 1e6;
@@ -226,7 +238,7 @@ fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouc
     let reference = in_process_digests(&bundle_in(&out));
     let r = plant_trace(&out);
     let mut touched = 0;
-    for ep in 1..=40 {
+    for ep in 1..=episodes {
         let e: Vec<_> = r.iter().filter(|x| x.episode == ep).collect();
         assert_eq!(e.len(), reference.len(), "episode {ep}");
         if e.iter().any(|x| x.flags & flags::FALLBACK != 0) {

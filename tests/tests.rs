@@ -37,6 +37,8 @@
 //!   counted, another version refused, truncated / corrupted / foreign Bundles refused in one line
 //! * [`pipeline_tripod`]    — the tripod through the three processes (`StateSample<14, 6>`): lockstep
 //!   bit-identical to in-process through the three-foot impact; a plank-block `--case` refused
+//! * [`pipeline_zenoh`]     — `--transport zenoh` on this host: lockstep bit-identical, a killed controller
+//!   seen through its liveliness token and restarted, the handshake's refusals and bad locators/ports
 //! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a stalled
 //!   analyzer makes a long lockstep run wait, not lose samples; a mismatching
 //!   Bundle is refused naming both hashes
@@ -63,4 +65,5 @@ mod pipeline_realtime;
 mod pipeline_support;
 mod pipeline_timing;
 mod pipeline_tripod;
+mod pipeline_zenoh;
 mod util;

@@ -25,9 +25,9 @@ use refspread::bundle::LoadedBundle;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::system::System;
 use refspread::transport::{
-    AnalyzerPorts, BundleVisitor, Handshake, Identity, Limits, Pacing, PeerState, Result, Role,
-    Run, TickAllocations, TransportError, Wake, default_out_dir, pin_or_say, process_usage,
-    stop_requested, thread_allocations, with_bundle,
+    AnalyzerLink, BundleVisitor, Endpoint, Identity, Limits, Pacing, Result, Role, Run,
+    TickAllocations, TransportArgs, TransportError, Wake, default_out_dir, pin_or_say,
+    process_usage, stop_requested, thread_allocations, with_bundle,
 };
 use refspread::wire::{Command, flags, hello_state, monotonic_ns, phase};
 use std::collections::BTreeMap;
@@ -63,6 +63,8 @@ pub struct AnalyzerArgs {
     /// Print nothing on success.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub transport: TransportArgs,
 }
 
 /// How soon the analyzer notices that the plant died (it checks the plant's
@@ -141,7 +143,7 @@ struct Episodes<'b, const NX: usize, const NU: usize> {
 
 impl<'b, const NX: usize, const NU: usize> Episodes<'b, NX, NU> {
     /// Feed queued commands of the current episode with tick below `upto`.
-    fn feed_commands(&mut self, ports: &AnalyzerPorts<NX, NU>, upto: Option<u64>) -> Result<()> {
+    fn feed_commands(&mut self, ports: &dyn AnalyzerLink<NX, NU>, upto: Option<u64>) -> Result<()> {
         loop {
             let c = match self.peek.take() {
                 Some(c) => c,
@@ -198,7 +200,7 @@ impl<'b, const NX: usize, const NU: usize> Episodes<'b, NX, NU> {
     /// Drain both streams; returns (samples processed, run over).
     fn pump(
         &mut self,
-        ports: &AnalyzerPorts<NX, NU>,
+        ports: &dyn AnalyzerLink<NX, NU>,
         episodes: u32,
         run: &str,
     ) -> Result<(usize, bool)> {
@@ -344,9 +346,8 @@ fn serve<const NX: usize, const NU: usize>(
     let id = Identity::of(bundle);
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let _cleanup = run.remove_files_when_done();
-    let node = run.node(Role::Analyzer)?;
-    let mut hs = Handshake::open(
-        &node,
+    let endpoint = Endpoint::open(run, Role::Analyzer, &args.transport)?;
+    let mut hs = endpoint.handshake(
         run,
         id.hello(Role::Analyzer, Pacing::Lockstep, 0),
         &id.bundle_path,
@@ -354,7 +355,7 @@ fn serve<const NX: usize, const NU: usize>(
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
-    let ports = AnalyzerPorts::<NX, NU>::open(&node, run, &limits)?;
+    let ports = endpoint.analyzer_ports::<NX, NU>(run, &limits)?;
     hs.announce(hello_state::READY)?;
 
     let period = (pacing == Pacing::Realtime).then(|| (1e9 / id.rate_hz).round() as u64);
@@ -378,7 +379,7 @@ fn serve<const NX: usize, const NU: usize>(
         if stop_requested() {
             break Err(TransportError::Terminated);
         }
-        let (n, done) = match eps.pump(&ports, plant.episodes, run.id()) {
+        let (n, done) = match eps.pump(&*ports, plant.episodes, run.id()) {
             Ok(v) => v,
             Err(e) => break Err(e),
         };
@@ -399,10 +400,10 @@ fn serve<const NX: usize, const NU: usize>(
             match ports.wait_batch(PLANT_CHECK) {
                 Ok(Wake::Notified) => {}
                 Ok(Wake::Quiet) => {
-                    // Every quiet wake checks the plant (kill(pid, 0): microseconds).
-                    let alive = eps.allocs.exclude(|| {
-                        matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
-                    });
+                    // Every quiet wake checks the plant (kill(pid, 0) or its zenoh token: microseconds).
+                    let alive = eps
+                        .allocs
+                        .exclude(|| endpoint.alive(run, Role::Plant, plant.pid));
                     if !alive && run.stopping() {
                         // The launcher stops every process: a plant that
                         // went first is the stop, not a fault.

@@ -26,8 +26,8 @@ use refspread::control::ControllerKind;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::system::System;
 use refspread::transport::{
-    BundleVisitor, ControllerPorts, Handshake, Identity, Limits, Pacing, PeerState, Result, Role,
-    Run, TickAllocations, TransportError, Wake, pin_or_say, process_usage, with_bundle,
+    BundleVisitor, ControllerLink, Endpoint, Identity, Limits, Pacing, Result, Role, Run,
+    TickAllocations, TransportArgs, TransportError, Wake, pin_or_say, process_usage, with_bundle,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
 use refspread::wire::{
@@ -70,6 +70,8 @@ pub struct ControllerArgs {
     /// be started with the same (its drive's feedforward follows the controller's reference).
     #[arg(long, default_value = "rs", value_name = "rs|classic")]
     pub controller: ControllerKind,
+    #[command(flatten)]
+    pub transport: TransportArgs,
 }
 
 /// What the controller did (`controller.json`).
@@ -127,7 +129,7 @@ fn key<const NX: usize, const NU: usize>(s: &StateSample<NX, NU>) -> (u32, u64) 
 }
 
 fn inject<const NX: usize, const NU: usize>(
-    ports: &ControllerPorts<NX, NU>,
+    ports: &dyn ControllerLink<NX, NU>,
     plan: &InjectPlan,
     episode: u32,
     cmd: &Command<NX, NU>,
@@ -150,7 +152,8 @@ fn inject<const NX: usize, const NU: usize>(
 /// Answer samples until the plant's episodes are over (or it is gone).
 fn serve<'b, const NX: usize, const NU: usize>(
     run: &Run,
-    ports: &ControllerPorts<NX, NU>,
+    endpoint: &Endpoint,
+    ports: &dyn ControllerLink<NX, NU>,
     bundle: &'b LoadedBundle<NX, NU>,
     fresh: impl Fn() -> AnyController<'b, NX, NU>,
     plant: &Hello,
@@ -204,11 +207,11 @@ fn serve<'b, const NX: usize, const NU: usize>(
             }
         }
         let Some((s, received)) = newest else {
-            // Every quiet wake checks the plant (kill(pid, 0): microseconds).
+            // Every quiet wake checks the plant (kill(pid, 0) or its zenoh token: microseconds).
             if ports.wait_state(PLANT_CHECK)? == Wake::Quiet
-                && report.allocations_per_tick.exclude(|| {
-                    !matches!(run.peer_by_pid(Role::Plant, plant.pid), PeerState::Alive(_))
-                })
+                && report
+                    .allocations_per_tick
+                    .exclude(|| !endpoint.alive(run, Role::Plant, plant.pid))
             {
                 report.ended_ns = monotonic_ns();
                 if run.stopping() {
@@ -346,9 +349,8 @@ fn session<const NX: usize, const NU: usize>(
     plan: &InjectPlan,
 ) -> Result<(ControllerReport, Result<()>)> {
     let _cleanup = run.remove_files_when_done();
-    let node = run.node(Role::Controller)?;
-    let mut hs = Handshake::open(
-        &node,
+    let endpoint = Endpoint::open(run, Role::Controller, &args.transport)?;
+    let mut hs = endpoint.handshake(
         run,
         id.hello(Role::Controller, Pacing::Lockstep, 0),
         &id.bundle_path,
@@ -356,7 +358,7 @@ fn session<const NX: usize, const NU: usize>(
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
-    let ports = ControllerPorts::<NX, NU>::open(&node, run, &limits)?;
+    let ports = endpoint.controller_ports::<NX, NU>(run, &limits)?;
     hs.announce(hello_state::READY)?;
 
     let mut report = ControllerReport {
@@ -365,7 +367,8 @@ fn session<const NX: usize, const NU: usize>(
     };
     let outcome = serve(
         run,
-        &ports,
+        &endpoint,
+        &*ports,
         bundle,
         || AnyController::new(args.controller, bundle, strategy),
         &plant,

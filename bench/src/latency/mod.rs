@@ -593,6 +593,7 @@ fn pipeline(m: &Measure, run_id: &str, episodes: u32, period_ns: u64) -> Result<
         timing: Default::default(),
         connect_timeout: 30.0,
         json: true,
+        transport: Default::default(),
     };
     let j = execute(&run_args)?;
     let (rts, span, steps) = trace_round_trips(&out.join("plant-trace.csv"))?;

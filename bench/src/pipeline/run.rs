@@ -27,8 +27,8 @@ use crate::error::CliError;
 use refspread::bundle::{BundleFile, LoadedBundle};
 use refspread::system::{Setup, System};
 use refspread::transport::{
-    BundleVisitor, Pacing, Role, Run, allowed_cpus, default_out_dir, install_signal_handlers,
-    remove_run_files, validate_run_id, with_bundle,
+    BundleVisitor, Pacing, Role, Run, TransportArgs, TransportKind, allowed_cpus, default_out_dir,
+    install_signal_handlers, remove_run_files, validate_run_id, with_bundle,
 };
 use refspread_plant::shell::TimingArgs;
 use std::path::{Path, PathBuf};
@@ -70,6 +70,11 @@ pub struct RunArgs {
     pub max_restarts: u32,
     #[command(flatten)]
     pub timing: TimingArgs,
+    /// `--transport zenoh`: the plant listens on `--listen` (default a free loopback port), the
+    /// controller on a free loopback port; the controller connects to the plant, the analyzer
+    /// to both, everyone also to `--connect` (docs/multi-host.md).
+    #[command(flatten)]
+    pub transport: TransportArgs,
     /// Print one JSON object (keys: ticks, lost, late, missed, fallback, latency_us, e_R_final,
     /// pred_err_max_after_impact, peak_ratio_euclid_over_rs, bit_identical_to_in_process, ...).
     #[arg(long)]
@@ -202,6 +207,55 @@ pub(crate) fn role_command(
     c
 }
 
+/// A loopback TCP port nobody listens on now (bound, then released).
+fn free_port() -> Result<u16, CliError> {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| CliError::internal(format!("no free loopback port for zenoh: {e}")))
+}
+
+/// Where a listener on `locator` is reached from this host (`0.0.0.0` and
+/// `[::]` listen on every address; loopback reaches them).
+fn reachable(locator: &str) -> String {
+    locator
+        .replace("tcp/0.0.0.0:", "tcp/127.0.0.1:")
+        .replace("tcp/[::]:", "tcp/[::1]:")
+}
+
+/// Each process's transport flags for `args` on this host. zenoh: the plant
+/// listens on `--listen` (default a free loopback port), the controller on a
+/// free loopback port; the controller connects to the plant, the analyzer to
+/// both (a full mesh, no routing through a peer), all also to `--connect`.
+fn transport_per_role(args: &TransportArgs) -> Result<[TransportArgs; 3], CliError> {
+    args.check()?;
+    if args.transport == TransportKind::Iceoryx2 {
+        return Ok([args.clone(), args.clone(), args.clone()]);
+    }
+    let plant_listen = if args.listen.is_empty() {
+        vec![format!("tcp/127.0.0.1:{}", free_port()?)]
+    } else {
+        args.listen.clone()
+    };
+    let controller_listen = format!("tcp/127.0.0.1:{}", free_port()?);
+    let to_plant: Vec<String> = plant_listen.iter().map(|l| reachable(l)).collect();
+    let with = |listen: Vec<String>, mut connect: Vec<String>| {
+        connect.extend(args.connect.iter().cloned());
+        TransportArgs {
+            transport: TransportKind::Zenoh,
+            listen,
+            connect,
+        }
+    };
+    let mut to_both = to_plant.clone();
+    to_both.push(controller_listen.clone());
+    Ok([
+        with(plant_listen, vec![]),
+        with(vec![controller_listen], to_plant),
+        with(vec![], to_both),
+    ])
+}
+
 pub(crate) fn default_run_id() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -224,6 +278,7 @@ pub fn main(args: &RunArgs) -> Result<(), CliError> {
 /// Run the pipeline and return the `run --json` object (also used by `refspread latency`).
 pub fn execute(args: &RunArgs) -> Result<serde_json::Value, CliError> {
     install_signal_handlers();
+    args.transport.check()?;
     let pins = args.process.apply()?;
     let run_id = args.run_id.clone().unwrap_or_else(default_run_id);
     validate_run_id(&run_id)?;
@@ -335,6 +390,7 @@ impl Launch<'_> {
         let summary = ScenarioSummary::of::<Y, NQ, NX, NC, NU>(scenario, bundle);
         let mut j = run_json(&files, self.out, bit_identical, &summary, self.run_id);
         add_reliability(&mut j, &files, &trace, &restarts);
+        j["transport"] = args.transport.transport.as_str().into();
         Ok(j)
     }
 }
@@ -369,6 +425,7 @@ pub(crate) fn launch(
         );
     }
 
+    let transports = transport_per_role(&args.transport)?;
     let exe = std::env::current_exe()
         .map_err(|e| CliError::internal(format!("cannot find this executable: {e}")))?;
     let mut children = Children::new(run_id);
@@ -385,11 +442,15 @@ pub(crate) fn launch(
             out.to_path_buf(),
             args.clone(),
         );
-        let extra = if role == Role::Plant {
+        let mut extra = if role == Role::Plant {
             plant_extra.to_vec()
         } else {
             vec![]
         };
+        let index = Role::ALL.iter().position(|r| *r == role).expect("a role");
+        if transports[index].transport != TransportKind::Iceoryx2 {
+            extra.extend(transports[index].to_args());
+        }
         let make = Box::new(move || {
             let mut c = role_command(&exe, role, &id, &b, &o, cpu, &a);
             c.args(&extra);

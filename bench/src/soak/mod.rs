@@ -429,6 +429,7 @@ pub fn main(args: &SoakArgs) -> Result<(), CliError> {
         timing: Default::default(),
         connect_timeout: args.connect_timeout,
         json: false,
+        transport: Default::default(),
     };
     let exe = std::env::current_exe()
         .map_err(|e| CliError::internal(format!("cannot find this executable: {e}")))?;

@@ -161,6 +161,7 @@ pub fn run(study: &Study, out: &Path, run_id: &str) -> Result<Validation, CliErr
                 apply_at: None,
             },
             json: false,
+            transport: Default::default(),
         };
         let pins = args.process.apply()?;
         let plant_extra = match study.start {

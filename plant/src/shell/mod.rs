@@ -56,9 +56,9 @@ use refspread::model::MechanicalSystem;
 use refspread::sim::SimOptions;
 use refspread::system::{System, perturbed_state};
 use refspread::transport::{
-    BundleVisitor, Handshake, Identity, Limits, Pacing, PlantPorts, Result, Role, Run,
-    TickAllocations, TransportError, default_out_dir, pin_or_say, process_usage,
-    set_timer_slack_ns, with_bundle,
+    BundleVisitor, Endpoint, Identity, Limits, Pacing, Result, Role, Run, TickAllocations,
+    TransportArgs, TransportError, default_out_dir, pin_or_say, process_usage, set_timer_slack_ns,
+    with_bundle,
 };
 use refspread::wire::Rejects;
 use refspread::wire::inject::InjectPlan;
@@ -114,6 +114,8 @@ pub struct PlantArgs {
     pub perturb_seed: Option<u64>,
     #[command(flatten)]
     pub timing: TimingArgs,
+    #[command(flatten)]
+    pub transport: TransportArgs,
 }
 
 /// Run the plant process; the report is also written to `plant.json`.
@@ -180,16 +182,15 @@ where
     let inject = InjectPlan::from_env("REFSPREAD_TEST_INJECT_SAMPLES")
         .map_err(|e| TransportError::Refused(format!("plant: {e}")))?;
     let _cleanup = run.remove_files_when_done();
-    let node = run.node(Role::Plant)?;
-    let ports = PlantPorts::<NX, NU>::open(&node, run, &limits)?;
-    let mut hs = Handshake::open(
-        &node,
+    let endpoint = Endpoint::open(run, Role::Plant, &args.transport)?;
+    let ports = endpoint.plant_ports::<NX, NU>(run, &limits)?;
+    let mut hs = endpoint.handshake(
         run,
         id.hello(Role::Plant, args.pacing, args.episodes),
         &id.bundle_path,
     )?;
     let peers = hs.await_peers(Duration::from_secs_f64(args.connect_timeout), || {
-        ports.connections().missing_for_plant()
+        ports.missing()
     })?;
     if !args.quiet {
         refspread::say!(
@@ -212,7 +213,8 @@ where
         args,
         bundle,
         run,
-        ports: &ports,
+        endpoint: &endpoint,
+        ports: &*ports,
         limits,
         period_ns,
         spin_ns: ((args.spin_us * 1e3) as u64).min(period_ns / 4),

@@ -3,7 +3,7 @@
 
 use super::report::Fault;
 use super::tick::Loop;
-use refspread::transport::{Result, process_alive};
+use refspread::transport::{Result, Role};
 use refspread::wire::{hello_state, monotonic_ns, role};
 
 impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
@@ -37,10 +37,16 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
         );
     }
 
-    /// Is the controller (pid) gone? Cheap (`kill(pid, 0)` + /proc, a few
-    /// microseconds; no node-registry walk on the tick path).
+    /// Is the controller (pid) gone? Cheap (iceoryx2: `kill(pid, 0)` +
+    /// /proc, a few microseconds; no node-registry walk on the tick path;
+    /// zenoh: its liveliness token).
     pub(super) fn controller_dead(&self, pid: u32) -> bool {
-        !process_alive(pid)
+        !self.endpoint.alive(self.run, Role::Controller, pid)
+    }
+
+    /// Is the analyzer (pid) still there? As cheap as [`Self::controller_dead`].
+    pub(super) fn analyzer_alive(&self, pid: u32) -> bool {
+        self.endpoint.alive(self.run, Role::Analyzer, pid)
     }
 
     /// While a peer is missing: take the Hellos of restarted peers.
@@ -49,7 +55,7 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             return Ok(());
         }
         for h in self.hs.newcomers()? {
-            if h.state != hello_state::READY || !process_alive(h.pid) {
+            if h.state != hello_state::READY || !self.hs.alive(h.role, h.pid) {
                 continue;
             }
             if h.role == role::CONTROLLER && self.controller.is_none() {

@@ -3,7 +3,7 @@
 
 use super::report::fold_digest;
 use super::tick::Loop;
-use refspread::transport::{Result, process_alive};
+use refspread::transport::Result;
 use refspread::wire::inject::Inject;
 use refspread::wire::{SCHEMA_VERSION, StateSample, monotonic_ns};
 use std::time::{Duration, Instant};
@@ -33,7 +33,7 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             if self.c.samples.saturating_sub(self.analyzed) <= high / 2 {
                 return Ok(());
             }
-            if !process_alive(pid) {
+            if !self.analyzer_alive(pid) {
                 let k = self.trace.last().map_or(0, |s| s.tick);
                 self.analyzer_died(pid, k);
                 return Ok(());
@@ -91,7 +91,7 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
         if (k_global.is_multiple_of(self.limits.wake_every) || last)
             && let Some(pid) = self.analyzer
             && self.ports.notify_analyzer()? == 0
-            && !process_alive(pid)
+            && !self.analyzer_alive(pid)
         {
             self.analyzer_died(pid, sample.tick);
         }

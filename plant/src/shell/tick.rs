@@ -11,7 +11,7 @@ use hdrhistogram::Histogram;
 use refspread::bundle::LoadedBundle;
 use refspread::model::MechanicalSystem;
 use refspread::transport::{
-    Handshake, Limits, Pacing, PlantPorts, Result, Run, TransportError, stop_requested,
+    Endpoint, Handshake, Limits, Pacing, PlantLink, Result, Run, TransportError, stop_requested,
 };
 use refspread::wire::inject::InjectPlan;
 use refspread::wire::{Command, Rejects, StateSample, flags, monotonic_ns, phase};
@@ -48,7 +48,9 @@ pub(super) struct Loop<'a, const NX: usize, const NU: usize> {
     pub(super) args: &'a PlantArgs,
     pub(super) bundle: &'a LoadedBundle<NX, NU>,
     pub(super) run: &'a Run,
-    pub(super) ports: &'a PlantPorts<NX, NU>,
+    /// This process's end of the transport (peer liveness).
+    pub(super) endpoint: &'a Endpoint,
+    pub(super) ports: &'a dyn PlantLink<NX, NU>,
     pub(super) hs: Handshake,
     pub(super) limits: Limits,
     pub(super) period_ns: u64,

@@ -61,9 +61,17 @@ impl Identity {
     }
 
     /// This process's Hello.
+    ///
+    /// **Test-only hook:** `REFSPREAD_TEST_SCHEMA` replaces the wire schema
+    /// version it announces, so that the handshake's refusal of a peer of
+    /// another schema can be tested without a second build.
     pub fn hello(&self, role: Role, pacing: Pacing, episodes: u32) -> Hello {
+        let schema = std::env::var("REFSPREAD_TEST_SCHEMA")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(SCHEMA_VERSION);
         Hello {
-            schema: SCHEMA_VERSION,
+            schema,
             role: role.wire(),
             pid: std::process::id(),
             state: hello_state::JOINED,
@@ -133,15 +141,80 @@ pub struct Peers {
     pub analyzer: Hello,
 }
 
+/// Where Hellos travel: iceoryx2's hello service on this host
+/// ([`IceoryxHellos`]), or a zenoh key across hosts (`ZenohHellos`). The
+/// handshake's logic (who waits for whom, what is compared) is the same
+/// over both.
+pub trait HelloBus {
+    /// Publish `h` and wake the others.
+    fn send(&mut self, h: &Hello) -> Result<()>;
+    /// The next Hello that came, if any.
+    fn receive(&mut self) -> Result<Option<Hello>>;
+    /// Reach subscribers that joined since the last send (iceoryx2 connects lazily).
+    fn refresh(&mut self) {}
+    /// Block until a Hello may have come, at most `timeout`.
+    fn wait(&mut self, timeout: Duration) -> Result<()>;
+    /// Is the process `pid` of `role` (a [`role`] constant) there?
+    fn alive(&self, role: u32, pid: u32) -> bool;
+    /// How often a wait re-checks.
+    fn recheck(&self) -> Duration {
+        RECHECK
+    }
+    /// Hellos sent before a peer was connected are lost (no history): the
+    /// own Hello is sent again after every wait.
+    fn lossy(&self) -> bool {
+        false
+    }
+}
+
+/// The iceoryx2 hello service: history 1 (a newcomer gets the latest
+/// Hello of every sender), woken through the `hello` event.
+pub struct IceoryxHellos {
+    publisher: Publisher<Ipc, Hello, ()>,
+    subscriber: Subscriber<Ipc, Hello, ()>,
+    notifier: Notifier<Ipc>,
+    listener: Listener<Ipc>,
+}
+
+impl HelloBus for IceoryxHellos {
+    fn send(&mut self, h: &Hello) -> Result<()> {
+        let err = |e| TransportError::iceoryx("announce Hello", e);
+        self.publisher
+            .loan_uninit()
+            .map_err(|e| err(format!("{e:?}")))?
+            .write_payload(*h)
+            .send()
+            .map_err(|e| err(format!("{e:?}")))?;
+        self.notifier.notify().map_err(|e| err(format!("{e:?}")))?;
+        Ok(())
+    }
+
+    fn receive(&mut self) -> Result<Option<Hello>> {
+        match self.subscriber.receive() {
+            Ok(s) => Ok(s.map(|s| *s)),
+            Err(e) => Err(TransportError::iceoryx("receive Hello", e)),
+        }
+    }
+
+    fn refresh(&mut self) {
+        let _ = self.publisher.update_connections();
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<()> {
+        wait_on(&self.listener, timeout, "hello event").map(|_| ())
+    }
+
+    fn alive(&self, _role: u32, pid: u32) -> bool {
+        super::process_alive(pid)
+    }
+}
+
 /// This process's side of the handshake.
 pub struct Handshake {
     run_id: String,
     own: Hello,
     own_bundle: String,
-    publisher: Publisher<Ipc, Hello, ()>,
-    subscriber: Subscriber<Ipc, Hello, ()>,
-    notifier: Notifier<Ipc>,
-    listener: Listener<Ipc>,
+    bus: Box<dyn HelloBus>,
     seen: Vec<(u32, u32)>,
     warned: Vec<u32>,
 }
@@ -187,10 +260,7 @@ impl Handshake {
             .open_or_create()
             .map_err(|e| open_error(run, "hello event", e))?;
         let what = |e| TransportError::iceoryx(format!("hello ports of run {}", run.id()), e);
-        Ok(Self {
-            run_id: run.id().to_owned(),
-            own,
-            own_bundle: own_bundle.to_owned(),
+        let bus = IceoryxHellos {
             subscriber: ps
                 .subscriber_builder()
                 .buffer_size(16)
@@ -208,9 +278,20 @@ impl Handshake {
                 .listener_builder()
                 .create()
                 .map_err(|e| what(format!("{e:?}")))?,
+        };
+        Ok(Self::over(Box::new(bus), run.id(), own, own_bundle))
+    }
+
+    /// The handshake of run `run_id` over `bus`; `own` is this process's Hello.
+    pub fn over(bus: Box<dyn HelloBus>, run_id: &str, own: Hello, own_bundle: &str) -> Self {
+        Self {
+            run_id: run_id.to_owned(),
+            own,
+            own_bundle: own_bundle.to_owned(),
+            bus,
             seen: vec![],
             warned: vec![],
-        })
+        }
     }
 
     /// This process's Hello.
@@ -221,38 +302,23 @@ impl Handshake {
     /// Publish this process's Hello with `state` and wake the others.
     pub fn announce(&mut self, state: u32) -> Result<()> {
         self.own.state = state;
-        let err = |e| TransportError::iceoryx("announce Hello", e);
-        self.publisher
-            .loan_uninit()
-            .map_err(|e| err(format!("{e:?}")))?
-            .write_payload(self.own)
-            .send()
-            .map_err(|e| err(format!("{e:?}")))?;
-        self.notifier.notify().map_err(|e| err(format!("{e:?}")))?;
-        Ok(())
+        self.bus.send(&self.own)
     }
 
     /// Deliver our Hello to new subscribers, collect the others'.
     fn pump(&mut self) -> Result<Vec<Hello>> {
-        let _ = self.publisher.update_connections();
+        self.bus.refresh();
         let mut got = vec![];
         let mut fresh = false;
-        loop {
-            match self.subscriber.receive() {
-                Ok(Some(s)) => {
-                    let h = *s;
-                    if h.pid == self.own.pid && h.role == self.own.role {
-                        continue;
-                    }
-                    if !self.seen.contains(&(h.role, h.pid)) {
-                        self.seen.push((h.role, h.pid));
-                        fresh = true;
-                    }
-                    got.push(h);
-                }
-                Ok(None) => break,
-                Err(e) => return Err(TransportError::iceoryx("receive Hello", e)),
+        while let Some(h) = self.bus.receive()? {
+            if h.pid == self.own.pid && h.role == self.own.role {
+                continue;
             }
+            if !self.seen.contains(&(h.role, h.pid)) {
+                self.seen.push((h.role, h.pid));
+                fresh = true;
+            }
+            got.push(h);
         }
         if fresh {
             self.announce(self.own.state)?;
@@ -260,9 +326,18 @@ impl Handshake {
         Ok(got)
     }
 
-    fn wait(&self, deadline: Instant) -> Result<()> {
+    fn wait(&mut self, deadline: Instant) -> Result<()> {
         let left = deadline.saturating_duration_since(Instant::now());
-        wait_on(&self.listener, left.min(RECHECK), "hello event").map(|_| ())
+        self.bus.wait(left.min(self.bus.recheck()))?;
+        if self.bus.lossy() {
+            self.announce(self.own.state)?;
+        }
+        Ok(())
+    }
+
+    /// Is the process `pid` of `role` (a [`role`] constant) there, as the bus sees it?
+    pub fn alive(&self, role: u32, pid: u32) -> bool {
+        self.bus.alive(role, pid)
     }
 
     /// Controller/analyzer: announce, then wait for the plant's Hello and
@@ -277,7 +352,7 @@ impl Handshake {
             }
             for h in self.pump()? {
                 // A dead plant's last Hello may linger in the history.
-                if h.role == role::PLANT && super::process_alive(h.pid) {
+                if h.role == role::PLANT && self.bus.alive(h.role, h.pid) {
                     compare(&self.own, &self.own_bundle, &h).map_err(TransportError::Refused)?;
                     return Ok(h);
                 }

@@ -22,6 +22,11 @@
 //! 4. SIGINT/SIGTERM set a latched flag ([`stop_requested`]) that every wait
 //!    and loop checks, so processes stop cleanly and flush their files.
 //!
+//! The shells see the transport through [`Endpoint`] and the port traits
+//! ([`PlantLink`], [`ControllerLink`], [`AnalyzerLink`]): iceoryx2 (above)
+//! on one host, or zenoh over TCP across hosts (`--transport zenoh`,
+//! docs/multi-host.md), with the same payloads, handshake and pacing.
+//!
 //! For the reliability work built on this (issue 7): [`Run::peer`] tells
 //! whether a role's process is alive, dead or absent; `notify_*` return the
 //! number of listeners reached (a peer that died shows as one fewer at
@@ -34,6 +39,7 @@ mod clock;
 mod error;
 mod futex_event;
 mod handshake;
+mod link;
 mod pooled_rc;
 pub mod ports;
 mod run;
@@ -41,6 +47,7 @@ mod service;
 mod signal;
 mod timer_floor;
 mod zenoh_link;
+mod zenoh_ports;
 
 pub use allocations::{CountingAllocator, TickAllocations, thread_allocations};
 pub use bundle::{
@@ -51,7 +58,10 @@ pub use clock::{
     allowed_cpus, pin_or_say, pin_to_cpu, set_timer_slack_ns, sleep_until_ns, wait_until_ns,
 };
 pub use error::{EXIT_FAILED, EXIT_REFUSED, EXIT_TERMINATED, Result, TransportError};
-pub use handshake::{Handshake, Identity, Peers, compare};
+pub use handshake::{Handshake, HelloBus, Identity, Peers, compare};
+pub use link::{
+    AnalyzerLink, ControllerLink, Endpoint, PlantLink, TransportArgs, TransportKind, parse_locator,
+};
 pub use ports::{
     AnalyzerPorts, Connections, ControllerPorts, Limits, Pacing, PlantPorts, Wake,
     set_wait_spin_us, wait_on, wait_spin_ns,
@@ -65,6 +75,7 @@ pub use service::Ipc;
 pub use signal::{install_signal_handlers, request_stop, stop_requested};
 pub use timer_floor::{TimerFloor, timer_floor};
 pub use zenoh_link::{ZenohConfig, ZenohPublisher, ZenohSession};
+pub use zenoh_ports::{HOLD_MAX, ZenohEndpoint};
 
 /// Start-up of every pipeline process: iceoryx2 logs only errors unless
 /// `IOX2_LOG_LEVEL` says otherwise (this silences the "no config file"

@@ -24,6 +24,7 @@
 //! 100 % CPU, `/work/iox-report.md` §3). The analyzer is woken in batches:
 //! waking it on every tick cost 20-48 % CPU and shifted the loop's median.
 
+use super::link::{AnalyzerLink, ControllerLink, PlantLink};
 use super::run::Run;
 use super::service::Ipc;
 use super::{Result, TransportError, stop_requested};
@@ -619,5 +620,65 @@ impl<const NX: usize, const NU: usize> AnalyzerPorts<NX, NU> {
     /// Wait for the plant's batch notification.
     pub fn wait_batch(&self, timeout: Duration) -> Result<Wake> {
         wait_on(&self.from_plant, timeout, "analyzer event")
+    }
+}
+
+impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for PlantPorts<NX, NU> {
+    fn missing(&self) -> Vec<&'static str> {
+        self.connections().missing_for_plant()
+    }
+    fn publish(&self, s: &StateSample<NX, NU>) -> Result<usize> {
+        PlantPorts::publish(self, s)
+    }
+    fn notify_controller(&self) -> Result<usize> {
+        PlantPorts::notify_controller(self)
+    }
+    fn notify_analyzer(&self) -> Result<usize> {
+        PlantPorts::notify_analyzer(self)
+    }
+    fn receive_command(&self) -> Result<Option<Command<NX, NU>>> {
+        PlantPorts::receive_command(self)
+    }
+    fn wait_command(&self, timeout: Duration) -> Result<Wake> {
+        PlantPorts::wait_command(self, timeout)
+    }
+    fn analyzer_progress(&self) -> Result<Option<u64>> {
+        PlantPorts::analyzer_progress(self)
+    }
+    fn wait_analyzer(&self, timeout: Duration) -> Result<Wake> {
+        PlantPorts::wait_analyzer(self, timeout)
+    }
+}
+
+impl<const NX: usize, const NU: usize> ControllerLink<NX, NU> for ControllerPorts<NX, NU> {
+    fn receive_state(&self) -> Result<Option<StateSample<NX, NU>>> {
+        ControllerPorts::receive_state(self)
+    }
+    fn publish(&self, c: &Command<NX, NU>) -> Result<usize> {
+        ControllerPorts::publish(self, c)
+    }
+    fn notify_plant(&self) -> Result<usize> {
+        ControllerPorts::notify_plant(self)
+    }
+    fn wait_state(&self, timeout: Duration) -> Result<Wake> {
+        ControllerPorts::wait_state(self, timeout)
+    }
+}
+
+impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for AnalyzerPorts<NX, NU> {
+    fn receive_state(&self) -> Result<Option<StateSample<NX, NU>>> {
+        AnalyzerPorts::receive_state(self)
+    }
+    fn receive_command(&self) -> Result<Option<Command<NX, NU>>> {
+        AnalyzerPorts::receive_command(self)
+    }
+    fn publish_report(&self, r: &Report) -> Result<usize> {
+        AnalyzerPorts::publish_report(self, r)
+    }
+    fn notify_report(&self) -> Result<usize> {
+        AnalyzerPorts::notify_report(self)
+    }
+    fn wait_batch(&self, timeout: Duration) -> Result<Wake> {
+        AnalyzerPorts::wait_batch(self, timeout)
     }
 }

@@ -66,6 +66,13 @@ impl ZenohSession {
         set(&mut config, "scouting/multicast/enabled", "false")?;
         set(&mut config, "listen/endpoints", &json_list(&cfg.listen))?;
         set(&mut config, "connect/endpoints", &json_list(&cfg.connect))?;
+        // A peer that is not up yet is retried every 100 ms at first, at
+        // most every second (zenoh's default backs off to 4 s).
+        set(
+            &mut config,
+            "connect/retry",
+            "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}",
+        )?;
         set(
             &mut config,
             "transport/shared_memory/enabled",
@@ -103,6 +110,52 @@ impl ZenohSession {
             .background()
             .wait()
             .map_err(zenoh_error(key))
+    }
+
+    /// Deliver every message published on `key` into `to`, tagged with `tag`
+    /// (a process's ports and its handshake each have their own inbox).
+    pub fn subscribe_tagged(&self, key: &str, tag: u8, to: &Sender<(u8, Vec<u8>)>) -> Result<()> {
+        let tx = to.clone();
+        self.session
+            .declare_subscriber(key.to_owned())
+            .callback(move |sample| {
+                let _ = tx.send((tag, sample.payload().to_bytes().into_owned()));
+            })
+            .background()
+            .wait()
+            .map_err(zenoh_error(key))
+    }
+
+    /// Declare a liveliness token on `key`: peers see it until this
+    /// process ends or its link is lost (zenoh's lease).
+    pub fn declare_alive(&self, key: &str) -> Result<zenoh::liveliness::LivelinessToken> {
+        self.session
+            .liveliness()
+            .declare_token(key.to_owned())
+            .wait()
+            .map_err(zenoh_error(key))
+    }
+
+    /// Call `seen(key, alive)` for every liveliness token matching `keys`,
+    /// those that exist now (history) and those that come and go.
+    pub fn watch_alive(
+        &self,
+        keys: &str,
+        seen: impl Fn(&str, bool) + Send + Sync + 'static,
+    ) -> Result<()> {
+        self.session
+            .liveliness()
+            .declare_subscriber(keys.to_owned())
+            .history(true)
+            .callback(move |sample| {
+                seen(
+                    sample.key_expr().as_str(),
+                    sample.kind() == zenoh::sample::SampleKind::Put,
+                )
+            })
+            .background()
+            .wait()
+            .map_err(zenoh_error(keys))
     }
 
     /// A publisher on `key`.
