@@ -138,9 +138,21 @@ impl Guard {
         args: &[S],
         env: &[(&str, &str)],
     ) -> usize {
+        self.start_program(name, EXE, args, env)
+    }
+
+    /// Start `program args...` as `name` (e.g. `ip netns exec NS refspread ...`,
+    /// which execs refspread: the process is refspread's).
+    pub fn start_program<S: AsRef<std::ffi::OsStr>>(
+        &mut self,
+        name: &str,
+        program: &str,
+        args: &[S],
+        env: &[(&str, &str)],
+    ) -> usize {
         let stdout = self.dir.join(format!("{name}.stdout"));
         let stderr = self.dir.join(format!("{name}.stderr"));
-        let child = Command::new(EXE)
+        let child = Command::new(program)
             .args(args)
             .envs(env.iter().copied())
             .stdin(Stdio::null())

@@ -39,6 +39,8 @@
 //!   bit-identical to in-process through the three-foot impact; a plank-block `--case` refused
 //! * [`pipeline_zenoh`]     — `--transport zenoh` on this host: lockstep bit-identical, a killed controller
 //!   seen through its liveliness token and restarted, the handshake's refusals and bad locators/ports
+//! * [`pipeline_zenoh_netns`] — plant and controller+analyzer in two network namespaces joined by a veth:
+//!   lockstep over zenoh bit-identical (needs root and `ip`; fails, never skips, without them)
 //! * [`pipeline_by_hand`]   — processes started by hand (analyzer, plant, controller); a stalled
 //!   analyzer makes a long lockstep run wait, not lose samples; a mismatching
 //!   Bundle is refused naming both hashes
@@ -66,4 +68,5 @@ mod pipeline_support;
 mod pipeline_timing;
 mod pipeline_tripod;
 mod pipeline_zenoh;
+mod pipeline_zenoh_netns;
 mod util;

@@ -484,3 +484,31 @@ fn a_bundle_header_chooses_its_system_and_a_foreign_or_missized_one_is_refused()
     assert!(e.to_string().contains("nx=8"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn locators_are_tcp_host_port_and_anything_else_is_refused_naming_the_form() {
+    for ok in [
+        "tcp/127.0.0.1:7447",
+        "tcp/0.0.0.0:1",
+        "tcp/host-b.lab:65535",
+        "tcp/[::1]:7447",
+    ] {
+        assert_eq!(parse_locator(ok).as_deref(), Ok(ok));
+    }
+    for bad in [
+        "",
+        "127.0.0.1:7447",
+        "udp/127.0.0.1:7447",
+        "tcp/127.0.0.1",
+        "tcp/:7447",
+        "tcp/127.0.0.1:0",
+        "tcp/127.0.0.1:65536",
+        "tcp/127.0.0.1:x",
+    ] {
+        let e = parse_locator(bad).expect_err(bad);
+        assert!(e.contains("tcp/HOST:PORT") && e.contains(bad), "{e}");
+    }
+    assert!("zenoh".parse::<TransportKind>() == Ok(TransportKind::Zenoh));
+    let e = "shm".parse::<TransportKind>().expect_err("unknown");
+    assert!(e.contains("iceoryx2 or zenoh"), "{e}");
+}

@@ -539,3 +539,62 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for ZenohAnalyzerPor
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn command(phase: u32, tick: u64) -> Vec<u8> {
+        bytes_of(&Command::<8, 3>::zero(phase, tick, 0)).to_vec()
+    }
+
+    fn sample(episode: u32, tick: u64, flags: u32) -> StateSample<8, 3> {
+        StateSample {
+            episode,
+            flags,
+            ..StateSample::blank(tick)
+        }
+    }
+
+    #[test]
+    fn a_sample_waits_for_the_command_before_it_in_its_episode_unless_none_will_come() {
+        let size = size_of::<Command<8, 3>>();
+        let mut o = CommandOrder::default();
+        assert!(o.ready(&sample(1, 0, 0)), "tick 0 follows no command");
+        assert!(!o.ready(&sample(1, 1, 0)), "command 0 has not come");
+        o.saw_command(&command(phase::MEASURABLE, 0), size);
+        assert!(o.ready(&sample(1, 1, 0)));
+        assert!(!o.ready(&sample(1, 2, 0)));
+        assert!(
+            o.ready(&sample(1, 2, flags::FALLBACK)),
+            "no command was applied"
+        );
+        assert!(o.ready(&sample(1, 2, flags::MISSED)));
+        // A command of another size (another build) is not one.
+        o.saw_command(&command(phase::MEASURABLE, 1)[..size - 8], size);
+        assert!(!o.ready(&sample(1, 2, 0)));
+        // The episode marker: episode 2's samples wait for episode 2's commands.
+        o.saw_command(&command(phase::MEASURABLE, 1), size);
+        assert!(
+            !o.ready(&sample(2, 1, 0)),
+            "episode 1's command 1 is not episode 2's"
+        );
+        o.saw_command(&command(phase::EPISODE_END, 1), size);
+        assert!(
+            o.ready(&sample(1, 5, 0)),
+            "episode 1 is over on the command stream"
+        );
+        assert!(!o.ready(&sample(2, 1, 0)));
+        o.saw_command(&command(phase::MEASURABLE, 0), size);
+        assert!(o.ready(&sample(2, 1, 0)));
+    }
+
+    #[test]
+    fn an_analyzer_that_joins_mid_run_counts_episodes_from_its_first_sample() {
+        let size = size_of::<Command<8, 3>>();
+        let mut o = CommandOrder::default();
+        assert!(!o.ready(&sample(7, 40, 0)));
+        o.saw_command(&command(phase::MEASURABLE, 39), size);
+        assert!(o.ready(&sample(7, 40, 0)));
+    }
+}
