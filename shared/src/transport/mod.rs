@@ -40,6 +40,7 @@ mod error;
 mod futex_event;
 mod handshake;
 mod link;
+mod plain;
 mod pooled_rc;
 pub mod ports;
 mod run;
@@ -62,6 +63,7 @@ pub use handshake::{Handshake, HelloBus, Identity, Peers, compare};
 pub use link::{
     AnalyzerLink, ControllerLink, Endpoint, PlantLink, TransportArgs, TransportKind, parse_locator,
 };
+pub use plain::{Plain, bytes_of, from_bytes};
 pub use ports::{
     AnalyzerPorts, Connections, ControllerPorts, Limits, Pacing, PlantPorts, Wake,
     set_wait_spin_us, wait_on, wait_spin_ns,

@@ -26,6 +26,7 @@
 
 use super::handshake::{Handshake, HelloBus};
 use super::link::{AnalyzerLink, ControllerLink, PlantLink, TransportArgs};
+use super::plain::{Plain, bytes_of, from_bytes};
 use super::ports::Wake;
 use super::run::{Role, Run};
 use super::zenoh_link::{ZenohConfig, ZenohPublisher, ZenohSession};
@@ -37,24 +38,8 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// Plain `#[repr(C)]` wire messages: integers and floats with explicit
-/// padding fields, so every byte is initialized and every bit pattern is a
-/// valid value.
-trait Plain: Copy {}
-impl<const NX: usize, const NU: usize> Plain for StateSample<NX, NU> {}
-impl<const NX: usize, const NU: usize> Plain for Command<NX, NU> {}
-impl Plain for Report {}
-impl Plain for Hello {}
-
-fn bytes_of<T: Plain>(v: &T) -> &[u8] {
-    // SAFETY: `Plain` types have no uninitialized bytes (see there).
-    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
-}
-
-/// The message, if it has the size of a `T` (a message of another build is dropped).
 fn read<T: Plain>(b: &[u8]) -> Option<T> {
-    // SAFETY: the length is checked, and every bit pattern is a `Plain` value.
-    (b.len() == size_of::<T>()).then(|| unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) })
+    from_bytes(b)
 }
 
 const STATE: u8 = 0;

@@ -26,7 +26,7 @@ pub use zenoh::ZenohWire;
 
 use super::link::{AnalyzerLink, ControllerLink, Item, Link, PlantLink, Result};
 use crate::error::CliError;
-use refspread::transport::{Limits, Role, run_root};
+use refspread::transport::{Limits, Plain, Role, bytes_of, from_bytes, run_root};
 use refspread::wire::{Command, Report, StateSample};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -158,23 +158,8 @@ fn read_address(dir: &Path, role: Role) -> Option<String> {
     std::fs::read_to_string(dir.join(format!("{}.addr", role.name()))).ok()
 }
 
-/// The wire messages: `#[repr(C)]` payloads of plain integers and floats
-/// with explicit padding fields, so every byte is initialized and every bit
-/// pattern is a valid value.
-trait Plain: Copy {}
-impl<const NX: usize, const NU: usize> Plain for StateSample<NX, NU> {}
-impl<const NX: usize, const NU: usize> Plain for Command<NX, NU> {}
-impl Plain for Report {}
-
-fn bytes_of<T: Plain>(v: &T) -> &[u8] {
-    // SAFETY: `Plain` types have no uninitialized bytes (see there).
-    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
-}
-
 fn read<T: Plain>(b: &[u8]) -> T {
-    assert_eq!(b.len(), size_of::<T>(), "a message of another size");
-    // SAFETY: the length is checked, and every bit pattern is a `Plain` value.
-    unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) }
+    from_bytes(b).expect("a message of another size")
 }
 
 const BATCH_HEADER: usize = 8;
