@@ -150,16 +150,26 @@ fn inject<const NX: usize, const NU: usize>(
 }
 
 /// Answer samples until the plant's episodes are over (or it is gone).
+/// The controller's connection to the run: its transport end and ports.
+struct Link<'a, const NX: usize, const NU: usize> {
+    run: &'a Run,
+    endpoint: &'a Endpoint,
+    ports: &'a dyn ControllerLink<NX, NU>,
+}
+
 fn serve<'b, const NX: usize, const NU: usize>(
-    run: &Run,
-    endpoint: &Endpoint,
-    ports: &dyn ControllerLink<NX, NU>,
+    link: Link<'_, NX, NU>,
     bundle: &'b LoadedBundle<NX, NU>,
     fresh: impl Fn() -> AnyController<'b, NX, NU>,
     plant: &Hello,
     plan: &InjectPlan,
     report: &mut ControllerReport,
 ) -> Result<()> {
+    let Link {
+        run,
+        endpoint,
+        ports,
+    } = link;
     let mut controller = fresh();
     // One line each for the first sample refused on the wire and by the controller.
     let (mut warned, mut warned_refused) = (false, false);
@@ -366,9 +376,11 @@ fn session<const NX: usize, const NU: usize>(
         ..ControllerReport::default()
     };
     let outcome = serve(
-        run,
-        &endpoint,
-        &*ports,
+        Link {
+            run,
+            endpoint: &endpoint,
+            ports: &*ports,
+        },
         bundle,
         || AnyController::new(args.controller, bundle, strategy),
         &plant,

@@ -34,6 +34,7 @@ use super::{Result, TransportError, stop_requested};
 use crate::wire::{Command, Hello, Report, StateSample, flags, monotonic_ns, phase, role};
 use std::cell::RefCell;
 use std::collections::VecDeque;
+use std::rc::Rc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -59,10 +60,13 @@ const HELLO_RECHECK: Duration = Duration::from_millis(100);
 /// The processes whose liveliness tokens are seen: (role, pid).
 type Alive = Arc<Mutex<Vec<(u32, u32)>>>;
 
+/// Messages of one tag with their arrival time (`CLOCK_MONOTONIC` ns), oldest first.
+type Queue = VecDeque<(u64, Vec<u8>)>;
+
 /// One inbox of tagged messages and, per tag, what came but was not taken yet.
 struct Mailbox {
     rx: Receiver<(u8, Vec<u8>)>,
-    queues: RefCell<[VecDeque<(u64, Vec<u8>)>; 4]>,
+    queues: RefCell<[Queue; 4]>,
     /// The commands filed so far (analyzer: see [`CommandOrder`]).
     order: RefCell<CommandOrder>,
     /// Size of a command message, when [`Self::order`] is kept (else 0).
@@ -144,7 +148,7 @@ impl Mailbox {
 
 /// This process's zenoh session, its liveliness token and the peers' tokens.
 pub struct ZenohEndpoint {
-    session: Arc<ZenohSession>,
+    session: Rc<ZenohSession>,
     run_id: String,
     alive: Alive,
     _token: zenoh::liveliness::LivelinessToken,
@@ -171,7 +175,7 @@ impl ZenohEndpoint {
         for l in &t.listen {
             check_listen(l)?;
         }
-        let session = Arc::new(ZenohSession::open(&ZenohConfig {
+        let session = Rc::new(ZenohSession::open(&ZenohConfig {
             listen: t.listen.clone(),
             connect: t.connect.clone(),
             shm: false,
@@ -287,7 +291,7 @@ impl ZenohEndpoint {
 
 /// The handshake's messages over zenoh.
 struct ZenohHellos {
-    session: Arc<ZenohSession>,
+    session: Rc<ZenohSession>,
     publisher: ZenohPublisher,
     inbox: Mailbox,
     alive: Alive,
@@ -342,7 +346,7 @@ fn take<T: Plain>(inbox: &Mailbox, tag: u8) -> Option<T> {
 
 /// The plant's ports over zenoh.
 pub struct ZenohPlantPorts<const NX: usize, const NU: usize> {
-    session: Arc<ZenohSession>,
+    session: Rc<ZenohSession>,
     state: ZenohPublisher,
     inbox: Mailbox,
     alive: Alive,
@@ -396,7 +400,7 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for ZenohPlantPorts<NX,
 
 /// The controller's ports over zenoh.
 pub struct ZenohControllerPorts<const NX: usize, const NU: usize> {
-    session: Arc<ZenohSession>,
+    session: Rc<ZenohSession>,
     command: ZenohPublisher,
     inbox: Mailbox,
     alive: Alive,
@@ -473,7 +477,7 @@ impl CommandOrder {
 
 /// The analyzer's ports over zenoh.
 pub struct ZenohAnalyzerPorts<const NX: usize, const NU: usize> {
-    session: Arc<ZenohSession>,
+    session: Rc<ZenohSession>,
     report: ZenohPublisher,
     inbox: Mailbox,
     _payload: std::marker::PhantomData<Command<NX, NU>>,
