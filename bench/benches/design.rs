@@ -15,7 +15,7 @@ fn all(c: &mut Criterion) {
     let w = Weights::defaults(&pb.reference);
     g.bench_function("plank-block design + certify", |b| {
         b.iter(|| {
-            let t = design_table(&pb, "thesis", &w).unwrap();
+            let t = design_table(&pb, "thesis", &w, Some(1000.0)).unwrap();
             black_box(certify_setup(&pb, Some(&t)).certified)
         })
     });
@@ -27,11 +27,11 @@ fn all(c: &mut Criterion) {
     };
     let tr = TripodSetup::new(&tripod).unwrap();
     let wt = Weights::defaults(&tr.reference);
-    match design_table(&tr, "tripod", &wt) {
+    match design_table(&tr, "tripod", &wt, Some(1000.0)) {
         Ok(_) => {
             g.bench_function("tripod design + certify", |b| {
                 b.iter(|| {
-                    let t = design_table(&tr, "tripod", &wt).unwrap();
+                    let t = design_table(&tr, "tripod", &wt, Some(1000.0)).unwrap();
                     black_box(certify_setup(&tr, Some(&t)).certified)
                 })
             });

@@ -9,7 +9,11 @@
 //!
 //! The hand gains are K_p = K_d = 40 in free motion (the setting of Figure
 //! 5.26) and K in contact; the design starts from K = 40 (whose nonzero
-//! rows choose the inputs each mode's feedback uses).
+//! rows choose the inputs each mode's feedback uses). The designed gains are
+//! designed for the control they run at: the continuous design (Riccati
+//! differential equation) for continuous control, the 1 kHz design
+//! (discrete Riccati recursion on the zero-order hold) sampled at 1 kHz; the
+//! continuous design sampled at 1 kHz is shown too (it leaves the plank).
 
 use nalgebra::SVector;
 use refspread::design::{Weights, design_table};
@@ -41,6 +45,19 @@ fn continuous(s: &PlankBlockSetup, case: Case, times: &[f64]) -> Episode<8, 3> {
     )
 }
 
+fn sampled_1khz(s: &PlankBlockSetup, case: Case) -> Episode<8, 3> {
+    let bundle = sampled::bundle_of(s).unwrap();
+    let x0: SVector<f64, 8> = s.initial_state(1.0, &case.direction());
+    sampled::run_with(
+        s,
+        &bundle,
+        sim_options(true, SIMULTANEITY),
+        &x0,
+        Default::default(),
+    )
+    .episode
+}
+
 fn at(ep: &Episode<8, 3>, t: f64) -> String {
     ep.samples
         .iter()
@@ -58,14 +75,19 @@ fn main() {
     let out = std::path::PathBuf::from(std::env::args().nth(1).unwrap_or("out/gains".into()));
     std::fs::create_dir_all(&out).unwrap();
     let times: Vec<f64> = (1..=3000).map(|k| k as f64 * 1e-3).collect();
-    let mut designed = setup(40.0);
-    let w = Weights::defaults(&designed.reference);
-    designed.designed = Some(design_table(&designed, "thesis", &w).unwrap());
+    let designed = |rate: Option<f64>| {
+        let mut s = setup(40.0);
+        let w = Weights::defaults(&s.reference);
+        s.designed = Some(design_table(&s, "thesis", &w, rate).unwrap());
+        s
+    };
+    // (name, setup of the continuous rows, setup of the sampled rows)
     let runs = [
-        ("K = 40 (thesis)", setup(40.0)),
-        ("K = 400", setup(400.0)),
-        ("designed LQR", designed),
+        ("K = 40 (thesis)", setup(40.0), setup(40.0)),
+        ("K = 400", setup(400.0), setup(400.0)),
+        ("designed LQR", designed(None), designed(Some(1000.0))),
     ];
+    let stiff = designed(None);
     println!("| case | gains | control | \\|e_R\\|(1.8 s) | \\|e_R\\|(3 s) | peak \\|u\\| [N] |");
     println!("|---|---|---|---:|---:|---:|");
     let mut fig = Figure::new(
@@ -84,19 +106,16 @@ fn main() {
             .x_label("t [s]")
             .y_label("|e_R|")
             .y_scale(Scale::Log10);
-        for (i, (name, s)) in runs.iter().enumerate() {
+        for (i, (name, s, s_1khz)) in runs.iter().enumerate() {
             let c = continuous(s, case, &times);
-            let bundle = sampled::bundle_of(s).unwrap();
-            let x0: SVector<f64, 8> = s.initial_state(1.0, &case.direction());
-            let d = sampled::run_with(
-                s,
-                &bundle,
-                sim_options(true, SIMULTANEITY),
-                &x0,
-                Default::default(),
-            )
-            .episode;
-            for (label, ep) in [("continuous", &c), ("sampled 1 kHz", &d)] {
+            let d = sampled_1khz(s_1khz, case);
+            let mut rows = vec![(*name, "continuous", &c), (*name, "sampled 1 kHz", &d)];
+            let misused;
+            if s.designed.is_some() {
+                misused = sampled_1khz(&stiff, case);
+                rows.push(("continuous design", "sampled 1 kHz", &misused));
+            }
+            for (name, label, ep) in rows {
                 let peak = ep.samples.iter().map(|x| x.u.norm()).fold(0.0, f64::max);
                 println!(
                     "| {} | {name} | {label} | {} | {} | {peak:.1} |",

@@ -22,6 +22,11 @@ use crate::output::{num, print_json, table};
 * flow: M = Pdot + A_cl^T P + P A_cl with A_cl = A - B K negative definite along each \
 measurable segment (00 on [t0, tau], 11 on [tau, tf]), on a 1 ms grid refined where the \
 margin nears 0; margin = lambda_max(M) / lambda_max(P) [1/s], so that Vdot <= margin V;\n\
+* per step, instead of the flow, for a table designed for sampled control (design-gains \
+--rate, rate_hz in the file): on each control period [t_k, t_k+1] of the table, with the \
+zero-order-hold transition of the local model A_cl = Phi - Gamma K_k (variational equation), \
+A_cl^T P_k+1 A_cl - P_k negative definite; margin = its lambda_max / lambda_max(P_k), so that \
+V_k+1 <= (1 + margin) V_k;\n\
 * jump: G_s^T P(tau+) G_s - P(tau-) negative semidefinite for each of the c! sequences s (every \
 cone of the conewise jump (4.49)); margin = its lambda_max / lambda_max(P(tau-)).\n\n\
 In contact both are posed on the reduced coordinates (x_l, phi and their rates for the \
@@ -35,7 +40,7 @@ positive definite (an unstable frozen closed loop) fails.\n\n\
 What it proves: V decreases along the local model, which is first order in eps; the plant \
 itself is checked by simulation (`simulate --gains FILE`). docs/gains.md.",
     after_help = "Examples:\n  refspread certify                       # the thesis's hand gains K = 40\n  refspread certify --gains gains.toml --json\n\n\
-JSON keys: certified, flow [{segment, margin, worst_t}], jump [{sequence, margin}], worst, gains, lyapunov."
+JSON keys: certified, flow [{segment, margin, worst_t}], jump [{sequence, margin}], worst, gains, lyapunov, rate_hz (null: continuous)."
 )]
 pub struct CertifyCmd {
     #[command(flatten)]
@@ -59,6 +64,7 @@ pub fn certificate_json(c: &Certificate) -> Value {
         })).collect::<Vec<_>>(),
         "jump": c.jump.iter().map(|j| json!({"sequence": j.sequence, "margin": num(j.margin)})).collect::<Vec<_>>(),
         "worst": c.worst,
+        "rate_hz": c.rate_hz.map_or(Value::Null, num),
     })
 }
 
@@ -69,8 +75,20 @@ pub fn print_certificate(c: &Certificate) {
         .iter()
         .map(|f| {
             vec![
-                format!("flow {}", f.segment),
-                format!("{:+.4e} /s", f.margin),
+                format!(
+                    "{} {}",
+                    if c.rate_hz.is_some() { "step" } else { "flow" },
+                    f.segment
+                ),
+                format!(
+                    "{:+.4e} {}",
+                    f.margin,
+                    if c.rate_hz.is_some() {
+                        "per step"
+                    } else {
+                        "/s"
+                    }
+                ),
                 format!(
                     "t = {:.4} s{}",
                     f.worst_t,

@@ -31,12 +31,20 @@ each cone. The unspecified modes keep (3.18)/(3.19) (no gain).\n\n\
 Defaults (scaled by the reference, Bryson's rule): Q = diag(1/c_q^2 on positions, 1/c_v^2 on \
 velocities) with c_q the reference's largest displacement from alpha(t0) and c_v its largest \
 speed; R = 1e-4 / c_u^2 I with c_u its largest feedforward entry; Q_f = Q.\n\n\
-Writes the gains table (K(t), P(t) every 2 ms per segment, TOML, docs/gains.md) tied to the \
+By default the gains are designed for the scenario's control rate (control.rate_hz; --rate HZ \
+for another): a controller that samples at t_k and holds its input sees the local model as \
+z_k+1 = A_k z_k + B_k v_k with A_k = Phi(t_k+1, t_k), B_k = int Phi B over the period (the \
+variational equation along the reference); the discrete Riccati recursion with the stage cost \
+h Q, h R gives K_k at the controller's ticks. Gains designed for continuous control (--continuous) \
+can be too stiff for a zero-order hold: at 1 kHz the default continuous design leaves the plank \
+within 40 ms. A table is used only at the rate it was designed for: simulate, prepare and run \
+refuse it at another (one line, exit 2).\n\n\
+Writes the gains table (K(t), P(t) at the ticks or every 2 ms per segment, TOML, docs/gains.md) tied to the \
 scenario's model and reference by a design hash, and runs the certificate on it \
 (`refspread certify --gains FILE`). Use it with `simulate --gains FILE` or \
 `[control] gains = \"FILE\"`.",
-    after_help = "Examples:\n  refspread design-gains --out out/gains.toml\n  refspread design-gains --r 1e-5,1e-5,1e-5 --json\n  refspread simulate --case case2 --eps 1 --loop closed --gains out/gains.toml\n\n\
-JSON keys: out, q, r, qf, jump_bound, certified (and certificate)."
+    after_help = "Examples:\n  refspread design-gains --out out/gains.toml\n  refspread design-gains --r 1e-5,1e-5,1e-5 --json\n  refspread simulate --case case2 --eps 1 --loop closed --control sampled --gains out/gains.toml\n  refspread design-gains --continuous --out out/gains-ct.toml\n  refspread simulate --case case2 --eps 1 --loop closed --gains out/gains-ct.toml\n\n\
+JSON keys: out, q, r, qf, jump_bound, certified, rate_hz (null: continuous) (and certificate)."
 )]
 pub struct DesignGainsCmd {
     #[command(flatten)]
@@ -65,10 +73,20 @@ pub struct DesignGainsCmd {
         allow_negative_numbers = true
     )]
     qf: Option<Vec<f64>>,
+    /// Design for a controller sampling at HZ with a zero-order hold (the
+    /// discrete Riccati recursion on the local model's per-period
+    /// transitions); default: the scenario's control.rate_hz (1000 for
+    /// `thesis`), the rate `simulate --control sampled`, `prepare` and `run` use.
+    #[arg(long, value_name = "HZ", conflicts_with = "continuous")]
+    rate: Option<f64>,
+    /// Design for continuous control (the Riccati differential equation),
+    /// for `simulate --control continuous`.
+    #[arg(long)]
+    continuous: bool,
     /// The gains table to write.
     #[arg(long, value_name = "FILE", default_value = "gains.toml")]
     out: PathBuf,
-    /// Print one JSON object: out, q, r, qf, jump_bound, certified.
+    /// Print one JSON object: out, q, r, qf, jump_bound, certified, rate_hz.
     #[arg(long)]
     json: bool,
 }
@@ -97,7 +115,15 @@ impl SetupVisitor for Run<'_> {
             &pick(&self.cmd.qf, &qf_default),
         )
         .map_err(|e| CliError::bad(e.to_string()))?;
-        let table = design_table(&setup, self.name, &weights)
+        let rate = if self.cmd.continuous {
+            None
+        } else {
+            let rate = self.cmd.rate.unwrap_or(setup.control().rate_hz);
+            let r = &setup.reference;
+            crate::simulate::check_rate(rate, r.tf - r.t0)?;
+            Some(rate)
+        };
+        let table = design_table(&setup, self.name, &weights, rate)
             .map_err(|e| CliError::bad(format!("design-gains: {e}")))?;
         let c = certify_setup(&setup, Some(&table));
         let out = &self.cmd.out;
@@ -114,6 +140,7 @@ impl SetupVisitor for Run<'_> {
                 "r": list(weights.r.as_slice()),
                 "qf": list(weights.qf.as_slice()),
                 "jump_bound": table.jump_bound,
+                "rate_hz": rate.map_or(Value::Null, num),
                 "certified": c.certified,
                 "certificate": certificate_json(&c),
             }));
@@ -132,6 +159,12 @@ impl SetupVisitor for Run<'_> {
         println!("R   = diag({})", fmt(weights.r.as_slice()));
         println!("Q_f = diag({})", fmt(weights.qf.as_slice()));
         println!("jump bound: {}", table.jump_bound);
+        match rate {
+            Some(r) => println!(
+                "control: sampled at {r} Hz, zero-order hold (discrete Riccati recursion per period)"
+            ),
+            None => println!("control: continuous (Riccati differential equation)"),
+        }
         for s in &table.segments {
             let (a, b) = s.span();
             let peak = s.k.iter().map(|k| k.amax()).fold(0.0, f64::max);

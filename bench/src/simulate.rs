@@ -250,7 +250,8 @@ impl SetupVisitor for Simulate<'_> {
         Y: System<NQ, NX, NC, NU>,
     {
         if let Some(path) = &self.gains {
-            setup.designed = Some(crate::gains_file::load(&setup, path)?);
+            let rate = (self.cmd.control == ControlArg::Sampled).then(|| setup.control().rate_hz);
+            setup.designed = Some(crate::gains_file::load_for(&setup, path, rate)?);
         }
         self.cmd.simulate(&setup, self.eps)
     }

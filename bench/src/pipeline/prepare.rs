@@ -125,7 +125,8 @@ pub fn prepare_bundle_with(
             Y: System<NQ, NX, NC, NU>,
         {
             if let Some(g) = self.2 {
-                setup.designed = Some(crate::gains_file::load(&setup, g)?);
+                let rate = Some(setup.control().rate_hz);
+                setup.designed = Some(crate::gains_file::load_for(&setup, g, rate)?);
             }
             let path = self.0.join(bundle_file_name(Y::hash64(&setup.scenario)));
             setup

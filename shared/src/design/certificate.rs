@@ -7,6 +7,10 @@
 //! * jump: `G_s^T P(tau+) G_s - P(tau-)` negative semidefinite for each of
 //!   the `c!` sequences `s` (every cone).
 //!
+//! For a table designed for sampled control (`rate_hz`) the flow condition
+//! is the per-step decrease `A_cl,k^T P_{k+1} A_cl,k - P_k <= 0` on the
+//! zero-order-hold discretization over each period ([`step_margin`]).
+//!
 //! In a contact mode both are posed on the reduced coordinates
 //! ([`Coordinates`]): the constrained directions are zeroed by the jump map
 //! and then held by the constraint. The margins are normalized so that they
@@ -25,7 +29,7 @@
 
 use super::{Coordinates, GainTable};
 use crate::control::GainSchedule;
-use crate::homogenization::EventGains;
+use crate::homogenization::{EventGains, tick_transitions};
 use crate::hybrid::HybridModel;
 use crate::model::MechanicalSystem;
 use crate::reference::{ExtendedReference, SegmentKey};
@@ -83,6 +87,9 @@ pub struct Certificate {
     pub certified: bool,
     /// The worst place in one line.
     pub worst: String,
+    /// The control rate of a sampled table [Hz]: the flow margins are then
+    /// per-step decreases ([`step_margin`]); `None`: continuous flow.
+    pub rate_hz: Option<f64>,
 }
 
 fn dense<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
@@ -213,8 +220,23 @@ where
         })
         .collect();
 
+    let rate_hz = match candidate {
+        Candidate::Table(t) => t.rate_hz,
+        Candidate::Frozen(_) => None,
+    };
     let mut flow = Vec::new();
     for (seg, &(key, from, to)) in segments.iter().zip(&keys) {
+        if let (Candidate::Table(t), Some(_)) = (candidate, rate_hz) {
+            let table = t.segment(key).expect("checked by certify");
+            flow.push(step_margin(
+                model,
+                reference,
+                &seg.coordinates,
+                table,
+                label(key),
+            ));
+            continue;
+        }
         let a = |t: f64| a_cl(key, t);
         let margin_at = |t: f64| {
             let (p, p_rate) = seg.p(t, &a);
@@ -287,10 +309,12 @@ where
     let jump_ok = jump.iter().all(|j| j.margin <= JUMP_TOL);
     let describe_flow = |f: &FlowMargin| {
         format!(
-            "flow in mode {} at t = {:.4} s: margin {:+.4e} /s{}",
+            "{} in mode {} at t = {:.4} s: margin {:+.4e} {}{}",
+            if rate_hz.is_some() { "step" } else { "flow" },
             f.segment,
             f.worst_t,
             f.margin,
+            if rate_hz.is_some() { "per step" } else { "/s" },
             if f.definite {
                 ""
             } else {
@@ -309,5 +333,44 @@ where
         jump,
         certified: flow_ok && jump_ok,
         worst,
+        rate_hz,
+    }
+}
+
+/// The per-step decrease of a sampled table on one segment: on each knot
+/// interval `[t_k, t_{k+1}]` (the controller's period, [`super::sampled`])
+/// `A_cl = Phi - Gamma K_k` (the zero-order hold of the local model, from
+/// the variational equation) and `A_cl^T P_{k+1} A_cl - P_k` negative
+/// definite on the reduced coordinates; margin `lambda_max / lambda_max(P_k)`,
+/// so that `V_{k+1} <= (1 + margin) V_k`. The worst interval is named by
+/// its start `t_k`.
+fn step_margin<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    model: &HybridModel<S, NQ, NX, NC, NU>,
+    reference: &ExtendedReference<NX, NU>,
+    c: &Coordinates<NX, NU>,
+    table: &super::GainSegment<NX, NU>,
+    segment: String,
+) -> FlowMargin
+where
+    S: MechanicalSystem<NQ, NC, NU>,
+{
+    let steps = tick_transitions(model, reference, table.key, &table.times);
+    let mut worst = (f64::NEG_INFINITY, table.times[0]);
+    let mut definite = true;
+    for (j, step) in steps.iter().enumerate() {
+        let a_cl = c.reduce(&(step.phi - step.gamma * table.k[j]));
+        let (p, next) = (c.reduce(&table.p[j]), c.reduce(&table.p[j + 1]));
+        let m = a_cl.transpose() * next * &a_cl - &p;
+        let (margin, d) = flow_margin(&p, &m);
+        definite &= d;
+        if margin.is_nan() || margin > worst.0 {
+            worst = (margin, table.times[j]);
+        }
+    }
+    FlowMargin {
+        segment,
+        margin: worst.0,
+        worst_t: worst.1,
+        definite,
     }
 }

@@ -8,6 +8,8 @@
 //! * [`Coordinates`]: the coordinates a segment's feedback acts on (all of
 //!   them in free motion, the reduced ones in contact) and the inputs it uses.
 //! * [`riccati_backward`]: `-Pdot = A^T P + P A - P B R^-1 B^T P + Q` by RK4.
+//! * [`sampled`]: the discrete Riccati recursion on the zero-order-hold
+//!   discretization for a controller sampling at a fixed rate.
 //! * [`design`]: the Riccati equation per segment, backward from
 //!   `P(tf) = Q_f`, joined at the nominal event by the jump bound
 //!   `P(tau-) = sum_s G_s^T P(tau+) G_s` ([`JUMP_BOUND`]).
@@ -18,6 +20,7 @@
 mod certificate;
 mod coordinates;
 mod riccati;
+pub mod sampled;
 mod setup;
 mod table;
 pub(crate) mod weights;

@@ -6,10 +6,11 @@
 //! `v = -K(t) z` with `K = R^-1 B^T P` (B.4); the unspecified modes keep
 //! (3.18)/(3.19) (no gain).
 
+use super::sampled::{discrete_riccati_backward, reduced, sample_grid};
 use super::table::GainSegment;
 use super::{Coordinates, Weights};
 use crate::control::GainSchedule;
-use crate::homogenization::EventGains;
+use crate::homogenization::{EventGains, tick_transitions};
 use crate::hybrid::HybridModel;
 use crate::model::MechanicalSystem;
 use crate::reference::{ExtendedReference, SegmentKey};
@@ -106,8 +107,11 @@ where
                 let coarse = rk4_interval(&mut at, q, &p, lo, hi, steps);
                 let fine = rk4_interval(&mut at, q, &p, lo, hi, 2 * steps);
                 let err = (fine - coarse).amax() / fine.amax().max(f64::MIN_POSITIVE);
-                // NaN: not finite, left to the caller's check.
-                if err.is_nan() || err <= DOUBLING_TOL || 2 * steps > MAX_SUBSTEPS {
+                // A step too long for the transient overflows: not finite
+                // is refined like a large error (at MAX_SUBSTEPS it is left
+                // to the caller's check).
+                let finite = fine.iter().all(|v| v.is_finite());
+                if (finite && err <= DOUBLING_TOL) || 2 * steps > MAX_SUBSTEPS {
                     p = fine;
                     transient = steps > substeps;
                     steps = (steps / 2).max(substeps);
@@ -165,12 +169,18 @@ where
 /// from `P(tf) = Q_f` to `tau`, the jump bound [`JUMP_BOUND`], the
 /// ante-event segment backward to `t0`. Each segment acts on its
 /// [`Coordinates`] with the inputs of `hand` (the scenario's gains).
+///
+/// `rate_hz`: `None` designs for continuous control (the Riccati
+/// differential equation, knots every [`KNOT_STEP`]); `Some(rate)` for a
+/// controller sampling at `rate` with a zero-order hold (the discrete
+/// recursion of [`super::sampled`], knots at the controller's ticks).
 pub fn design<S, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
     model: &HybridModel<S, NQ, NX, NC, NU>,
     reference: &ExtendedReference<NX, NU>,
     jumps: &EventGains<NX>,
     hand: &dyn GainSchedule<NX, NU>,
     weights: &Weights<NX, NU>,
+    rate_hz: Option<f64>,
 ) -> Result<Vec<GainSegment<NX, NU>>, DesignError>
 where
     S: MechanicalSystem<NQ, NC, NU>,
@@ -201,7 +211,21 @@ where
     }
     let ante_c = coordinates(ante, t0)?;
 
-    let segment = |key: SegmentKey, c: &Coordinates<NX, NU>, from: f64, to: f64, p_end| {
+    let not_finite = |key: SegmentKey, times: &[f64], p: &[SMatrix<f64, NX, NX>]| match p
+        .iter()
+        .rposition(|p| !p.iter().all(|v| v.is_finite()))
+    {
+        Some(j) => Err(DesignError::NotFinite {
+            segment: label(key),
+            t: times[j],
+        }),
+        None => Ok(()),
+    };
+    let continuous = |key: SegmentKey,
+                      c: &Coordinates<NX, NU>,
+                      from: f64,
+                      to: f64,
+                      p_end: SMatrix<f64, NX, NX>| {
         let pi = c.projector;
         let r_inv = c.input_weight_inverse(&weights.r);
         let lin = |t: f64| {
@@ -219,12 +243,7 @@ where
             KNOT_STEP,
             SUBSTEPS,
         );
-        if let Some(j) = p.iter().rposition(|p| !p.iter().all(|v| v.is_finite())) {
-            return Err(DesignError::NotFinite {
-                segment: label(key),
-                t: times[j],
-            });
-        }
+        not_finite(key, &times, &p)?;
         let k = times
             .iter()
             .zip(&p)
@@ -235,6 +254,35 @@ where
             })
             .collect();
         Ok(GainSegment::new(key, times, k, p))
+    };
+    let sampled = |rate: f64,
+                   key: SegmentKey,
+                   c: &Coordinates<NX, NU>,
+                   from: f64,
+                   to: f64,
+                   p_end: SMatrix<f64, NX, NX>| {
+        let pi = c.projector;
+        let times = sample_grid(t0, rate, from, to);
+        let steps: Vec<_> = tick_transitions(model, reference, key, &times)
+            .iter()
+            .map(|t| reduced(c, t))
+            .collect();
+        let h: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+        let q = pi * weights.q_matrix() * pi;
+        let (p, mut k) =
+            discrete_riccati_backward(&steps, &h, &q, &weights.r, &c.inputs, &(pi * p_end * pi));
+        not_finite(key, &times, &p)?;
+        // The last knot holds the last interval's gain (held past the span).
+        k.push(k[k.len() - 1]);
+        Ok(GainSegment::new(key, times, k, p))
+    };
+    let segment = |key: SegmentKey,
+                   c: &Coordinates<NX, NU>,
+                   from: f64,
+                   to: f64,
+                   p_end: SMatrix<f64, NX, NX>| match rate_hz {
+        None => continuous(key, c, from, to, p_end),
+        Some(rate) => sampled(rate, key, c, from, to, p_end),
     };
     let post_seg = segment(post, &post_c, tau, tf, weights.qf_matrix())?;
     let p_plus = post_seg.p_at(tau);

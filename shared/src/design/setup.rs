@@ -42,11 +42,13 @@ where
     ]
 }
 
-/// Design the gains of `setup` with `weights` ([`super::design`]).
+/// Design the gains of `setup` with `weights` ([`super::design`]) for
+/// continuous control (`rate_hz = None`) or a controller sampling at `rate_hz`.
 pub fn design_table<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
     setup: &Setup<Y, NQ, NX, NC, NU>,
     name: &str,
     weights: &Weights<NX, NU>,
+    rate_hz: Option<f64>,
 ) -> Result<GainTable<NX, NU>, DesignError>
 where
     Y: System<NQ, NX, NC, NU>,
@@ -57,6 +59,7 @@ where
         &setup.jump_gains,
         &setup.gains,
         weights,
+        rate_hz,
     )?;
     Ok(GainTable {
         scenario: name.to_owned(),
@@ -64,6 +67,7 @@ where
         hash: setup_hash(setup),
         weights: weights.clone(),
         jump_bound: JUMP_BOUND.to_owned(),
+        rate_hz,
         segments,
     })
 }

@@ -84,6 +84,10 @@ pub struct GainTable<const NX: usize, const NU: usize> {
     pub weights: Weights<NX, NU>,
     /// The dominating choice at the jump ([`super::JUMP_BOUND`]).
     pub jump_bound: String,
+    /// The control rate the gains were designed for [Hz] (the discrete
+    /// Riccati recursion on the controller's ticks, [`super::sampled`]);
+    /// `None`: continuous control (the Riccati differential equation).
+    pub rate_hz: Option<f64>,
     /// One table per measurable segment with feedback.
     pub segments: Vec<GainSegment<NX, NU>>,
 }
@@ -121,6 +125,17 @@ pub enum TableError {
         /// Its hash.
         this_hash: u64,
     },
+    /// Designed for another control rate than the one it is used at.
+    #[error(
+        "designed for {} control, used with {} control; gains are designed for the rate they run at: run design-gains {}",
+        describe_rate(*.designed), describe_rate(*.used), design_flag(*.used)
+    )]
+    Rate {
+        /// The file's `rate_hz`.
+        designed: Option<f64>,
+        /// The control's rate (`None`: continuous).
+        used: Option<f64>,
+    },
     /// A segment missing or not covering its part of `[t0, tf]`.
     #[error(
         "segment {segment} covers [{from}, {to}] s, but the horizon needs [{need_from}, {need_to}] s"
@@ -154,6 +169,16 @@ pub fn design_hash(canonical_json: &str) -> u64 {
     crate::scenario::fnv1a64(v.to_string().as_bytes())
 }
 
+/// `continuous` or `sampled at R Hz`.
+fn describe_rate(rate: Option<f64>) -> String {
+    rate.map_or("continuous".into(), |r| format!("sampled {r} Hz"))
+}
+
+/// The design-gains flag for a rate.
+fn design_flag(rate: Option<f64>) -> String {
+    rate.map_or("--continuous".into(), |r| format!("--rate {r}"))
+}
+
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawTable {
@@ -162,6 +187,9 @@ struct RawTable {
     system: String,
     design_hash: String,
     jump_bound: String,
+    /// Absent: continuous control.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rate_hz: Option<f64>,
     q: Vec<f64>,
     r: Vec<f64>,
     qf: Vec<f64>,
@@ -199,6 +227,7 @@ impl<const NX: usize, const NU: usize> GainTable<NX, NU> {
             system: self.system.clone(),
             design_hash: format!("{:016x}", self.hash),
             jump_bound: self.jump_bound.clone(),
+            rate_hz: self.rate_hz,
             q: self.weights.q.iter().copied().collect(),
             r: self.weights.r.iter().copied().collect(),
             qf: self.weights.qf.iter().copied().collect(),
@@ -237,6 +266,9 @@ impl<const NX: usize, const NU: usize> GainTable<NX, NU> {
                 raw.design_hash
             ))
         })?;
+        if let Some(r) = raw.rate_hz.filter(|r| !(r.is_finite() && *r > 0.0)) {
+            return Err(bad(format!("rate_hz {r}: must be a positive rate")));
+        }
         let weights = Weights::from_diagonals(&raw.q, &raw.r, &raw.qf)
             .map_err(|e| bad(format!("weights: {e}")))?;
         let mut segments = Vec::new();
@@ -296,8 +328,29 @@ impl<const NX: usize, const NU: usize> GainTable<NX, NU> {
             hash,
             weights,
             jump_bound: raw.jump_bound,
+            rate_hz: raw.rate_hz,
             segments,
         })
+    }
+
+    /// Refuse a table designed for another control rate than `used` (`None`:
+    /// continuous control): gains designed for continuous control can be too
+    /// stiff for a zero-order hold, and sampled ones are designed for their
+    /// hold (docs/gains.md).
+    pub fn check_rate(&self, used: Option<f64>) -> Result<(), TableError> {
+        let same = match (self.rate_hz, used) {
+            (None, None) => true,
+            (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+            _ => false,
+        };
+        if same {
+            Ok(())
+        } else {
+            Err(TableError::Rate {
+                designed: self.rate_hz,
+                used,
+            })
+        }
     }
 
     /// Refuse a table of another scenario (`this_hash` = [`design_hash`])

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::control::{GainSchedule, RsLaw};
+use crate::homogenization::TickTransition;
 use crate::scenario::{Case, Scenario};
 use crate::sim::{EventSimulator, SimOptions};
 use crate::study::{PlankBlockSetup, run_episode};
@@ -18,13 +19,22 @@ fn thesis(kp: f64, kd: f64) -> PlankBlockSetup {
     PlankBlockSetup::new(&sc).unwrap()
 }
 
-/// The K = 40 setup and the default design on it, computed once.
+/// The K = 40 setup and the default continuous design on it, computed once.
 fn designed() -> &'static (PlankBlockSetup, GainTable<8, 3>) {
     static D: OnceLock<(PlankBlockSetup, GainTable<8, 3>)> = OnceLock::new();
     D.get_or_init(|| {
         let s = thesis(40.0, 40.0);
-        let t = design_table(&s, "thesis", &Weights::defaults(&s.reference)).unwrap();
+        let t = design_table(&s, "thesis", &Weights::defaults(&s.reference), None).unwrap();
         (s, t)
+    })
+}
+
+/// The default design for control sampled at 1 kHz on the K = 40 setup.
+fn designed_1khz() -> &'static GainTable<8, 3> {
+    static D: OnceLock<GainTable<8, 3>> = OnceLock::new();
+    D.get_or_init(|| {
+        let s = &designed().0;
+        design_table(s, "thesis", &Weights::defaults(&s.reference), Some(1000.0)).unwrap()
     })
 }
 
@@ -143,24 +153,149 @@ fn riccati_agrees_with_the_hamiltonian_exponential() {
 
 #[test]
 fn designed_gains_satisfy_the_jump_condition_in_every_cone_and_are_certified() {
-    let (s, table) = designed();
-    let c = certify_setup(s, Some(table));
+    let (s, continuous) = designed();
+    for table in [continuous, designed_1khz()] {
+        let c = certify_setup(s, Some(table));
+        eprintln!("{c:#?}");
+        assert_eq!(c.rate_hz, table.rate_hz);
+        assert_eq!(c.jump.len(), 2);
+        for j in &c.jump {
+            assert!(j.margin <= certificate::JUMP_TOL, "{j:?}");
+        }
+        for f in &c.flow {
+            assert!(f.margin < 0.0 && f.definite, "{f:?}");
+        }
+        assert!(c.certified, "{}", c.worst);
+        // P(tau-) dominates each cone's G_s^T P(tau+) G_s directly, too.
+        let (ante, post) = (&table.segments[0], &table.segments[1]);
+        let tau = s.jump_gains.tau;
+        for sg in &s.jump_gains.sequences {
+            let gap = ante.p_at(tau) - sg.gain.transpose() * post.p_at(tau) * sg.gain;
+            assert!(gap.symmetric_eigenvalues().min() >= -1e-9 * ante.p_at(tau).amax());
+        }
+    }
+}
+
+/// `(A_d, B_d)` of the frozen `(A, B)` over `h`: `exp([[A, B], [0, 0]] h)`.
+fn zoh(a: &SMatrix<f64, 8, 8>, b: &SMatrix<f64, 8, 3>, h: f64) -> TickTransition<8, 3> {
+    let mut m = DMatrix::<f64>::zeros(11, 11);
+    m.view_mut((0, 0), (8, 8)).copy_from(a);
+    m.view_mut((0, 8), (8, 3)).copy_from(b);
+    let e = expm(&(m * h));
+    TickTransition {
+        phi: SMatrix::from_fn(|r, c| e[(r, c)]),
+        gamma: SMatrix::from_fn(|r, c| e[(r, 8 + c)]),
+    }
+}
+
+#[test]
+fn the_discrete_riccati_recursion_converges_to_the_riccati_equation_at_first_order() {
+    // Frozen coefficients of each segment (its linearization at its start,
+    // on its coordinates, with its inputs), R = 100 x default so that the
+    // closed loop (~500 /s) is resolved by the periods below. The discrete
+    // recursion (exact zero-order hold by the exponential, stage cost h Q,
+    // h R) is an O(h) discretization of the Riccati differential equation:
+    // against the RK4 solution (checked against the Hamiltonian exponential
+    // above) at the 2 ms knots, the error halves with h.
+    let (s, _) = designed();
+    let mut w = Weights::defaults(&s.reference);
+    w.r *= 100.0;
+    let span = 0.1;
+    for key in [needed_segments(s)[0].0, needed_segments(s)[1].0] {
+        let from = if key.macro_index == 0 {
+            s.reference.t0
+        } else {
+            s.jump_gains.tau
+        };
+        let alpha = s.reference.state(key, from);
+        let c = Coordinates::of(
+            &s.model,
+            key.mode,
+            &alpha,
+            &s.gains.gain(key, from, &alpha).unwrap(),
+        );
+        let pi = c.projector;
+        let l = s
+            .model
+            .linearize(key.mode, &alpha, &s.reference.input(key, from));
+        let (a, b, q) = (pi * l.a * pi, pi * l.b, pi * w.q_matrix() * pi);
+        let (times, exact) = riccati_backward(
+            |_| (a, b),
+            &q,
+            &c.input_weight_inverse(&w.r),
+            0.0,
+            span,
+            &q,
+            riccati::KNOT_STEP,
+            riccati::SUBSTEPS,
+        );
+        let errors: Vec<f64> = [16usize, 32, 64]
+            .iter()
+            .map(|&per_knot| {
+                let n = per_knot * (times.len() - 1);
+                let h = span / n as f64;
+                let step = zoh(&a, &b, h);
+                let (p, _) = sampled::discrete_riccati_backward(
+                    &vec![step; n],
+                    &vec![h; n],
+                    &q,
+                    &w.r,
+                    &c.inputs,
+                    &q,
+                );
+                exact
+                    .iter()
+                    .enumerate()
+                    .map(|(j, e)| (p[j * per_knot] - e).amax() / e.amax())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        eprintln!(
+            "mode {}: discrete vs continuous P, h = 2 ms / (16, 32, 64): {errors:?}",
+            key.mode.label(2)
+        );
+        for pair in errors.windows(2) {
+            let order = (pair[0] / pair[1]).log2();
+            assert!((order - 1.0).abs() < 0.1, "{errors:?}: order {order}");
+        }
+        assert!(errors[2] < 1e-2, "{errors:?}");
+    }
+}
+
+#[test]
+fn continuous_gains_sampled_at_1khz_fail_the_step_certificate_at_a_named_place() {
+    // The continuous design's K(t) and P(t) at the 1 kHz ticks: the gains
+    // (entries up to ~1e4) are too stiff for a 1 ms hold (the plant leaves
+    // the plank in 40 ms), and V = z^T P z increases over a period.
+    let (s, continuous) = designed();
+    let mut resampled = continuous.clone();
+    resampled.rate_hz = Some(1000.0);
+    for seg in &mut resampled.segments {
+        let (from, to) = seg.span();
+        let grid = sampled::sample_grid(s.reference.t0, 1000.0, from, to);
+        let k = grid.iter().map(|&t| seg.k_at(t)).collect();
+        let p = grid.iter().map(|&t| seg.p_at(t)).collect();
+        *seg = GainSegment::new(seg.key, grid, k, p);
+    }
+    let c = certify_setup(s, Some(&resampled));
     eprintln!("{c:#?}");
-    assert_eq!(c.jump.len(), 2);
-    for j in &c.jump {
-        assert!(j.margin <= certificate::JUMP_TOL, "{j:?}");
-    }
-    for f in &c.flow {
-        assert!(f.margin < 0.0 && f.definite, "{f:?}");
-    }
-    assert!(c.certified, "{}", c.worst);
-    // P(tau-) dominates each cone's G_s^T P(tau+) G_s directly, too.
-    let (ante, post) = (&table.segments[0], &table.segments[1]);
-    let tau = s.jump_gains.tau;
-    for sg in &s.jump_gains.sequences {
-        let gap = ante.p_at(tau) - sg.gain.transpose() * post.p_at(tau) * sg.gain;
-        assert!(gap.symmetric_eigenvalues().min() >= -1e-9 * ante.p_at(tau).amax());
-    }
+    assert!(!c.certified);
+    assert!(c.flow.iter().any(|f| f.margin > 0.0), "{:?}", c.flow);
+    assert!(c.worst.starts_with("step in mode"), "{}", c.worst);
+    // Designed for the hold, the same weights pass (the test above).
+    assert!(certify_setup(s, Some(designed_1khz())).certified);
+}
+
+#[test]
+fn the_sampled_grid_is_the_controllers_ticks_with_the_segment_ends() {
+    let g = sampled::sample_grid(0.0, 1000.0, 0.0, 1.2004);
+    assert_eq!(g.len(), 1202);
+    assert_eq!(g[1], 1e-3);
+    assert_eq!(g[1200], 1200.0 * 1e-3);
+    assert_eq!(g[1201], 1.2004);
+    let g = sampled::sample_grid(0.0, 1000.0, 1.2004, 3.0);
+    assert_eq!((g[0], g[1], g.len()), (1.2004, 1201.0 * 1e-3, 1801));
+    assert_eq!(g[1800], 3.0);
 }
 
 #[test]
