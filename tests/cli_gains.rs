@@ -155,10 +155,6 @@ fn bad_weights_and_foreign_or_short_tables_are_refused_in_one_line() {
     ])
     .refused(&["--gains", "segment 11", "needs ["]);
     refspread(&["certify", "--gains", "no/such/gains.toml"]).refused(&["--gains", "cannot read"]);
-    refspread(&["design-gains", "--scenario", "tripod", "--out", &out])
-        .refused(&["--scenario tripod", "plank-block only"]);
-    refspread(&["certify", "--scenario", "tripod"])
-        .refused(&["--scenario tripod", "plank-block only"]);
 }
 
 #[test]
@@ -193,4 +189,50 @@ fn prepare_and_run_carry_the_designed_gains_in_the_bundle() {
         &gains,
     ])
     .refused(&["--gains", "already carries its gains"]);
+}
+
+#[test]
+fn the_tripod_designed_at_1khz_tracks_tcase1_to_3_sampled() {
+    let dir = scratch("gains-tripod");
+    let f = dir.join("tripod.toml").to_string_lossy().into_owned();
+    let d = refspread(&[
+        "design-gains",
+        "--scenario",
+        "tripod",
+        "--out",
+        &f,
+        "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(d["certified"].as_bool(), Some(true), "{d}");
+    let e_r = |case: &str, gains: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "--scenario",
+            "tripod",
+            "--case",
+            case,
+            "--loop",
+            "closed",
+            "--control",
+            "sampled",
+            "--times",
+            "0.1,3.0",
+            "--json",
+        ];
+        args.extend_from_slice(gains);
+        let j = refspread(&args).ok().json();
+        let s = j["samples"].as_array().unwrap();
+        assert_eq!(s.len(), 2, "{case}: {j}");
+        [0, 1].map(|i| s[i]["e_R_norm"].as_f64().unwrap())
+    };
+    for case in ["tcase1", "tcase2", "tcase3"] {
+        let designed = e_r(case, &["--gains", &f]);
+        let hand = e_r(case, &[]);
+        assert!(
+            designed[1] < 0.1 * designed[0] && designed[1] < hand[1],
+            "{case}: |e_R|(0.1 s, 3 s) designed {designed:?}, hand gains {hand:?}"
+        );
+    }
 }

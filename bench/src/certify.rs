@@ -155,7 +155,6 @@ impl CertifyCmd {
     /// Run the command.
     pub fn run(&self) -> Result<(), CliError> {
         let scenario = SystemScenario::load(&self.scenario.scenario)?;
-        crate::gains_file::designed_system("certify", &scenario)?;
         prepare(
             &scenario,
             Run {

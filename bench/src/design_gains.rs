@@ -185,7 +185,6 @@ impl DesignGainsCmd {
     /// Run the command.
     pub fn run(&self) -> Result<(), CliError> {
         let scenario = SystemScenario::load(&self.scenario.scenario)?;
-        crate::gains_file::designed_system("design-gains", &scenario)?;
         prepare(
             &scenario,
             Run {

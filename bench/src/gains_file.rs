@@ -6,8 +6,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use refspread::design::{GainTable, check_table};
-use refspread::scenario::SystemScenario;
-use refspread::system::{Setup, System, SystemId};
+use refspread::system::{Setup, System};
 
 use crate::error::CliError;
 
@@ -54,18 +53,4 @@ where
         .check_rate(rate_hz)
         .map_err(|e| CliError::bad(format!("--gains {}: {e}", path.display())))?;
     Ok(table)
-}
-
-/// Refuse a scenario of a system the gain design does not handle yet: the
-/// tripod's Riccati solution is not finite with the default weights and its
-/// hand gains have no finite frozen-Lyapunov `P` (docs/gains.md).
-pub fn designed_system(cmd: &str, scenario: &SystemScenario) -> Result<(), CliError> {
-    match scenario.system() {
-        SystemId::PlankBlock => Ok(()),
-        other => Err(CliError::bad(format!(
-            "--scenario {}: {cmd} handles the plank-block only; the {} is not designed or certified yet (docs/gains.md)",
-            scenario.name(),
-            other.name()
-        ))),
-    }
 }

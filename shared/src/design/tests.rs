@@ -417,3 +417,25 @@ fn weights_refuse_r_not_positive_definite_and_negative_q() {
     ));
     assert!(Weights::<8, 3>::from_diagonals(&q, &[1.0; 3], &q).is_ok());
 }
+
+#[test]
+fn the_tripod_designed_at_1khz_is_certified_per_step_and_in_every_cone() {
+    // Mode 111 (full contact) on the reduced coordinates: 14 - 2 x 3
+    // constrained directions. (The continuous design of the tripod is finite
+    // but not certified: its mode-111 gains reach 3e5, beyond what the
+    // 0.1 ms RK4 resolves; docs/gains.md.)
+    use crate::scenario::TripodScenario;
+    use crate::study::TripodSetup;
+    let s = TripodSetup::new(&TripodScenario::builtin()).unwrap();
+    let t = design_table(&s, "tripod", &Weights::defaults(&s.reference), Some(1000.0)).unwrap();
+    let c = certify_setup(&s, Some(&t));
+    eprintln!("{c:#?}");
+    assert_eq!(c.jump.len(), 6, "3! sequences");
+    for j in &c.jump {
+        assert!(j.margin <= certificate::JUMP_TOL, "{j:?}");
+    }
+    for f in &c.flow {
+        assert!(f.margin < 0.0 && f.definite, "{f:?}");
+    }
+    assert!(c.certified, "{}", c.worst);
+}
