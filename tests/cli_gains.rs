@@ -227,12 +227,13 @@ fn the_tripod_designed_at_1khz_tracks_tcase1_to_3_sampled() {
         assert_eq!(s.len(), 2, "{case}: {j}");
         [0, 1].map(|i| s[i]["e_R_norm"].as_f64().unwrap())
     };
+    // The hand gains once (tcase2): each tripod run costs seconds.
+    let hand = e_r("tcase2", &[]);
     for case in ["tcase1", "tcase2", "tcase3"] {
         let designed = e_r(case, &["--gains", &f]);
-        let hand = e_r(case, &[]);
         assert!(
             designed[1] < 0.1 * designed[0] && designed[1] < hand[1],
-            "{case}: |e_R|(0.1 s, 3 s) designed {designed:?}, hand gains {hand:?}"
+            "{case}: |e_R|(0.1 s, 3 s) designed {designed:?}, hand gains (tcase2) {hand:?}"
         );
     }
 }
