@@ -24,6 +24,13 @@ fn e_r(case: &str, extra: &[&str]) -> Option<[f64; 2]> {
     Some([0, 1].map(|i| s[i]["e_R_norm"].as_f64().unwrap()))
 }
 
+/// `simulate --loop closed` with `extra` flags.
+fn closed_loop(extra: &[&str]) -> crate::util::Run {
+    let mut args = vec!["simulate", "--loop", "closed"];
+    args.extend_from_slice(extra);
+    refspread(&args)
+}
+
 #[test]
 fn designed_gains_at_1khz_track_case2_and_case3_sampled_better_than_k40() {
     let dir = scratch("gains-flow");
@@ -74,18 +81,11 @@ fn designed_gains_at_1khz_track_case2_and_case3_sampled_better_than_k40() {
         "designed for sampled 1000 Hz control",
         "--continuous",
     ]);
-    refspread(&[
-        "simulate",
-        "--loop",
-        "closed",
-        "--control",
-        "sampled",
-        "--rate",
-        "250",
+    closed_loop(&["--control", "sampled", "--rate", "250", "--gains", &f]).refused(&[
         "--gains",
-        &f,
-    ])
-    .refused(&["--gains", "used with sampled 250 Hz", "--rate 250"]);
+        "used with sampled 250 Hz",
+        "--rate 250",
+    ]);
 }
 
 #[test]
@@ -109,16 +109,11 @@ fn a_continuous_design_runs_continuous_control_by_flag_and_by_scenario_key() {
     );
     assert_eq!(e_r("case2", &["--scenario", &sc]), Some(s));
     // Continuous gains are too stiff for a 1 kHz hold: refused there.
-    refspread(&[
-        "simulate",
-        "--loop",
-        "closed",
-        "--control",
-        "sampled",
+    closed_loop(&["--control", "sampled", "--gains", &f]).refused(&[
         "--gains",
-        &f,
-    ])
-    .refused(&["--gains", "designed for continuous control", "--rate 1000"]);
+        "designed for continuous control",
+        "--rate 1000",
+    ]);
 }
 
 #[test]
