@@ -3,8 +3,10 @@
 //! A controller sampling at `t_k` and holding its input to `t_{k+1}` (zero-
 //! order hold) sees the local model (4.31) as the discrete system
 //!
-//!     z_{k+1} = A_k z_k + B_k v_k,   A_k = Phi(t_{k+1}, t_k),
-//!     B_k = int_{t_k}^{t_{k+1}} Phi(t_{k+1}, s) B(s) ds,
+//! ```text
+//! z_{k+1} = A_k z_k + B_k v_k,   A_k = Phi(t_{k+1}, t_k),
+//! B_k = int_{t_k}^{t_{k+1}} Phi(t_{k+1}, s) B(s) ds,
+//! ```
 //!
 //! from the variational equation `d/dt [Phi, Gamma] = A [Phi, Gamma] + [0, B]`
 //! integrated along the segment's reference
@@ -13,8 +15,10 @@
 //! `z_N^T Q_f z_N + sum_k h_k (z_k^T Q z_k + v_k^T R v_k)` by the discrete
 //! Riccati recursion
 //!
-//!     K_k = (h_k R + B_k^T P_{k+1} B_k)^-1 B_k^T P_{k+1} A_k,
-//!     P_k = h_k Q + h_k K_k^T R K_k + (A_k - B_k K_k)^T P_{k+1} (A_k - B_k K_k),
+//! ```text
+//! K_k = (h_k R + B_k^T P_{k+1} B_k)^-1 B_k^T P_{k+1} A_k,
+//! P_k = h_k Q + h_k K_k^T R K_k + (A_k - B_k K_k)^T P_{k+1} (A_k - B_k K_k),
+//! ```
 //!
 //! (the Joseph form of `P_k = h Q + A^T P A - A^T P B (h R + B^T P B)^-1 B^T P A`,
 //! symmetric by construction). The stage cost `h_k Q`, `h_k R` is the
