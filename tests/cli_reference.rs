@@ -125,7 +125,7 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
     // check (probed with one bad flag it checks after loading the scenario).
     let out = dir.join("out");
     let out = out.to_str().unwrap();
-    let refusal = refspread(&["timing", "--scenario", "tripod"])
+    let refusal = refspread(&["compare-timestep", "--scenario", "tripod"])
         .refused(&["key system:", "plank-block"])
         .stderr;
     let (exist, missing) = refusal
@@ -194,7 +194,18 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
             "soak",
             vec!["soak", "--scenario", "tripod", "--case", "case1"],
         ),
-        ("timing", vec!["timing", "--scenario", "tripod"]),
+        (
+            "timing",
+            vec![
+                "timing",
+                "--scenario",
+                "tripod",
+                "--case",
+                "tcase1",
+                "--eps",
+                "-1",
+            ],
+        ),
     ];
     let (exist, missing) = (quoted(exist), quoted(missing));
     for (name, args) in &probes {

@@ -153,20 +153,138 @@ fn the_zero_delay_cell_is_todays_sampled_run() {
     .ok()
     .json();
     let study = j["grid"][0]["e_final_p50"].as_f64().unwrap();
-    let sampled = final_e_r(&s).unwrap_or_else(|| panic!("no final e_R in {s}"));
+    let sampled = final_e_r(&s, 8).unwrap_or_else(|| panic!("no final e_R in {s}"));
     assert!((study - sampled).abs() <= 1e-12, "{study} vs {sampled}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `|e_R|` of the sample at tf.
-fn final_e_r(s: &Value) -> Option<f64> {
+/// `|e_R|` of the sample at tf (`nx` states).
+fn final_e_r(s: &Value, nx: usize) -> Option<f64> {
     let last = s["samples"].as_array()?.last()?;
+    assert_eq!(last["t"], s["final"]["t"], "the last sample is at tf: {s}");
     let e: Vec<f64> = last["e_R"]
         .as_array()?
         .iter()
         .filter_map(Value::as_f64)
         .collect();
-    (e.len() == 8).then(|| e.iter().map(|v| v * v).sum::<f64>().sqrt())
+    (e.len() == nx).then(|| e.iter().map(|v| v * v).sum::<f64>().sqrt())
+}
+
+/// `simulate --control sampled --loop closed --json` with `args`.
+fn sampled(args: &[&str]) -> Value {
+    let mut a = vec![
+        "simulate",
+        "--loop",
+        "closed",
+        "--control",
+        "sampled",
+        "--json",
+    ];
+    a.extend_from_slice(args);
+    refspread(&a).ok().json()
+}
+
+/// `timing --json` with `args` into a scratch directory named `tag`.
+fn study(tag: &str, args: &[&str]) -> Value {
+    let dir = crate::util::scratch(tag);
+    let out = dir.join("out");
+    let mut a = vec!["timing", "--out", out.to_str().unwrap(), "--json"];
+    a.extend_from_slice(args);
+    let j = refspread(&a).ok().json();
+    let _ = std::fs::remove_dir_all(&dir);
+    j
+}
+
+/// The grid cell of (delay, controller).
+fn cell<'a>(j: &'a Value, delay_us: f64, controller: &str) -> &'a Value {
+    j["grid"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["delay_us"].as_f64() == Some(delay_us) && c["controller"] == controller)
+        .unwrap_or_else(|| panic!("no cell {delay_us} us {controller}: {j}"))
+}
+
+/// The tripod's study: its zero-delay cells are the tripod's sampled runs
+/// (RS and classic, `simulate --scenario tripod --control sampled`, which
+/// computes `e_R` from the plant samples and the Bundle itself), and a
+/// 500 us delay moves them (RS by about 1e-6, classic by about 1e-8).
+#[test]
+fn the_tripods_zero_delay_cells_are_its_sampled_runs_and_a_delay_moves_them() {
+    let common = ["--scenario", "tripod", "--case", "tcase1", "--eps", "0.1"];
+    let j = study(
+        "timing-tripod",
+        &[
+            &common[..],
+            &["--rates", "1000", "--delays", "0,500us", "--episodes", "2"],
+        ]
+        .concat(),
+    );
+    assert_eq!(j["system"], "tripod", "{j}");
+    assert_eq!(j["grid"].as_array().unwrap().len(), 4, "{j}");
+    for controller in ["rs", "classic"] {
+        let s = sampled(&[&common[..], &["--rate", "1000", "--controller", controller]].concat());
+        let want = final_e_r(&s, 14).unwrap_or_else(|| panic!("no final e_R in {s}"));
+        let zero = cell(&j, 0.0, controller);
+        assert_eq!(zero["success_rate"], 1.0, "{zero}");
+        let got = zero["e_final_p50"].as_f64().unwrap();
+        assert!((got - want).abs() <= 1e-12, "{controller}: {got} vs {want}");
+        let late = cell(&j, 500.0, controller)["e_final_p50"].as_f64().unwrap();
+        assert!(
+            (late - want).abs() > 1e-9,
+            "{controller}: 500 us moves |e_R|(tf): {late}"
+        );
+    }
+    // The tripod's six limits, checked against its own feedforward.
+    refspread(&[
+        "timing",
+        "--scenario",
+        "tripod",
+        "--rates",
+        "1000",
+        "--saturation",
+        "inf,inf,1,inf,inf,inf",
+    ])
+    .refused(&[
+        "--saturation: U3 = 1",
+        "the reference itself is not feasible",
+    ]);
+    refspread(&[
+        "timing",
+        "--scenario",
+        "tripod",
+        "--rates",
+        "1000",
+        "--saturation",
+        "inf,inf,inf",
+    ])
+    .refused(&["--saturation", "expected 6 limits"]);
+}
+
+/// `--gains FILE`: every cell runs the designed table, as `simulate --gains`
+/// does; a table of another scenario is refused as there.
+#[test]
+fn a_study_with_a_gains_file_runs_the_designed_gains() {
+    let dir = crate::util::scratch("timing-gains");
+    let gains = dir.join("gains.toml").to_string_lossy().into_owned();
+    refspread(&["design-gains", "--out", &gains]).ok();
+    let common = ["--case", "case3", "--eps", "1"];
+    let grid = ["--rates", "1000", "--delays", "0", "--controllers", "rs"];
+    let with = study(
+        "timing-gains-with",
+        &[&common[..], &grid, &["--gains", &gains]].concat(),
+    );
+    let without = study("timing-gains-without", &[&common[..], &grid].concat());
+    let s = sampled(&[&common[..], &["--rate", "1000", "--gains", &gains]].concat());
+    let want = final_e_r(&s, 8).unwrap_or_else(|| panic!("no final e_R in {s}"));
+    let got = with["grid"][0]["e_final_p50"].as_f64().unwrap();
+    assert!((got - want).abs() <= 1e-12, "{got} vs {want}");
+    let hand = without["grid"][0]["e_final_p50"].as_f64().unwrap();
+    assert!((hand - got).abs() > 1e-6, "designed {got}, hand {hand}");
+    let stiff = crate::util::scenario_file(&dir, "stiff", &[("stiffness", "stiffness = 600.0")]);
+    refspread(&["timing", "--scenario", &stiff, "--gains", &gains])
+        .refused(&["--gains", "designed for scenario `thesis`"]);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

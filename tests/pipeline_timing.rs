@@ -90,6 +90,63 @@ fn a_realtime_run_feels_its_measured_latency_and_replays_bit_for_bit() {
     assert_eq!(r["first_difference"]["field"], "y_l", "{r}");
 }
 
+/// The tripod's realtime run (`StateSample<14, 6>`) replays bit for bit
+/// too, and a changed bit of one of its coordinates is named.
+#[test]
+fn a_realtime_tripod_run_replays_bit_for_bit() {
+    let mut g = Guard::new("tm-rt-tripod");
+    let id = g.run_id("tmrtt");
+    let out = g.dir.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let args = [
+        "run",
+        "--scenario",
+        "tripod",
+        "--case",
+        "tcase1",
+        "--pacing",
+        "realtime",
+        "--inject",
+        "200us",
+        "--run-id",
+        &id,
+        "--out",
+        &out_s,
+        "--json",
+    ];
+    let j = g
+        .run("launcher", &args, Duration::from_secs(120))
+        .ok()
+        .json();
+    assert_eq!(j["system"], "tripod", "{j}");
+    assert_eq!(j["apply_at"], "arrival", "{j}");
+    let replay = |g: &mut Guard, tag: &str| {
+        g.run(
+            tag,
+            &["replay", "--from", &out_s, "--json"],
+            Duration::from_secs(60),
+        )
+    };
+    let r = replay(&mut g, "replay").ok().json();
+    assert_eq!(r["bit_identical"], true, "{r}");
+    assert_eq!(r["ticks"], 3001, "{r}");
+
+    let path = out.join("plant-trace.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let z = lines[0].split(',').position(|c| c == "z_l").expect("z_l");
+    let mut f: Vec<String> = lines[1501].split(',').map(str::to_owned).collect();
+    let v: f64 = f[z].parse().unwrap();
+    f[z] = format!("{:e}", f64::from_bits(v.to_bits() + 1));
+    lines[1501] = f.join(",");
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    let bad = replay(&mut g, "replay-bad");
+    assert_eq!(bad.code, 1, "{}", bad.stderr);
+    let r = bad.json();
+    assert_eq!(r["first_difference"]["tick"], 1500, "{r}");
+    assert_eq!(r["first_difference"]["field"], "z_l", "{r}");
+}
+
 /// Lockstep with an injected jittered delay, loss and the classic
 /// controller: the three processes draw the schedule the in-process runner
 /// draws, bit for bit. (eps = 0.1: from about 0.2 on the classic controller

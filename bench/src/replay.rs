@@ -25,8 +25,9 @@ use refspread::bundle::LoadedBundle;
 use refspread::control::ControllerKind;
 use refspread::model::MechanicalSystem;
 use refspread::sim::SimOptions;
-use refspread::study::{PlankBlockSetup, perturbed_state};
-use refspread::transport::open_bundle;
+use refspread::study::perturbed_state;
+use refspread::system::{Setup, System};
+use refspread::transport::{BundleVisitor, with_bundle};
 use refspread::wire::StateSample;
 use refspread_controller::AnyController;
 use refspread_plant::shell::{is_trace_header, trace_row};
@@ -82,7 +83,7 @@ struct RunDir {
     controller: ControllerKind,
     saturation: Option<Vec<f64>>,
     /// Initial states' perturbations (eps, direction) per episode, when seeded.
-    perturbations: Vec<(f64, [f64; 8])>,
+    perturbations: Vec<(f64, Vec<f64>)>,
     timing: Recorded,
     /// The run was lockstep: its plant knew each next command's fate ahead.
     lockstep: bool,
@@ -130,12 +131,10 @@ fn read_run_dir(dir: &Path) -> Result<RunDir, CliError> {
         .map(|ps| {
             ps.iter()
                 .map(|p| {
-                    let d: Vec<f64> = p["direction"]
+                    let direction: Vec<f64> = p["direction"]
                         .as_array()
                         .map(|d| d.iter().filter_map(Value::as_f64).collect())
                         .unwrap_or_default();
-                    let mut direction = [0.0; 8];
-                    direction.iter_mut().zip(&d).for_each(|(a, b)| *a = *b);
                     (p["eps"].as_f64().unwrap_or(0.0), direction)
                 })
                 .collect()
@@ -300,15 +299,45 @@ where
     (diff, compared)
 }
 
-/// `refspread replay`.
-pub fn main(args: &ReplayArgs) -> Result<(), CliError> {
-    let started = Instant::now();
-    let run = read_run_dir(&args.from)?;
-    let (bundle, scenario): (LoadedBundle<8, 3>, _) = open_bundle(&run.bundle)?;
-    let model = PlankBlockSetup::model_of(&scenario).map_err(|e| CliError::bad(e.to_string()))?;
+/// The replay of a run directory, on its Bundle's system.
+struct Replay<'a>(&'a RunDir, &'a Path);
+
+/// The first difference, if any, and the samples compared.
+type Replayed = (Option<Difference>, u64);
+
+impl BundleVisitor for Replay<'_> {
+    type Output = Result<Replayed, CliError>;
+    fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        self,
+        bundle: LoadedBundle<NX, NU>,
+        scenario: Y::Scenario,
+    ) -> refspread::transport::Result<Self::Output>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
+        Ok(replay_run::<Y, NQ, NX, NC, NU>(
+            self.0, self.1, &bundle, &scenario,
+        ))
+    }
+}
+
+/// Replay every episode of `run` on `bundle` (of system `Y`, built from
+/// `scenario`), up to the first difference.
+fn replay_run<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    run: &RunDir,
+    dir: &Path,
+    bundle: &LoadedBundle<NX, NU>,
+    scenario: &Y::Scenario,
+) -> Result<Replayed, CliError>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    let plant_json = || dir.join("plant.json").display().to_string();
+    let model =
+        Setup::<Y, NQ, NX, NC, NU>::model_of(scenario).map_err(|e| CliError::bad(e.to_string()))?;
     let limit = match &run.saturation {
         Some(u) => Some(
-            refspread_plant::check_limits(&bundle, u, "saturation in plant.json")
+            refspread_plant::check_limits(bundle, u, "saturation in plant.json")
                 .map_err(CliError::bad)?,
         ),
         None => None,
@@ -318,19 +347,27 @@ pub fn main(args: &ReplayArgs) -> Result<(), CliError> {
         limit,
     };
     let alpha0 = bundle.initial_reference_state();
-    let mut first = None;
+    let (direction, eps) = Y::perturbation(scenario);
+    let strategy = Y::control(scenario).unspecified;
     let mut ticks = 0;
     for (e, recorded) in run.trace.iter().enumerate() {
         let episode = e as u32 + 1;
-        let (eps, direction) = run
-            .perturbations
-            .get(e)
-            .copied()
-            .unwrap_or((scenario.perturbation.eps, scenario.perturbation.direction));
+        let (eps, direction) = match run.perturbations.get(e) {
+            None => (eps, direction),
+            Some((eps, d)) => (
+                *eps,
+                <[f64; NX]>::try_from(d.as_slice()).map_err(|_| {
+                    CliError::bad(format!(
+                        "{}: episode {episode}'s perturbation direction has {} entries; the Bundle's system has {NX} states",
+                        plant_json(),
+                        d.len()
+                    ))
+                })?,
+            ),
+        };
         let x0 = perturbed_state(&alpha0, eps, &direction);
-        let mut plant = Plant::with(model.clone(), SimOptions::default(), &bundle, x0, actuation);
-        let mut controller =
-            AnyController::new(run.controller, &bundle, scenario.control.unspecified);
+        let mut plant = Plant::with(model.clone(), SimOptions::default(), bundle, x0, actuation);
+        let mut controller = AnyController::new(run.controller, bundle, strategy);
         let (diff, n) = replay_episode(
             &mut plant,
             &mut controller,
@@ -342,10 +379,17 @@ pub fn main(args: &ReplayArgs) -> Result<(), CliError> {
         );
         ticks += n;
         if diff.is_some() {
-            first = diff;
-            break;
+            return Ok((diff, ticks));
         }
     }
+    Ok((None, ticks))
+}
+
+/// `refspread replay`.
+pub fn main(args: &ReplayArgs) -> Result<(), CliError> {
+    let started = Instant::now();
+    let run = read_run_dir(&args.from)?;
+    let (first, ticks) = with_bundle(&run.bundle, Replay(&run, &args.from))??;
     let j = json!({
         "from": args.from.display().to_string(),
         "controller": run.controller.as_str(),

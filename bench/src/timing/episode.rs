@@ -21,7 +21,7 @@ use super::grid::Cell;
 use super::metrics::{EpisodeMetrics, EpisodeTally};
 use crate::inprocess::{Conditions, Feed, drive_tick};
 use refspread::control::ControllerKind;
-use refspread::model::PlankBlock;
+use refspread::system::System;
 use refspread::wire::StateSample;
 use refspread_analyzer::mode_matched_error;
 use refspread_controller::AnyController;
@@ -37,36 +37,63 @@ pub const TAU_MARGIN_TICKS: u64 = 1;
 /// What a running episode records of its samples.
 pub trait Record: Clone {
     /// Sample `s`, whose mode-matched `|e_R|` is `e_r`.
-    fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64);
+    fn observe<const NX: usize, const NU: usize>(&mut self, s: &StateSample<NX, NU>, e_r: f64);
 }
 
 impl Record for EpisodeTally {
-    fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64) {
+    fn observe<const NX: usize, const NU: usize>(&mut self, s: &StateSample<NX, NU>, e_r: f64) {
         EpisodeTally::observe(self, s, e_r);
     }
 }
 
 /// One episode in progress: the plant, the controller, the command feed,
 /// the last sample and what has been recorded of it.
-#[derive(Clone)]
-pub struct Run<'a, R: Record> {
-    plant: Plant<'a, PlankBlock, 4, 8, 2, 3>,
-    controller: AnyController<'a, 8, 3>,
+pub struct Run<'a, Y, R, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+where
+    Y: System<NQ, NX, NC, NU>,
+    R: Record,
+{
+    plant: Plant<'a, Y::Mechanics, NQ, NX, NC, NU>,
+    controller: AnyController<'a, NX, NU>,
     feed: Feed<'a>,
-    sample: StateSample<8, 3>,
+    sample: StateSample<NX, NU>,
     /// What the samples so far gave.
     pub record: R,
     /// `None` while running; then why it stopped (`Some(None)`: at `tf`).
     pub stopped: Option<Option<PlantError>>,
 }
 
-impl<'a, R: Record> Run<'a, R> {
+// Derived `Clone` would ask `Y: Clone`; the system is only a type-level tag.
+impl<Y, R, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> Clone
+    for Run<'_, Y, R, NQ, NX, NC, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+    R: Record,
+{
+    fn clone(&self) -> Self {
+        Run {
+            plant: self.plant.clone(),
+            controller: self.controller.clone(),
+            feed: self.feed.clone(),
+            sample: self.sample,
+            record: self.record.clone(),
+            stopped: self.stopped.clone(),
+        }
+    }
+}
+
+impl<'a, Y, R, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+    Run<'a, Y, R, NQ, NX, NC, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+    R: Record,
+{
     /// Episode `episode` of a cell of rate `rate` under `conditions`, at
     /// its first sample.
     pub fn new(
-        study: &'a Study,
+        study: &'a Study<Y, NQ, NX, NC, NU>,
         rate: usize,
-        conditions: &'a Conditions<3>,
+        conditions: &'a Conditions<NU>,
         episode: u32,
         record: R,
     ) -> Self {
@@ -84,7 +111,7 @@ impl<'a, R: Record> Run<'a, R> {
             controller: AnyController::new(
                 conditions.actuation.controller,
                 &w.bundle,
-                w.scenario.control.unspecified,
+                w.setup.control().unspecified,
             ),
             feed: Feed::Schedule(conditions.schedule.episode(episode)),
             record,
@@ -99,7 +126,7 @@ impl<'a, R: Record> Run<'a, R> {
         }
         let bundle = self.plant.bundle();
         let record = &mut self.record;
-        let mut observe = |s: &StateSample<8, 3>, _: Option<&_>| {
+        let mut observe = |s: &StateSample<NX, NU>, _: Option<&_>| {
             record.observe(s, mode_matched_error(bundle, s).1.norm());
             ControlFlow::Continue(())
         };
@@ -148,13 +175,22 @@ impl<'a, R: Record> Run<'a, R> {
 /// Episode `episode` of the RS cell under `rs` and of the classic cell of
 /// the same rate and delay, their common prefix run once: both runs at
 /// their end, and the ticks they shared.
-pub fn pair<'a, R: Record>(
-    study: &'a Study,
-    rs: &'a Conditions<3>,
+#[allow(clippy::type_complexity)]
+pub fn pair<'a, Y, R, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    study: &'a Study<Y, NQ, NX, NC, NU>,
+    rs: &'a Conditions<NU>,
     rate: usize,
     episode: u32,
     record: R,
-) -> (Run<'a, R>, Run<'a, R>, u64) {
+) -> (
+    Run<'a, Y, R, NQ, NX, NC, NU>,
+    Run<'a, Y, R, NQ, NX, NC, NU>,
+    u64,
+)
+where
+    Y: System<NQ, NX, NC, NU>,
+    R: Record,
+{
     debug_assert_eq!(rs.actuation.controller, ControllerKind::Rs);
     let tau = study.worlds[rate]
         .bundle
@@ -176,11 +212,19 @@ pub fn pair<'a, R: Record>(
 
 /// The metrics of `episode` in every cell of one (rate, delay): `cells`
 /// in their order, RS and classic sharing their prefix when both are there.
-pub fn metrics_of_group(study: &Study, cells: &[Cell], episode: u32) -> Vec<EpisodeMetrics> {
-    let conditions: Vec<Conditions<3>> = cells.iter().map(|c| study.conditions(c)).collect();
+pub fn metrics_of_group<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    study: &Study<Y, NQ, NX, NC, NU>,
+    cells: &[Cell],
+    episode: u32,
+) -> Vec<EpisodeMetrics>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    let conditions: Vec<Conditions<NU>> = cells.iter().map(|c| study.conditions(c)).collect();
     let find = |k| cells.iter().position(|c| c.controller == k);
     let mut out: Vec<Option<EpisodeMetrics>> = vec![None; cells.len()];
-    let done = |r: Run<'_, EpisodeTally>| r.record.finish(r.stopped.flatten().as_ref());
+    let done =
+        |r: Run<'_, Y, EpisodeTally, NQ, NX, NC, NU>| r.record.finish(r.stopped.flatten().as_ref());
     if let (Some(i), Some(j)) = (find(ControllerKind::Rs), find(ControllerKind::Classic)) {
         let (a, b, _) = pair(
             study,
@@ -209,6 +253,7 @@ mod tests {
     use super::*;
     use crate::timing::TimingCmd;
     use clap::Parser;
+    use refspread::system::PlankBlockSystem;
 
     /// The tally and every sample's digest.
     #[derive(Clone, Default)]
@@ -218,7 +263,7 @@ mod tests {
     }
 
     impl Record for Digests {
-        fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64) {
+        fn observe<const NX: usize, const NU: usize>(&mut self, s: &StateSample<NX, NU>, e_r: f64) {
             self.tally.observe(s, e_r);
             self.digests.push(s.science_digest());
         }
@@ -230,7 +275,9 @@ mod tests {
         cmd: TimingCmd,
     }
 
-    fn study(args: &[&str]) -> Study {
+    type PlankBlockStudy = Study<PlankBlockSystem, 4, 8, 2, 3>;
+
+    fn study(args: &[&str]) -> PlankBlockStudy {
         let cli = Cli::parse_from([&["timing"][..], args].concat());
         Study::resolve(&cli.cmd).unwrap()
     }
@@ -254,7 +301,7 @@ mod tests {
         ]);
         let bundle = &s.worlds[0].bundle;
         let tau = bundle.events()[0].tau;
-        for group in s.cells.chunks(2) {
+        for group in s.plan.cells.chunks(2) {
             let (rs, classic) = (&group[0], &group[1]);
             assert_eq!(
                 (rs.controller, classic.controller),
@@ -291,10 +338,10 @@ mod tests {
             }
         }
         assert_eq!(
-            format!("{:?}", metrics_of_group(&s, &s.cells[2..4], 2)),
+            format!("{:?}", metrics_of_group(&s, &s.plan.cells[2..4], 2)),
             format!(
                 "{:?}",
-                [&s.cells[2], &s.cells[3]].map(|c| EpisodeMetrics::of(&s.episode(c, 2)))
+                [&s.plan.cells[2], &s.plan.cells[3]].map(|c| EpisodeMetrics::of(&s.episode(c, 2)))
             )
         );
     }
@@ -322,8 +369,8 @@ mod tests {
         let trace = format!("trace:{}", dir.display());
         let traced = study(&[&common[..], &["--delays", "0", "--jitter", &trace]].concat());
         let fixed = study(&[&common[..], &["--delays", "1ms"]].concat());
-        assert_eq!(traced.cells.len(), 2);
-        for (a, b) in traced.cells.iter().zip(&fixed.cells) {
+        assert_eq!(traced.plan.cells.len(), 2);
+        for (a, b) in traced.plan.cells.iter().zip(&fixed.plan.cells) {
             for e in 1..=2 {
                 let (x, y) = (traced.episode(a, e), fixed.episode(b, e));
                 assert!(x.error.is_none(), "{:?}", x.error);
@@ -331,14 +378,14 @@ mod tests {
             }
         }
         assert_eq!(
-            format!("{:?}", metrics_of_group(&traced, &traced.cells, 1)),
-            format!("{:?}", metrics_of_group(&fixed, &fixed.cells, 1))
+            format!("{:?}", metrics_of_group(&traced, &traced.plan.cells, 1)),
+            format!("{:?}", metrics_of_group(&fixed, &fixed.plan.cells, 1))
         );
         // And it is not the undelayed cell.
         let zero = study(&[&common[..], &["--delays", "0"]].concat());
         assert_ne!(
-            traced.episode(&traced.cells[0], 1).digests(),
-            zero.episode(&zero.cells[0], 1).digests()
+            traced.episode(&traced.plan.cells[0], 1).digests(),
+            zero.episode(&zero.plan.cells[0], 1).digests()
         );
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -21,7 +21,7 @@ pub const PEAK_WINDOW_S: f64 = 0.2;
 /// One episode's measurements.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeMetrics {
-    /// The plant stayed on the plank (in the validity domain) to `tf`.
+    /// The plant stayed in its validity domain (on the plank) to `tf`.
     pub reached_tf: bool,
     /// The plant left the validity domain (the block left the plank).
     pub left_domain: bool,
@@ -69,7 +69,7 @@ impl Default for EpisodeTally {
 
 impl EpisodeTally {
     /// The next plant sample and its mode-matched `|e_R|` (3.16).
-    pub fn observe(&mut self, s: &StateSample<8, 3>, e_r: f64) {
+    pub fn observe<const NX: usize, const NU: usize>(&mut self, s: &StateSample<NX, NU>, e_r: f64) {
         if self.first_impact.is_nan() && s.n_events > 0 {
             self.first_impact = s.events[0].t;
         }
@@ -105,7 +105,7 @@ impl EpisodeTally {
 
 impl EpisodeMetrics {
     /// Measure a recorded episode: its samples with the analyzer's `|e_R|`.
-    pub fn of(out: &Outcome<8, 3>) -> Self {
+    pub fn of<const NX: usize, const NU: usize>(out: &Outcome<NX, NU>) -> Self {
         let mut tally = EpisodeTally::default();
         for (s, r) in out.samples.iter().zip(&out.trace) {
             tally.observe(s, r.e_r);

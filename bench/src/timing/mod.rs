@@ -28,8 +28,9 @@ pub mod metrics;
 pub mod report;
 pub mod validate;
 
-use crate::common::{CaseArg, initial_state, load_scenario};
+use crate::common::{CaseArg, initial_state, load_system_scenario};
 use crate::error::CliError;
+use crate::gains_file::GainsArg;
 use crate::inprocess::{Conditions, InProcess, Outcome};
 use grid::{Cell, Jitter};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -38,10 +39,10 @@ use nalgebra::SVector;
 use rayon::prelude::*;
 use refspread::bundle::LoadedBundle;
 use refspread::control::ControllerKind;
-use refspread::scenario::Scenario;
+use refspread::scenario::SystemScenario;
 use refspread::sim::SimOptions;
-use refspread::study::{PlankBlockSetup, perturbed_state};
-use refspread::system::{PlankBlockSystem, System};
+use refspread::study::perturbed_state;
+use refspread::system::{Setup, System, SystemVisitor, dispatch};
 use refspread_plant::timing::Schedule;
 use refspread_plant::{Actuation, Perturbation, check_limits};
 use std::io::IsTerminal;
@@ -59,8 +60,11 @@ time-switched controller? For every control rate (--rates) x command delay (--de
 episodes in-process, in parallel: command k acts from t_k + d_k (the plant integrates [t_k, t_k + d_k] \
 on the previous command), a lost command (--loss) never arrives and the command in force is held, and \
 --saturation clips the total input. Episode e starts from soak's seeded perturbation (seed, e) \
-(eps in [0.05, 1], between the case1 and case3 directions), or from --case/--eps, and draws its delays \
-from (seed, e): every cell sees the same perturbations and the same random stream.\n\n\
+(eps in [0.05, 1], between the system's two seeded directions: case1 and case3 for the plank-block, \
+tcase1 and tcase3 for the tripod), or from --case/--eps, and draws its delays from (seed, e): every \
+cell sees the same perturbations and the same random stream. Any registered system (--scenario \
+tripod); --gains FILE (or the scenario's [control] gains) replaces the hand feedback gains by a \
+designed table in every cell, RS and classic alike.\n\n\
 Per cell: the success rate (on the plank to tf with |e_R|(tf) <= --converged-below), p50 and max of \
 |e_R|(tf), p50 of the peak |e_R| and of the peak |u| over [first impact, first impact + 0.2 s], the \
 smallest contact force and the episodes that left the plank; per rate and controller the latency \
@@ -75,12 +79,17 @@ injected delays and checks that their trajectories equal the study's bit for bit
 refspread timing --out out/timing\n  \
 refspread timing --rates 500,1000 --delays 0,1ms,2ms --jitter uniform:500us --loss 0.05 --json\n  \
 refspread timing --case case3 --eps 1 --controllers rs --saturation 300,600,5\n  \
-refspread timing --rates 1000 --delays 0:1ms:3 --episodes 4 --validate-pipeline"
+refspread timing --rates 1000 --delays 0:1ms:3 --episodes 4 --validate-pipeline\n  \
+refspread timing --scenario tripod --rates 1000 --delays 0,1ms --episodes 4\n  \
+refspread timing --gains out/gains.toml --rates 1000 --delays 0,1ms"
 )]
 pub struct TimingCmd {
-    /// Scenario: a built-in name (`thesis`, `ground`) or a TOML file (SCENARIO.md).
+    /// Scenario of any registered system: a built-in name (`thesis`, `ground`, `tripod`) or a
+    /// TOML file (SCENARIO.md, or TRIPOD.md with `system = "tripod"`).
     #[arg(long, short = 's', value_name = "NAME|PATH", default_value = "thesis")]
     pub scenario: String,
+    #[command(flatten)]
+    pub gains: GainsArg,
     /// Control rates [Hz].
     #[arg(
         long,
@@ -102,10 +111,12 @@ pub struct TimingCmd {
     /// Probability in [0, 1] that a command is lost (the command in force is held).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub loss: f64,
-    /// Actuator limits |u_j| <= U_j on the total input (F_1, F_2, tau_rot; `inf`: unlimited).
+    /// Actuator limits |u_j| <= U_j on the total input, one per input of the system (the
+    /// plank-block's F_1, F_2, tau_rot; the tripod's F_x, F_y, F_z, tau_x, tau_y, tau_z; `inf`:
+    /// unlimited); refused below the reference's own feedforward peak.
     #[arg(
         long,
-        value_name = "U1,U2,U3",
+        value_name = "U1,U2,...",
         value_delimiter = ',',
         allow_negative_numbers = true
     )]
@@ -120,7 +131,7 @@ pub struct TimingCmd {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// One perturbation for every episode instead of seeded ones: case1 (5.27), case2 (5.28),
-    /// case3 (5.32).
+    /// case3 (5.32) for the plank-block; tcase1, tcase2, tcase3 for the tripod.
     #[arg(long, value_enum)]
     pub case: Option<CaseArg>,
     /// Perturbation size with --case [default: 1].
@@ -140,30 +151,46 @@ pub struct TimingCmd {
     /// [default: tv<pid>].
     #[arg(long)]
     pub run_id: Option<String>,
-    /// Print one JSON object: grid, budget, elapsed_s (and validate_pipeline when asked).
+    /// Print one JSON object: scenario, system, grid, budget, elapsed_s (and validate_pipeline
+    /// when asked).
     #[arg(long)]
     pub json: bool,
 }
 
-/// One control rate's scenario, setup and Bundle.
-pub struct RateWorld {
+/// One control rate's setup and Bundle, of system `Y`.
+pub struct RateWorld<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     /// Control rate [Hz].
     pub rate_hz: f64,
-    /// The scenario on this rate's tick grid.
-    pub scenario: Scenario,
-    /// Reference, gains and model.
-    pub setup: PlankBlockSetup,
+    /// Reference, gains (the designed table of `--gains`, if any) and
+    /// model, of the scenario on this rate's tick grid.
+    pub setup: Setup<Y, NQ, NX, NC, NU>,
     /// The Bundle the components read.
-    pub bundle: LoadedBundle<8, 3>,
+    pub bundle: LoadedBundle<NX, NU>,
     /// Actuator limits checked against this Bundle's feedforward.
-    pub limit: Option<SVector<f64, 3>>,
+    pub limit: Option<SVector<f64, NU>>,
 }
 
-impl RateWorld {
-    fn new(base: &Scenario, rate_hz: f64, saturation: Option<&[f64]>) -> Result<Self, CliError> {
+impl<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+    RateWorld<Y, NQ, NX, NC, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    fn new(
+        base: &SystemScenario,
+        rate_hz: f64,
+        gains: Option<&std::path::Path>,
+        saturation: Option<&[f64]>,
+    ) -> Result<Self, CliError> {
         let mut scenario = base.clone();
-        scenario.control.rate_hz = rate_hz;
-        let setup = PlankBlockSetup::new(&scenario).map_err(|e| CliError::bad(e.to_string()))?;
+        *scenario.control_mut().rate_hz = rate_hz;
+        let typed = Y::scenario(&scenario).expect("dispatched on the scenario's own system");
+        let mut setup = Setup::new(typed).map_err(|e| CliError::bad(e.to_string()))?;
+        if let Some(path) = gains {
+            setup.designed = Some(crate::gains_file::load(&setup, path)?);
+        }
         let bundle = LoadedBundle::from_bundle(&setup.bundle())
             .map_err(|e| CliError::internal(format!("the Bundle at {rate_hz} Hz: {e}")))?;
         let limit = saturation
@@ -172,7 +199,6 @@ impl RateWorld {
             .map_err(CliError::bad)?;
         Ok(RateWorld {
             rate_hz,
-            scenario,
             setup,
             bundle,
             limit,
@@ -189,10 +215,15 @@ pub enum Start {
     Scenario,
 }
 
-/// Everything the study runs: the resolved options.
-pub struct Study {
-    /// One world per rate, increasing.
-    pub worlds: Vec<RateWorld>,
+/// What the study runs, whatever the system: the resolved options, the
+/// cells and each episode's perturbation size.
+pub struct Plan {
+    /// The scenario's `name`.
+    pub scenario: String,
+    /// Its registered system.
+    pub system: &'static str,
+    /// Control rates [Hz], increasing (one world each).
+    pub rates: Vec<f64>,
     /// Delays [s], increasing.
     pub delays: Vec<f64>,
     /// The jitter around them.
@@ -209,16 +240,52 @@ pub struct Study {
     pub seed: u64,
     /// Where episodes start.
     pub start: Start,
+    /// `(eps, a)` of episode e at index e - 1: the seeded draw's size and
+    /// blend, or the scenario's `eps` and no blend.
+    pub perturbations: Vec<(f64, Option<f64>)>,
     /// Convergence threshold on `|e_R|(tf)`.
     pub converged_below: f64,
     /// The cells.
     pub cells: Vec<Cell>,
 }
 
-impl Study {
+/// Everything the study runs: the plan and, per rate, the system `Y`'s
+/// setup and Bundle.
+pub struct Study<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    /// The options, cells and perturbations.
+    pub plan: Plan,
+    /// One world per rate, increasing.
+    pub worlds: Vec<RateWorld<Y, NQ, NX, NC, NU>>,
+}
+
+/// The scenario of `cmd` with `--case`/`--eps` applied, and where its
+/// episodes start.
+fn scenario_of(cmd: &TimingCmd) -> Result<(SystemScenario, Start), CliError> {
+    let base = load_system_scenario(&cmd.scenario, cmd.case)?;
+    match cmd.case {
+        Some(case) => {
+            let eps = cmd.eps.unwrap_or(1.0);
+            crate::common::check_eps("--eps", eps)?;
+            let base = base
+                .with_overrides(Some(case.as_str()), Some(eps), None)
+                .map_err(|e| CliError::bad(format!("--case: {e}")))?;
+            Ok((base, Start::Scenario))
+        }
+        None => Ok((base, Start::Seeded(cmd.seed))),
+    }
+}
+
+impl<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize> Study<Y, NQ, NX, NC, NU>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
     /// Check every option (one-line errors naming the flag) and build the
-    /// worlds, in parallel.
-    pub fn resolve(cmd: &TimingCmd) -> Result<Study, CliError> {
+    /// worlds of system `Y` from `cmd`'s scenario (refused if it is
+    /// another system's), in parallel.
+    pub fn resolve(cmd: &TimingCmd) -> Result<Self, CliError> {
         let rates = grid::parse_rates(&cmd.rates).map_err(CliError::bad)?;
         let delays = grid::parse_delays(&cmd.delays).map_err(CliError::bad)?;
         let jitter = Jitter::parse(&cmd.jitter).map_err(CliError::bad)?;
@@ -235,72 +302,88 @@ impl Study {
                 cmd.converged_below
             )));
         }
-        let mut base = load_scenario(&cmd.scenario, cmd.case)?;
-        let start = match cmd.case {
-            Some(_) => {
-                let eps = cmd.eps.unwrap_or(1.0);
-                crate::common::check_eps("--eps", eps)?;
-                base.perturbation.eps = eps;
-                Start::Scenario
-            }
-            None => Start::Seeded(cmd.seed),
-        };
+        let (base, start) = scenario_of(cmd)?;
+        if Y::scenario(&base).is_none() {
+            return Err(CliError::internal(format!(
+                "scenario `{}` is of system {:?}, not {:?}",
+                base.name(),
+                base.system().name(),
+                Y::ID.name()
+            )));
+        }
         let cells = grid::cells(&rates, &delays, &controllers, &jitter).map_err(CliError::bad)?;
+        // `--gains FILE`, else the scenario's `[control] gains`.
+        let gains = cmd.gains.gains.clone().or(base.gains_file().cloned());
         let worlds = rates
             .par_iter()
-            .map(|&r| RateWorld::new(&base, r, cmd.saturation.as_deref()))
+            .map(|&r| RateWorld::new(&base, r, gains.as_deref(), cmd.saturation.as_deref()))
             .collect::<Result<Vec<_>, _>>()?;
         if start == Start::Scenario {
-            initial_state(&worlds[0].setup, base.perturbation.eps)?;
+            initial_state(&worlds[0].setup, base.eps())?;
         }
+        let episodes = cmd
+            .episodes
+            .unwrap_or(if cmd.case.is_some() { 1 } else { 20 });
+        let perturbations = (1..=episodes)
+            .map(|e| match start {
+                Start::Seeded(seed) => {
+                    let p = Perturbation::draw(seed, e, &Y::seeded_directions());
+                    (p.eps, Some(p.a))
+                }
+                Start::Scenario => (base.eps(), None),
+            })
+            .collect();
         Ok(Study {
+            plan: Plan {
+                scenario: base.name().to_owned(),
+                system: Y::ID.name(),
+                rates,
+                delays,
+                jitter,
+                loss: cmd.loss,
+                saturation: cmd.saturation.clone(),
+                controllers,
+                episodes,
+                seed: cmd.seed,
+                start,
+                perturbations,
+                converged_below: cmd.converged_below,
+                cells,
+            },
             worlds,
-            delays,
-            jitter,
-            loss: cmd.loss,
-            saturation: cmd.saturation.clone(),
-            controllers,
-            episodes: cmd
-                .episodes
-                .unwrap_or(if cmd.case.is_some() { 1 } else { 20 }),
-            seed: cmd.seed,
-            start,
-            converged_below: cmd.converged_below,
-            cells,
         })
     }
 
     /// The in-process runner of a rate.
-    pub fn runner(&self, rate: usize) -> InProcess<'_, PlankBlockSystem, 4, 8, 2, 3> {
+    pub fn runner(&self, rate: usize) -> InProcess<'_, Y, NQ, NX, NC, NU> {
         let w = &self.worlds[rate];
         InProcess {
             setup: &w.setup,
             bundle: &w.bundle,
             sim: SimOptions::default(),
-            strategy: w.scenario.control.unspecified,
+            strategy: w.setup.control().unspecified,
         }
     }
 
     /// Episode `episode`'s initial state at `rate`, as the plant process
     /// computes it (from the Bundle's `alpha(t0)`).
-    pub fn initial_state(&self, rate: usize, episode: u32) -> SVector<f64, 8> {
+    pub fn initial_state(&self, rate: usize, episode: u32) -> SVector<f64, NX> {
         let w = &self.worlds[rate];
         let alpha0 = w.bundle.initial_reference_state();
-        match self.start {
+        match self.plan.start {
             Start::Seeded(seed) => {
-                let p = Perturbation::draw(seed, episode, &PlankBlockSystem::seeded_directions());
+                let p = Perturbation::draw(seed, episode, &Y::seeded_directions());
                 perturbed_state(&alpha0, p.eps, &p.direction)
             }
-            Start::Scenario => perturbed_state(
-                &alpha0,
-                w.scenario.perturbation.eps,
-                &w.scenario.perturbation.direction,
-            ),
+            Start::Scenario => {
+                let (direction, eps) = w.setup.perturbation();
+                perturbed_state(&alpha0, eps, &direction)
+            }
         }
     }
 
     /// What a cell runs under.
-    pub fn conditions(&self, cell: &Cell) -> Conditions<3> {
+    pub fn conditions(&self, cell: &Cell) -> Conditions<NU> {
         Conditions {
             actuation: Actuation {
                 controller: cell.controller,
@@ -308,14 +391,14 @@ impl Study {
             },
             schedule: Schedule {
                 delay: cell.dist.clone(),
-                loss: self.loss,
-                seed: self.seed,
+                loss: self.plan.loss,
+                seed: self.plan.seed,
             },
         }
     }
 
     /// One episode of one cell, in-process.
-    pub fn episode(&self, cell: &Cell, episode: u32) -> Outcome<8, 3> {
+    pub fn episode(&self, cell: &Cell, episode: u32) -> Outcome<NX, NU> {
         self.runner(cell.rate).run_direct_under(
             self.initial_state(cell.rate, episode),
             &self.conditions(cell),
@@ -327,26 +410,27 @@ impl Study {
     /// The cells of one (rate, delay) run together, RS and classic sharing
     /// their common prefix ([`episode::metrics_of_group`]).
     pub fn run(&self, bar: &ProgressBar) -> Vec<Vec<EpisodeMetrics>> {
-        let per_group = self.controllers.len();
-        let groups = self.cells.len() / per_group;
+        let plan = &self.plan;
+        let per_group = plan.controllers.len();
+        let groups = plan.cells.len() / per_group;
         let tasks: Vec<(usize, u32)> = (0..groups)
-            .flat_map(|g| (1..=self.episodes).map(move |e| (g, e)))
+            .flat_map(|g| (1..=plan.episodes).map(move |e| (g, e)))
             .collect();
         let flat: Vec<Vec<EpisodeMetrics>> = tasks
             .par_iter()
             .map(|&(g, e)| {
-                let cells = &self.cells[g * per_group..(g + 1) * per_group];
+                let cells = &plan.cells[g * per_group..(g + 1) * per_group];
                 let m = episode::metrics_of_group(self, cells, e);
                 bar.inc(per_group as u64);
                 m
             })
             .collect();
         // flat[g * episodes + e - 1][c]: cell g * per_group + c, episode e.
-        (0..self.cells.len())
+        (0..plan.cells.len())
             .map(|cell| {
                 let (g, c) = (cell / per_group, cell % per_group);
-                (0..self.episodes as usize)
-                    .map(|e| flat[g * self.episodes as usize + e][c])
+                (0..plan.episodes as usize)
+                    .map(|e| flat[g * plan.episodes as usize + e][c])
                     .collect()
             })
             .collect()
@@ -378,29 +462,54 @@ fn progress_bar(n: u64) -> ProgressBar {
 }
 
 impl TimingCmd {
-    /// Run the study, write its files, print the summary.
+    /// Run the study on the scenario's system, write its files, print the summary.
     pub fn run(&self) -> Result<(), CliError> {
+        struct Typed<'a>(&'a TimingCmd, Instant);
+        impl SystemVisitor for Typed<'_> {
+            type Output = Result<(), CliError>;
+            fn visit<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+                self,
+            ) -> Self::Output
+            where
+                Y: System<NQ, NX, NC, NU>,
+            {
+                self.0.run_as::<Y, NQ, NX, NC, NU>(self.1)
+            }
+        }
         let started = Instant::now();
+        let system = SystemScenario::load(&self.scenario)?.system();
+        dispatch(system, Typed(self, started))
+    }
+
+    /// [`TimingCmd::run`] for system `Y`.
+    fn run_as<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+        &self,
+        started: Instant,
+    ) -> Result<(), CliError>
+    where
+        Y: System<NQ, NX, NC, NU>,
+    {
         crate::output::ensure_dir(&self.out)?;
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get().min(2));
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .map_err(|e| CliError::internal(format!("cannot start worker threads: {e}")))?;
-        let study = pool.install(|| Study::resolve(self))?;
-        let bar = progress_bar(study.cells.len() as u64 * u64::from(study.episodes));
+        let study = pool.install(|| Study::<Y, NQ, NX, NC, NU>::resolve(self))?;
+        let plan = &study.plan;
+        let bar = progress_bar(plan.cells.len() as u64 * u64::from(plan.episodes));
         let episodes = pool.install(|| study.run(&bar));
         bar.finish_and_clear();
         let cells = episodes
             .iter()
-            .map(|e| CellMetrics::of(e, study.converged_below))
+            .map(|e| CellMetrics::of(e, plan.converged_below))
             .collect();
         let mut findings = Findings {
             episodes,
             cells,
             elapsed_s: 0.0,
         };
-        let files = report::write(&study, &findings, &self.out)?;
+        let files = report::write(plan, &findings, &self.out)?;
         findings.elapsed_s = started.elapsed().as_secs_f64();
         let validation = if self.validate_pipeline {
             let id = self
@@ -411,14 +520,14 @@ impl TimingCmd {
         } else {
             None
         };
-        let mut j = report::json(&study, &findings);
+        let mut j = report::json(plan, &findings);
         if let Some(v) = &validation {
             j["validate_pipeline"] = v.json();
         }
         if self.json {
             crate::output::print_json(&j)?;
         } else {
-            print!("{}", report::text(&study, &findings, &files));
+            print!("{}", report::text(plan, &findings, &files));
             if let Some(v) = &validation {
                 println!("{}", v.text());
             }

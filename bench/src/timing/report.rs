@@ -5,13 +5,11 @@
 
 use super::grid::{duration, micros};
 use super::metrics::{self, CellMetrics};
-use super::{Findings, Start, Study};
+use super::{Findings, Plan, Start};
 use crate::error::{CliError, io_error};
 use crate::output::{Csv, f, g, num, table};
 use refspread::control::ControllerKind;
 use refspread::plot::{Figure, Heatmap, Marker, Style, palette};
-use refspread::system::{PlankBlockSystem, System};
-use refspread_plant::Perturbation;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
@@ -46,23 +44,16 @@ pub const CSV_HEADER: [&str; 17] = [
 ];
 
 /// Write every file into `dir`.
-pub fn write(study: &Study, found: &Findings, dir: &Path) -> Result<Files, CliError> {
+pub fn write(study: &Plan, found: &Findings, dir: &Path) -> Result<Files, CliError> {
     let mut paths = vec![];
     let csv_path = dir.join("timing.csv");
     let mut csv = Csv::create(&csv_path, &CSV_HEADER)?;
     for (cell, eps) in study.cells.iter().zip(&found.episodes) {
         for (i, m) in eps.iter().enumerate() {
             let episode = i as u32 + 1;
-            let (eps_size, a) = match study.start {
-                Start::Seeded(seed) => {
-                    let p =
-                        Perturbation::draw(seed, episode, &PlankBlockSystem::seeded_directions());
-                    (p.eps, f(p.a))
-                }
-                Start::Scenario => (study.worlds[cell.rate].scenario.perturbation.eps, "".into()),
-            };
+            let (eps_size, a) = study.perturbations[i];
             csv.row(&[
-                f(study.worlds[cell.rate].rate_hz),
+                f(study.rates[cell.rate]),
                 f(micros(study.delays[cell.delay])),
                 study.jitter.label(),
                 f(study.loss),
@@ -70,7 +61,7 @@ pub fn write(study: &Study, found: &Findings, dir: &Path) -> Result<Files, CliEr
                 cell.inject.clone(),
                 episode.to_string(),
                 f(eps_size),
-                a,
+                a.map_or(String::new(), f),
                 u8::from(m.converged(study.converged_below)).to_string(),
                 f(m.e_final),
                 f(m.first_impact),
@@ -106,7 +97,7 @@ pub fn write(study: &Study, found: &Findings, dir: &Path) -> Result<Files, CliEr
 
 /// The cell of (rate, delay, controller).
 fn cell_of(
-    study: &Study,
+    study: &Plan,
     cells: &[CellMetrics],
     r: usize,
     d: usize,
@@ -121,28 +112,28 @@ fn cell_of(
 }
 
 /// `(rate_hz, controller, max_delay_s)` per rate and controller.
-pub fn budgets(study: &Study, cells: &[CellMetrics]) -> Vec<(f64, ControllerKind, Option<f64>)> {
+pub fn budgets(study: &Plan, cells: &[CellMetrics]) -> Vec<(f64, ControllerKind, Option<f64>)> {
     let mut out = vec![];
-    for (r, w) in study.worlds.iter().enumerate() {
+    for (r, &rate_hz) in study.rates.iter().enumerate() {
         for &c in &study.controllers {
             let success: Vec<f64> = (0..study.delays.len())
                 .map(|d| cell_of(study, cells, r, d, c).success_rate)
                 .collect();
-            out.push((w.rate_hz, c, metrics::budget(&study.delays, &success)));
+            out.push((rate_hz, c, metrics::budget(&study.delays, &success)));
         }
     }
     out
 }
 
 /// The `--json` object (and timing.json): `grid`, `budget`, `elapsed_s`.
-pub fn json(study: &Study, found: &Findings) -> Value {
+pub fn json(study: &Plan, found: &Findings) -> Value {
     let grid: Vec<Value> = study
         .cells
         .iter()
         .zip(&found.cells)
         .map(|(cell, m)| {
             json!({
-                "rate_hz": study.worlds[cell.rate].rate_hz,
+                "rate_hz": study.rates[cell.rate],
                 "delay_us": micros(study.delays[cell.delay]),
                 "jitter": study.jitter.label(),
                 "loss": study.loss,
@@ -169,6 +160,8 @@ pub fn json(study: &Study, found: &Findings) -> Value {
         })
         .collect();
     json!({
+        "scenario": study.scenario,
+        "system": study.system,
         "grid": grid,
         "budget": budget,
         "elapsed_s": found.elapsed_s,
@@ -186,21 +179,17 @@ fn index_axis(labels: &[String]) -> (Vec<f64>, Vec<(f64, String)>) {
     (edges, ticks)
 }
 
-fn delay_labels(study: &Study) -> Vec<String> {
+fn delay_labels(study: &Plan) -> Vec<String> {
     study.delays.iter().map(|&d| duration(d)).collect()
 }
 
-fn rate_labels(study: &Study) -> Vec<String> {
-    study
-        .worlds
-        .iter()
-        .map(|w| format!("{}", w.rate_hz))
-        .collect()
+fn rate_labels(study: &Plan) -> Vec<String> {
+    study.rates.iter().map(|r| format!("{r}")).collect()
 }
 
 /// Rate × delay → success rate (top row) and p50 `|e_R|(tf)` (bottom), a
 /// column per controller.
-pub fn heatmaps(study: &Study, cells: &[CellMetrics]) -> Figure {
+pub fn heatmaps(study: &Plan, cells: &[CellMetrics]) -> Figure {
     let nc = study.controllers.len();
     let mut fig = Figure::new(
         &format!(
@@ -222,7 +211,7 @@ pub fn heatmaps(study: &Study, cells: &[CellMetrics]) -> Figure {
         .fold(study.converged_below, f64::max);
     for (col, &c) in study.controllers.iter().enumerate() {
         let grid = |pick: Metric| -> Vec<Vec<f64>> {
-            (0..study.worlds.len())
+            (0..study.rates.len())
                 .map(|r| {
                     (0..study.delays.len())
                         .map(|d| pick(&cell_of(study, cells, r, d, c)))
@@ -250,7 +239,7 @@ pub fn heatmaps(study: &Study, cells: &[CellMetrics]) -> Figure {
                 .x_label("command delay")
                 .y_label("control rate [Hz]")
                 .x_range(-0.5, study.delays.len() as f64 - 0.5)
-                .y_range(-0.5, study.worlds.len() as f64 - 0.5)
+                .y_range(-0.5, study.rates.len() as f64 - 0.5)
                 .x_ticks(x_ticks.clone())
                 .y_ticks(y_ticks.clone())
                 .heatmap(Heatmap {
@@ -268,7 +257,7 @@ pub fn heatmaps(study: &Study, cells: &[CellMetrics]) -> Figure {
 
 /// Success rate, p50 `|e_R|(tf)`, p50 peak `|e_R|` and p50 peak `|u|`
 /// against delay: a colour per rate, solid RS, dashed classic.
-pub fn curves(study: &Study, cells: &[CellMetrics]) -> Figure {
+pub fn curves(study: &Plan, cells: &[CellMetrics]) -> Figure {
     let mut fig = Figure::new(
         "Timing study: metrics against command delay (solid RS, dashed classic)",
         2,
@@ -285,7 +274,7 @@ pub fn curves(study: &Study, cells: &[CellMetrics]) -> Figure {
     for (i, (title, pick)) in panels.iter().enumerate() {
         let p = fig.panel_mut(i / 2, i % 2);
         p.title(*title).x_label("command delay [ms]");
-        for (r, w) in study.worlds.iter().enumerate() {
+        for (r, &rate_hz) in study.rates.iter().enumerate() {
             for &c in &study.controllers {
                 let ys: Vec<f64> = (0..study.delays.len())
                     .map(|d| pick(&cell_of(study, cells, r, d, c)))
@@ -297,7 +286,7 @@ pub fn curves(study: &Study, cells: &[CellMetrics]) -> Figure {
                 }
                 .marker(Marker::Circle);
                 p.add(refspread::plot::Series::from_xy(
-                    format!("{c} {} Hz", w.rate_hz),
+                    format!("{c} {rate_hz} Hz"),
                     &ms,
                     &ys,
                     style,
@@ -309,12 +298,12 @@ pub fn curves(study: &Study, cells: &[CellMetrics]) -> Figure {
 }
 
 /// report.md: what ran, the budget, the cells, the figures.
-pub fn markdown(study: &Study, found: &Findings) -> String {
+pub fn markdown(study: &Plan, found: &Findings) -> String {
     let mut s = String::from("# Timing study\n\n");
     s.push_str(&format!(
         "{} rates x {} delays x {} controllers, {} episodes per cell ({}), jitter `{}`, loss {}, \
 saturation {}; converged: on the plank to tf with |e_R|(tf) <= {}.\n\n",
-        study.worlds.len(),
+        study.rates.len(),
         study.delays.len(),
         study.controllers.len(),
         study.episodes,
@@ -322,14 +311,15 @@ saturation {}; converged: on the plank to tf with |e_R|(tf) <= {}.\n\n",
             Start::Seeded(seed) => format!("seeded perturbations, seed {seed}"),
             Start::Scenario => format!(
                 "the scenario's perturbation, eps {}",
-                study.worlds[0].scenario.perturbation.eps
+                study.perturbations[0].0
             ),
         },
         study.jitter.label(),
         study.loss,
-        study.worlds[0]
-            .limit
-            .map_or("none".into(), |u| format!("{:?}", u.as_slice())),
+        study
+            .saturation
+            .as_ref()
+            .map_or("none".into(), |u| format!("{u:?}")),
         study.converged_below
     ));
     s.push_str("## Latency budget\n\nThe largest delay up to which every grid delay converges in at least 95 % of the episodes.\n\n");
@@ -360,14 +350,14 @@ const CELL_HEADER: [&str; 10] = [
     "left",
 ];
 
-fn cell_rows(study: &Study, cells: &[CellMetrics]) -> Vec<Vec<String>> {
+fn cell_rows(study: &Plan, cells: &[CellMetrics]) -> Vec<Vec<String>> {
     study
         .cells
         .iter()
         .zip(cells)
         .map(|(c, m)| {
             vec![
-                format!("{}", study.worlds[c.rate].rate_hz),
+                format!("{}", study.rates[c.rate]),
                 duration(study.delays[c.delay]),
                 c.controller.to_string(),
                 format!("{:.2}", m.success_rate),
@@ -392,7 +382,7 @@ fn markdown_table(rows: &[Vec<String>]) -> String {
 }
 
 /// The terminal summary.
-pub fn text(study: &Study, found: &Findings, files: &Files) -> String {
+pub fn text(study: &Plan, found: &Findings, files: &Files) -> String {
     let mut s = table(&CELL_HEADER, &cell_rows(study, &found.cells));
     s.push_str("\nlatency budget (largest delay up to which every delay converges in >= 95 %):\n");
     for (rate, c, d) in budgets(study, &found.cells) {

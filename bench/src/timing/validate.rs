@@ -6,11 +6,12 @@
 //! numbers are the pipeline's numbers.
 
 use super::grid::duration;
-use super::{Start, Study};
+use super::{Plan, Start, Study};
 use crate::error::CliError;
 use crate::pipeline::prepare::ScenarioArgs;
 use crate::pipeline::report::read_plant_trace;
 use crate::pipeline::run::{ProcessArgs, RunArgs, launch};
+use refspread::system::System;
 use refspread::transport::{Pacing, install_signal_handlers, validate_run_id};
 use refspread_plant::shell::TimingArgs;
 use serde_json::{Value, json};
@@ -84,8 +85,8 @@ impl Validation {
 /// first controller, the middle delay at the lowest rate with the last
 /// controller, and the smallest non-zero delay at the highest rate with
 /// the first controller (distinct cells only).
-pub fn pick(study: &Study) -> Vec<usize> {
-    let (nr, nd) = (study.worlds.len(), study.delays.len());
+pub fn pick(study: &Plan) -> Vec<usize> {
+    let (nr, nd) = (study.rates.len(), study.delays.len());
     let first = study.controllers[0];
     let last = *study.controllers.last().expect("at least one controller");
     let wanted = [
@@ -108,21 +109,29 @@ pub fn pick(study: &Study) -> Vec<usize> {
 }
 
 /// Run the validation; files go to `out/validate-pipeline/`.
-pub fn run(study: &Study, out: &Path, run_id: &str) -> Result<Validation, CliError> {
+pub fn run<Y, const NQ: usize, const NX: usize, const NC: usize, const NU: usize>(
+    study: &Study<Y, NQ, NX, NC, NU>,
+    out: &Path,
+    run_id: &str,
+) -> Result<Validation, CliError>
+where
+    Y: System<NQ, NX, NC, NU>,
+{
+    let plan = &study.plan;
     install_signal_handlers();
     validate_run_id(run_id)?;
     let started = Instant::now();
     let dir = out.join("validate-pipeline");
     crate::output::ensure_dir(&dir)?;
-    let episodes = EPISODES.min(study.episodes);
+    let episodes = EPISODES.min(plan.episodes);
     let mut cells = vec![];
-    for i in pick(study) {
-        let cell = &study.cells[i];
+    for i in pick(plan) {
+        let cell = &plan.cells[i];
         let world = &study.worlds[cell.rate];
         let label = format!(
             "{} Hz, delay {}, {}",
             world.rate_hz,
-            duration(study.delays[cell.delay]),
+            duration(plan.delays[cell.delay]),
             cell.controller
         );
         refspread::say!("timing --validate-pipeline: {label} through the three processes");
@@ -155,16 +164,16 @@ pub fn run(study: &Study, out: &Path, run_id: &str) -> Result<Validation, CliErr
             timing: TimingArgs {
                 controller: cell.controller,
                 inject: Some(cell.inject.clone()),
-                loss: Some(study.loss),
-                saturation: study.saturation.clone(),
-                timing_seed: study.seed,
+                loss: Some(plan.loss),
+                saturation: plan.saturation.clone(),
+                timing_seed: plan.seed,
                 apply_at: None,
             },
             json: false,
             transport: Default::default(),
         };
         let pins = args.process.apply()?;
-        let plant_extra = match study.start {
+        let plant_extra = match plan.start {
             Start::Seeded(seed) => vec!["--perturb-seed".to_owned(), seed.to_string()],
             Start::Scenario => vec![],
         };

@@ -197,10 +197,12 @@ pub const GENERIC_COMMANDS: &[&str] = &[
     "run",
     "latency",
     "soak",
+    "timing",
+    "replay",
 ];
 
 /// The commands that take only a plank-block scenario.
-pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] = &["compare-timestep", "timing", "replay"];
+pub const PLANK_BLOCK_ONLY_COMMANDS: &[&str] = &["compare-timestep"];
 
 /// `` `a`, `b` and `c` ``.
 fn list(names: &[&str]) -> String {
