@@ -47,6 +47,11 @@ pub struct SpdFactor<T: Real, const N: usize> {
 
 impl<T: Real, const N: usize> SpdFactor<T, N> {
     /// Factor `a`; `None` when it is not numerically positive definite.
+    // `#[inline]`: every caller (the mass-matrix solves of each vector field
+    // evaluation) gets its own copy to inline, wherever the code-generation
+    // units put it; without, whether it was inlined changed with unrelated
+    // code (2.8 % more instructions in the timing study).
+    #[inline]
     pub fn new(a: &SMatrix<T, N, N>) -> Option<Self> {
         let mut l = SMatrix::<T, N, N>::zeros();
         for j in 0..N {
@@ -82,6 +87,7 @@ impl<T: Real, const N: usize> SpdFactor<T, N> {
     }
 
     /// `A^-1 b` for every column of `b`.
+    #[inline]
     pub fn solve<const K: usize>(&self, b: &SMatrix<T, N, K>) -> SMatrix<T, N, K> {
         let l = &self.l;
         let mut x = *b;
