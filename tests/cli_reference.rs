@@ -120,19 +120,20 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
     );
     refspread(&["reference", "--scenario", &pulling])
         .refused(&["turns negative at t = 1.065", "reference.end"]);
-    // Every command the refusal lists as missing refuses the tripod naming
-    // `system`; every command it lists as existing gets past the system
-    // check (probed with one bad flag it checks after loading the scenario).
+    // Every command the registry lists as plank-block only (the lists the
+    // plank-block-only refusal prints) refuses the tripod naming `system`;
+    // every command it lists as generic gets past the system check (probed
+    // with one bad flag it checks after loading the scenario).
     let out = dir.join("out");
     let out = out.to_str().unwrap();
     let refusal = refspread(&["compare-timestep", "--scenario", "tripod"])
-        .refused(&["key system:", "plank-block"])
+        .refused(&["key system:", "plank-block state"])
         .stderr;
-    let (exist, missing) = refusal
-        .split_once("not yet")
-        .unwrap_or_else(|| panic!("names what is missing: {refusal}"));
-    let quoted =
-        |s: &str| -> Vec<String> { s.split('`').skip(1).step_by(2).map(str::to_owned).collect() };
+    let names = |l: &[&str]| -> Vec<String> { l.iter().map(|s| s.to_string()).collect() };
+    let (exist, missing) = (
+        names(refspread::scenario::GENERIC_COMMANDS),
+        names(refspread::scenario::PLANK_BLOCK_ONLY_COMMANDS),
+    );
     let probes: Vec<(&str, Vec<&str>)> = vec![
         (
             "reference",
@@ -206,8 +207,11 @@ fn bad_tripod_scenarios_are_refused_in_one_line_naming_the_key() {
                 "-1",
             ],
         ),
+        ("replay", vec!["replay", "--from", out]),
     ];
-    let (exist, missing) = (quoted(exist), quoted(missing));
+    for name in exist.iter().chain(&missing) {
+        assert!(probes.iter().any(|(p, _)| p == name), "{name} has no probe");
+    }
     for (name, args) in &probes {
         let r = refspread(args);
         let system_refused = r.code == 2 && r.stderr.contains("key system:");

@@ -262,28 +262,64 @@ fn the_tripods_zero_delay_cells_are_its_sampled_runs_and_a_delay_moves_them() {
 }
 
 /// `--gains FILE`: every cell runs the designed table, as `simulate --gains`
-/// does; a table of another scenario is refused as there.
+/// does (at 2 kHz; sampled at 1 kHz the designed gains turn the block over
+/// at t = 0.037 s in both), not the hand gains; a table of another scenario
+/// is refused as there.
 #[test]
 fn a_study_with_a_gains_file_runs_the_designed_gains() {
     let dir = crate::util::scratch("timing-gains");
     let gains = dir.join("gains.toml").to_string_lossy().into_owned();
     refspread(&["design-gains", "--out", &gains]).ok();
     let common = ["--case", "case3", "--eps", "1"];
-    let grid = ["--rates", "1000", "--delays", "0", "--controllers", "rs"];
+    let grid = ["--delays", "0", "--controllers", "rs"];
     let with = study(
         "timing-gains-with",
-        &[&common[..], &grid, &["--gains", &gains]].concat(),
+        &[
+            &common[..],
+            &grid,
+            &["--rates", "1000,2000", "--gains", &gains],
+        ]
+        .concat(),
     );
-    let without = study("timing-gains-without", &[&common[..], &grid].concat());
-    let s = sampled(&[&common[..], &["--rate", "1000", "--gains", &gains]].concat());
+    let without = study(
+        "timing-gains-without",
+        &[&common[..], &grid, &["--rates", "2000"]].concat(),
+    );
+    let s = sampled(&[&common[..], &["--rate", "2000", "--gains", &gains]].concat());
     let want = final_e_r(&s, 8).unwrap_or_else(|| panic!("no final e_R in {s}"));
-    let got = with["grid"][0]["e_final_p50"].as_f64().unwrap();
+    let got = with["grid"][1]["e_final_p50"].as_f64().unwrap();
+    assert_eq!(with["grid"][1]["rate_hz"], 2000.0);
     assert!((got - want).abs() <= 1e-12, "{got} vs {want}");
     let hand = without["grid"][0]["e_final_p50"].as_f64().unwrap();
     assert!((hand - got).abs() > 1e-6, "designed {got}, hand {hand}");
+    assert_eq!(with["grid"][0]["left_domain"], 1, "{with}");
+    refspread(&[
+        "simulate",
+        "--loop",
+        "closed",
+        "--control",
+        "sampled",
+        "--rate",
+        "1000",
+        "--gains",
+        &gains,
+        "--case",
+        "case3",
+        "--eps",
+        "1",
+    ])
+    .refused(&["left the validity domain at t = 0.036"]);
     let stiff = crate::util::scenario_file(&dir, "stiff", &[("stiffness", "stiffness = 600.0")]);
-    refspread(&["timing", "--scenario", &stiff, "--gains", &gains])
-        .refused(&["--gains", "designed for scenario `thesis`"]);
+    refspread(&[
+        "timing",
+        "--scenario",
+        &stiff,
+        "--gains",
+        &gains,
+        "--rates",
+        "1000",
+    ])
+    .refused(&["--gains", "designed for scenario `thesis`"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -122,12 +122,6 @@ pub fn load_system_scenario(name: &str, case: Option<CaseArg>) -> Result<SystemS
     }
 }
 
-/// Load a plank-block scenario and apply `--case` (commands the other
-/// systems do not have yet refuse theirs, naming `system`).
-pub fn load_scenario(name: &str, case: Option<CaseArg>) -> Result<Scenario, CliError> {
-    Ok(load_system_scenario(name, case)?.into_plank_block(name)?)
-}
-
 /// Design everything (reference, gains, jump gains) for a scenario.
 pub fn prepare(s: &Scenario) -> Result<PlankBlockSetup, CliError> {
     Ok(PlankBlockSetup::new(s)?)

@@ -57,7 +57,7 @@ use std::fmt;
 use serde::Serialize;
 
 pub use case::{Case, ParseCaseError};
-pub use system::{ControlMut, SystemScenario};
+pub use system::{ControlMut, GENERIC_COMMANDS, PLANK_BLOCK_ONLY_COMMANDS, SystemScenario};
 pub use tripod::{
     Body as TripodBody, Control as TripodControl, End as TripodEnd, Impact as TripodImpact,
     Perturbation as TripodPerturbation, Plank as TripodPlank, Reference as TripodReference,
