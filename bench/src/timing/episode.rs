@@ -34,6 +34,11 @@ use std::ops::ControlFlow;
 /// classic drive stops at a `tau` inside whatever it integrates.
 pub const TAU_MARGIN_TICKS: u64 = 1;
 
+/// Ticks between the checkpoints [`pair`] forks from: a checkpoint is a
+/// clone of the whole run, a replayed tick a tick; 8 keeps both small from
+/// 250 Hz (about 250 shared ticks) to 4 kHz (about 4000).
+pub const CHECKPOINT_TICKS: u64 = 8;
+
 /// What a running episode records of its samples.
 pub trait Record: Clone {
     /// Sample `s`, whose mode-matched `|e_R|` is `e_r`.
@@ -198,10 +203,22 @@ where
         .first()
         .map_or(f64::INFINITY, |e| e.tau);
     let mut run = Run::new(study, rate, rs, episode, record);
-    let mut fork = run.clone();
+    // The fork is the run after its last shared tick start: taken from the
+    // latest checkpoint (one every CHECKPOINT_TICKS ticks) and replayed to
+    // there, deterministically, instead of a clone at every tick.
+    let mut checkpoint = (run.clone(), 0u64);
+    let mut ticks = 0u64;
     while run.shared(tau) {
-        fork = run.clone();
+        if ticks.is_multiple_of(CHECKPOINT_TICKS) && ticks > checkpoint.1 {
+            checkpoint = (run.clone(), ticks);
+        }
         run.tick();
+        ticks += 1;
+    }
+    let (mut fork, mut at) = checkpoint;
+    while at + 1 < ticks {
+        fork.tick();
+        at += 1;
     }
     let classic = fork
         .fork_as(ControllerKind::Classic)
