@@ -272,43 +272,35 @@ fn a_study_with_a_gains_file_runs_the_designed_gains() {
     refspread(&["design-gains", "--out", &gains]).ok();
     let common = ["--case", "case3", "--eps", "1"];
     let grid = ["--delays", "0", "--controllers", "rs"];
+    // design-gains designs for the scenario's control rate (1 kHz); the study runs
+    // the table at that rate and refuses it at any other, as simulate does.
     let with = study(
         "timing-gains-with",
-        &[
-            &common[..],
-            &grid,
-            &["--rates", "1000,2000", "--gains", &gains],
-        ]
-        .concat(),
+        &[&common[..], &grid, &["--rates", "1000", "--gains", &gains]].concat(),
     );
     let without = study(
         "timing-gains-without",
-        &[&common[..], &grid, &["--rates", "2000"]].concat(),
+        &[&common[..], &grid, &["--rates", "1000"]].concat(),
     );
-    let s = sampled(&[&common[..], &["--rate", "2000", "--gains", &gains]].concat());
+    let s = sampled(&[&common[..], &["--rate", "1000", "--gains", &gains]].concat());
     let want = final_e_r(&s, 8).unwrap_or_else(|| panic!("no final e_R in {s}"));
-    let got = with["grid"][1]["e_final_p50"].as_f64().unwrap();
-    assert_eq!(with["grid"][1]["rate_hz"], 2000.0);
+    let got = with["grid"][0]["e_final_p50"].as_f64().unwrap();
+    assert_eq!(with["grid"][0]["rate_hz"], 1000.0);
     assert!((got - want).abs() <= 1e-12, "{got} vs {want}");
+    assert_eq!(with["grid"][0]["left_domain"], 0, "{with}");
     let hand = without["grid"][0]["e_final_p50"].as_f64().unwrap();
     assert!((hand - got).abs() > 1e-6, "designed {got}, hand {hand}");
-    assert_eq!(with["grid"][0]["left_domain"], 1, "{with}");
-    refspread(&[
-        "simulate",
-        "--loop",
-        "closed",
-        "--control",
-        "sampled",
-        "--rate",
-        "1000",
+    refspread(
+        &[
+            &["timing", "--gains", &gains, "--rates", "1000,2000"][..],
+            &common,
+        ]
+        .concat(),
+    )
+    .refused(&[
         "--gains",
-        &gains,
-        "--case",
-        "case3",
-        "--eps",
-        "1",
-    ])
-    .refused(&["left the validity domain at t = 0.036"]);
+        "designed for sampled 1000 Hz control, used with sampled 2000 Hz",
+    ]);
     let stiff = crate::util::scenario_file(&dir, "stiff", &[("stiffness", "stiffness = 600.0")]);
     refspread(&[
         "timing",

@@ -64,7 +64,8 @@ on the previous command), a lost command (--loss) never arrives and the command 
 tcase1 and tcase3 for the tripod), or from --case/--eps, and draws its delays from (seed, e): every \
 cell sees the same perturbations and the same random stream. Any registered system (--scenario \
 tripod); --gains FILE (or the scenario's [control] gains) replaces the hand feedback gains by a \
-designed table in every cell, RS and classic alike.\n\n\
+designed table in every cell, RS and classic alike; a table is designed for one control rate \
+(design-gains --rate HZ) and refused at any other, so run such a study at that rate.\n\n\
 Per cell: the success rate (on the plank to tf with |e_R|(tf) <= --converged-below), p50 and max of \
 |e_R|(tf), p50 of the peak |e_R| and of the peak |u| over [first impact, first impact + 0.2 s], the \
 smallest contact force and the episodes that left the plank; per rate and controller the latency \
@@ -189,7 +190,7 @@ where
         let typed = Y::scenario(&scenario).expect("dispatched on the scenario's own system");
         let mut setup = Setup::new(typed).map_err(|e| CliError::bad(e.to_string()))?;
         if let Some(path) = gains {
-            setup.designed = Some(crate::gains_file::load(&setup, path)?);
+            setup.designed = Some(crate::gains_file::load_for(&setup, path, Some(rate_hz))?);
         }
         let bundle = LoadedBundle::from_bundle(&setup.bundle())
             .map_err(|e| CliError::internal(format!("the Bundle at {rate_hz} Hz: {e}")))?;
