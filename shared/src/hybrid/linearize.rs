@@ -185,6 +185,42 @@ mod tests {
         }
     }
 
+    /// `linearize` against forward-mode AD through the whole vector field
+    /// (its solves included), to 1e-12 relative, in `mode` at `(x, u)`.
+    fn assert_linearization_matches_ad<
+        S: MechanicalSystem<NQ, NC, NU>,
+        const NQ: usize,
+        const NX: usize,
+        const NC: usize,
+        const NU: usize,
+    >(
+        m: &HybridModel<S, NQ, NX, NC, NU>,
+        mode: Mode,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) {
+        let (_, ad_a) = num_dual::jacobian(
+            |xd: SVector<DualSVec64<NX>, NX>| m.vector_field(mode, &xd, &lift(u)),
+            x,
+        );
+        let (_, ad_b) = num_dual::jacobian(
+            |ud: SVector<DualSVec64<NU>, NU>| m.vector_field(mode, &lift(x), &ud),
+            u,
+        );
+        let lin = m.linearize(mode, x, u);
+        assert_eq!(lin.f, m.vector_field(mode, x, u), "mode {mode}");
+        let err_a = (lin.a - ad_a).amax();
+        let err_b = (lin.b - ad_b).amax();
+        assert!(
+            err_a < 1e-12 * (1.0 + ad_a.amax()),
+            "mode {mode}: A {err_a:e}"
+        );
+        assert!(
+            err_b < 1e-12 * (1.0 + ad_b.amax()),
+            "mode {mode}: B {err_b:e}"
+        );
+    }
+
     #[test]
     fn implicit_linearization_matches_ad_through_the_solves() {
         let m = model();
@@ -194,26 +230,7 @@ mod tests {
             SVector::<f64, 8>::from([0.3, 0.15, -0.2, 0.4, -2.0, 0.1, 1.5, 3.0]),
         ] {
             for mode in [Mode(0), Mode(1), Mode(2), Mode(3)] {
-                let (_, ad_a) = num_dual::jacobian(
-                    |xd: SVector<DualSVec64<8>, 8>| m.vector_field(mode, &xd, &lift(&u)),
-                    &x,
-                );
-                let (_, ad_b) = num_dual::jacobian(
-                    |ud: SVector<DualSVec64<3>, 3>| m.vector_field(mode, &lift(&x), &ud),
-                    &u,
-                );
-                let lin = m.linearize(mode, &x, &u);
-                assert_eq!(lin.f, m.vector_field(mode, &x, &u), "mode {mode}");
-                let err_a = (lin.a - ad_a).amax();
-                let err_b = (lin.b - ad_b).amax();
-                assert!(
-                    err_a < 1e-12 * (1.0 + ad_a.amax()),
-                    "mode {mode}: A {err_a:e}"
-                );
-                assert!(
-                    err_b < 1e-12 * (1.0 + ad_b.amax()),
-                    "mode {mode}: B {err_b:e}"
-                );
+                assert_linearization_matches_ad(&m, mode, &x, &u);
             }
         }
     }
@@ -236,26 +253,7 @@ mod tests {
             });
             let u = SVector::<f64, 6>::from_fn(|i, _| 20.0 * e[14 + i]);
             for mode in (0..8).map(Mode) {
-                let (_, ad_a) = num_dual::jacobian(
-                    |xd: SVector<DualSVec64<14>, 14>| m.vector_field(mode, &xd, &lift(&u)),
-                    &x,
-                );
-                let (_, ad_b) = num_dual::jacobian(
-                    |ud: SVector<DualSVec64<6>, 6>| m.vector_field(mode, &lift(&x), &ud),
-                    &u,
-                );
-                let lin = m.linearize(mode, &x, &u);
-                assert_eq!(lin.f, m.vector_field(mode, &x, &u), "mode {mode}");
-                let err_a = (lin.a - ad_a).amax();
-                let err_b = (lin.b - ad_b).amax();
-                assert!(
-                    err_a < 1e-12 * (1.0 + ad_a.amax()),
-                    "mode {mode}: A {err_a:e}"
-                );
-                assert!(
-                    err_b < 1e-12 * (1.0 + ad_b.amax()),
-                    "mode {mode}: B {err_b:e}"
-                );
+                assert_linearization_matches_ad(&m, mode, &x, &u);
             }
         }
     }
