@@ -37,7 +37,7 @@ z_k+1 = A_k z_k + B_k v_k with A_k = Phi(t_k+1, t_k), B_k = int Phi B over the p
 variational equation along the reference); the discrete Riccati recursion with the stage cost \
 h Q, h R gives K_k at the controller's ticks. Gains designed for continuous control (--continuous) \
 can be too stiff for a zero-order hold: at 1 kHz the default continuous design leaves the plank \
-within 40 ms. A table is used only at the rate it was designed for: simulate, prepare and run \
+within 40 ms. A table is used only at the rate it was designed for: simulate, prepare, run and timing \
 refuse it at another (one line, exit 2).\n\n\
 Writes the gains table (K(t), P(t) at the ticks or every 2 ms per segment, TOML, docs/gains.md) tied to the \
 scenario's model and reference by a design hash, and runs the certificate on it \
