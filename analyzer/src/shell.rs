@@ -25,7 +25,7 @@ use refspread::bundle::LoadedBundle;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::system::System;
 use refspread::transport::{
-    AnalyzerLink, BundleVisitor, Endpoint, Identity, Limits, Pacing, Result, Role, Run,
+    AnalyzerLink, BundleVisitor, Endpoint, Identity, Limits, LoopCpu, Pacing, Result, Role, Run,
     TickAllocations, TransportArgs, TransportError, Wake, default_out_dir, pin_or_say,
     process_usage, stop_requested, thread_allocations, with_bundle,
 };
@@ -104,6 +104,9 @@ pub struct AnalyzerReport {
     pub episodes: Vec<Summary>,
     /// CPU time of the process (user + system) [s].
     pub cpu_s: f64,
+    /// CPU time of the tick loop [s]: from the first sample taken to the
+    /// last, each episode's trace rows (written at its end) left out.
+    pub loop_cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
     /// Heap allocations per sample from episode 2 on, episode ends and
@@ -139,6 +142,7 @@ struct Episodes<'b, const NX: usize, const NU: usize> {
     taken: u64,
     joined_at: Option<[u64; 2]>,
     allocs: TickAllocations,
+    loop_cpu: LoopCpu,
 }
 
 impl<'b, const NX: usize, const NU: usize> Episodes<'b, NX, NU> {
@@ -207,6 +211,7 @@ impl<'b, const NX: usize, const NU: usize> Episodes<'b, NX, NU> {
         let mut n = 0;
         while let Some(s) = ports.receive_state()? {
             let received = monotonic_ns();
+            self.loop_cpu.open();
             n += 1;
             self.taken += 1;
             // The first episode warms up (buffers grow to size, first pages of the Bundle).
@@ -253,6 +258,7 @@ impl<'b, const NX: usize, const NU: usize> Episodes<'b, NX, NU> {
                     self.sample_episode
                 };
                 let mark = thread_allocations();
+                self.loop_cpu.close();
                 self.finish_episode()?;
                 self.allocs.exclude_since(mark);
                 if exit || episode >= episodes {
@@ -373,6 +379,7 @@ fn serve<const NX: usize, const NU: usize>(
         taken: 0,
         joined_at: None,
         allocs: TickAllocations::default(),
+        loop_cpu: LoopCpu::default(),
     };
     let mut noticed = None;
     let outcome: Result<()> = loop {
@@ -427,6 +434,7 @@ fn serve<const NX: usize, const NU: usize>(
         }
     };
     eps.allocs.stop();
+    eps.loop_cpu.close();
     let ended_ns = noticed.unwrap_or_else(monotonic_ns);
     let completed = eps.finished.len() as u32;
     if !eps.an.trace().is_empty() {
@@ -480,6 +488,7 @@ fn serve<const NX: usize, const NU: usize>(
         corrected_at_period_ns: period,
         episodes: eps.finished.iter().map(|(s, _)| s.clone()).collect(),
         cpu_s: process_usage().0,
+        loop_cpu_s: eps.loop_cpu.seconds(),
         max_rss_kib: process_usage().1,
         allocations_per_tick: eps.allocs,
         joined_at: eps.joined_at,

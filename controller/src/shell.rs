@@ -26,7 +26,7 @@ use refspread::control::ControllerKind;
 use refspread::scenario::UnspecifiedStrategy;
 use refspread::system::System;
 use refspread::transport::{
-    BundleVisitor, ControllerLink, Endpoint, Identity, Limits, Pacing, Result, Role, Run,
+    BundleVisitor, ControllerLink, Endpoint, Identity, Limits, LoopCpu, Pacing, Result, Role, Run,
     TickAllocations, TransportArgs, TransportError, Wake, pin_or_say, process_usage, with_bundle,
 };
 use refspread::wire::inject::{Inject, InjectPlan};
@@ -100,6 +100,9 @@ pub struct ControllerReport {
     pub episodes: u32,
     /// CPU time of the process (user + system) [s].
     pub cpu_s: f64,
+    /// CPU time of the tick loop [s]: from the first sample taken to the end
+    /// of the last episode (start-up and the report left out).
+    pub loop_cpu_s: LoopCpu,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
     /// Heap allocations per command from episode 2 on, episode ends and
@@ -250,6 +253,7 @@ fn serve<'b, const NX: usize, const NU: usize>(
             report.sample_gaps += s.tick.saturating_sub(t + 1).saturating_sub(skipped_now);
         }
         last = Some(key(&s));
+        report.loop_cpu_s.open();
         // The first episode warms up (buffers grow to size, first pages of the Bundle).
         if s.episode >= 2 {
             report.allocations_per_tick.start();
@@ -388,6 +392,7 @@ fn session<const NX: usize, const NU: usize>(
         &mut report,
     );
     report.allocations_per_tick.stop();
+    report.loop_cpu_s.close();
     if report.ended_ns == 0 {
         report.ended_ns = monotonic_ns();
     }

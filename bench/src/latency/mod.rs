@@ -67,7 +67,7 @@ realtime pacing: sleep, then spin the last --spin-us)\n  \
 (c) and (d) run --scenario's Bundle (built at --rate into --out).\n\n\
 It prints p50/p90/p99/p99.9/max [us] of every hop and of the round trip (sample published -> \
 its command received by the plant; for timer_only: wake-up lateness) with the fraction above \
-0.2 period (`late`), then the targets of issue 6: lockstep round-trip p50 pipeline/raw ring <= \
+0.2 period (`late`), and for the rings and the pipeline the CPU per round trip of each process (cpu_us_per_round_trip: plant, controller, analyzer, total): its CPU time over the tick loop (loop_cpu_s: CLOCK_PROCESS_CPUTIME_ID, user + system, from the loop's first tick to its last, the trace files written between episodes left out) divided by the round trips, the same window in every row; cpu_s is the whole process (start-up, Bundle, files). Then the targets of issue 6: lockstep round-trip p50 pipeline/raw ring <= \
 1.3 and ticks/s >= 70 % of the raw ring's; realtime late fraction pipeline - timer_only <= 1 \
 percentage point with zero missed ticks. Progress goes to stderr. The VM is noisy: repeat and \
 take medians (BENCHMARKS.md).";
@@ -171,11 +171,13 @@ pub struct System {
     pub hops: serde_json::Map<String, Value>,
     /// Peak RSS of each process [KiB].
     pub max_rss_kib: Option<Value>,
-    /// CPU time of each process [s].
+    /// CPU time of each process, start-up and files included [s].
     pub cpu_s: Option<Value>,
-    /// CPU time per round trip of each process and in total [us] (the rings:
-    /// over the tick loop; the pipeline: over the whole process, start-up and
-    /// computation included, so an upper bound).
+    /// CPU time of each process's tick loop [s] ([`refspread::transport::LoopCpu`]:
+    /// `CLOCK_PROCESS_CPUTIME_ID` from the loop's first tick to its last, the
+    /// trace files between episodes left out), the same window in every row.
+    pub loop_cpu_s: Option<Value>,
+    /// `loop_cpu_s` per round trip of each process and in total [us].
     pub cpu_us_per_round_trip: Option<Value>,
     /// Per-tick messages (sample and command) per second.
     pub messages_per_s: Option<f64>,
@@ -360,6 +362,9 @@ fn ring_row(
             json!({"plant": p.max_rss_kib, "controller": c.max_rss_kib, "analyzer": a.max_rss_kib}),
         ),
         cpu_s: Some(json!({"plant": p.cpu_s, "controller": c.cpu_s, "analyzer": a.cpu_s})),
+        loop_cpu_s: Some(
+            json!({"plant": p.loop_cpu_s, "controller": c.loop_cpu_s, "analyzer": a.loop_cpu_s}),
+        ),
         cpu_us_per_round_trip: Some(cpu),
         messages_per_s: ticks_per_s.map(|t| 2.0 * t),
         busy_polling: Some(busy),
@@ -407,6 +412,7 @@ fn timer_only(m: &Measure, pins: [Option<usize>; 3], samples: u64) -> Result<Sys
         hops,
         max_rss_kib: None,
         cpu_s: None,
+        loop_cpu_s: None,
         cpu_us_per_round_trip: None,
         messages_per_s: None,
         busy_polling: None,
@@ -517,6 +523,7 @@ fn in_process(m: &Measure, episodes: u32, period_ns: u64) -> Result<System, CliE
         hops,
         max_rss_kib: None,
         cpu_s: None,
+        loop_cpu_s: None,
         cpu_us_per_round_trip: None,
         messages_per_s: None,
         busy_polling: None,
@@ -631,7 +638,7 @@ fn pipeline(m: &Measure, run_id: &str, episodes: u32, period_ns: u64) -> Result<
         );
     }
     let ticks_per_s = (span > 0).then(|| steps as f64 / (span as f64 * 1e-9));
-    let cpu_of = |r: &str| j["cpu_s"][r].as_f64().unwrap_or(f64::NAN);
+    let cpu_of = |r: &str| j["loop_cpu_s"][r].as_f64().unwrap_or(f64::NAN);
     let (cpu, busy) = cpu_per_round_trip(
         [cpu_of("plant"), cpu_of("controller"), cpu_of("analyzer")],
         main.count,
@@ -645,6 +652,7 @@ fn pipeline(m: &Measure, run_id: &str, episodes: u32, period_ns: u64) -> Result<
         hops,
         max_rss_kib: Some(j["max_rss_kib"].clone()),
         cpu_s: Some(j["cpu_s"].clone()),
+        loop_cpu_s: Some(j["loop_cpu_s"].clone()),
         cpu_us_per_round_trip: Some(cpu),
         messages_per_s: ticks_per_s.map(|t| 2.0 * t),
         busy_polling: Some(busy),

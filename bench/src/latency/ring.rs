@@ -26,7 +26,7 @@ use super::payload::{Payload, WithPayload, with_payload_of};
 use super::peers::{Transport, WireLink};
 use crate::error::CliError;
 use refspread::transport::{
-    AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Role, Run, TransportError,
+    AnalyzerPorts, ControllerPorts, Limits, LoopCpu, Pacing, PlantPorts, Role, Run, TransportError,
     pin_or_say, process_usage, set_timer_slack_ns, set_wait_spin_us, stop_requested, wait_until_ns,
 };
 use refspread::wire::{Command, Report, SCHEMA_VERSION, StateSample, flags, monotonic_ns, phase};
@@ -259,7 +259,8 @@ fn plant<const NX: usize, const NU: usize>(
     };
     let mut analyzed = 0u64;
     let mut sample = StateSample::<NX, NU>::blank(0);
-    let cpu0 = process_usage().0;
+    let mut loop_cpu = LoopCpu::default();
+    loop_cpu.open();
     let t0 = monotonic_ns();
     let mut base = t0 + period_ns;
     for k in 0..samples {
@@ -353,7 +354,8 @@ fn plant<const NX: usize, const NU: usize>(
         }
     }
     r.wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
-    r.loop_cpu_s = process_usage().0 - cpu0;
+    loop_cpu.close();
+    r.loop_cpu_s = loop_cpu.seconds();
     r.command_bytes = link
         .received_bytes()
         .unwrap_or(r.commands_taken * size_of::<Command<NX, NU>>() as u64);
@@ -365,13 +367,6 @@ fn plant<const NX: usize, const NU: usize>(
     Ok(r)
 }
 
-/// The CPU time this process has used so far [s], taken at its first message.
-fn cpu_at_first(cpu0: &mut Option<f64>) {
-    if cpu0.is_none() {
-        *cpu0 = Some(process_usage().0);
-    }
-}
-
 fn controller<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
     link: &mut impl ControllerLink<NX, NU>,
@@ -379,7 +374,7 @@ fn controller<const NX: usize, const NU: usize>(
     connect(args, link)?;
     let mut r = RingPeerReport::default();
     let mut quiet = Instant::now();
-    let mut cpu0 = None;
+    let mut loop_cpu = LoopCpu::default();
     loop {
         let Some(s) = link.next_sample(Duration::from_secs(1))? else {
             if quiet.elapsed().as_secs_f64() > args.connect_timeout {
@@ -388,7 +383,7 @@ fn controller<const NX: usize, const NU: usize>(
             continue;
         };
         let received = monotonic_ns();
-        cpu_at_first(&mut cpu0);
+        loop_cpu.open();
         quiet = Instant::now();
         r.samples += 1;
         if s.flags & flags::FINAL != 0 {
@@ -400,7 +395,8 @@ fn controller<const NX: usize, const NU: usize>(
         r.commands += 1;
     }
     link.finish()?;
-    r.loop_cpu_s = process_usage().0 - cpu0.unwrap_or(0.0);
+    loop_cpu.close();
+    r.loop_cpu_s = loop_cpu.seconds();
     r.sample_bytes = link
         .received_bytes()
         .unwrap_or(r.samples * size_of::<StateSample<NX, NU>>() as u64);
@@ -417,7 +413,7 @@ fn analyzer<const NX: usize, const NU: usize>(
     let mut lag = hist();
     let mut r = RingPeerReport::default();
     let mut quiet = Instant::now();
-    let mut cpu0 = None;
+    let mut loop_cpu = LoopCpu::default();
     let mut done = false;
     while !done {
         let n = link.next_batch(Duration::from_secs(1), &mut |item| match item {
@@ -430,7 +426,7 @@ fn analyzer<const NX: usize, const NU: usize>(
             Item::Command(_) => r.commands += 1,
         })?;
         if n > 0 {
-            cpu_at_first(&mut cpu0);
+            loop_cpu.open();
         }
         // After the last sample the plant has gone: no report is due.
         if n > 0 && !done {
@@ -444,7 +440,8 @@ fn analyzer<const NX: usize, const NU: usize>(
         }
     }
     r.analyzer_lag = Dist::of(&lag, period_ns);
-    r.loop_cpu_s = process_usage().0 - cpu0.unwrap_or(0.0);
+    loop_cpu.close();
+    r.loop_cpu_s = loop_cpu.seconds();
     r.sample_bytes = link
         .received_bytes()
         .unwrap_or(r.samples * size_of::<StateSample<NX, NU>>() as u64);

@@ -271,7 +271,13 @@ pub fn run_json(
         })
         .unwrap_or_default();
     let counters = a.get("counters").cloned().unwrap_or(Value::Null);
-    json!({
+    // The tick loops' CPU (`LoopCpu`), the window `refspread latency` divides by.
+    let loop_cpu_s = json!({
+        "plant": p["loop_cpu_s"],
+        "controller": files.controller["loop_cpu_s"],
+        "analyzer": a["loop_cpu_s"],
+    });
+    let mut j = json!({
         "run_id": run_id,
         "scenario": scenario.name,
         "system": scenario.system,
@@ -323,7 +329,9 @@ pub fn run_json(
             "analyzer": a["allocations_per_tick"],
         },
         "out": out.display().to_string(),
-    })
+    });
+    j["loop_cpu_s"] = loop_cpu_s;
+    j
 }
 
 fn num(v: &Value) -> String {

@@ -56,7 +56,7 @@ use refspread::model::MechanicalSystem;
 use refspread::sim::SimOptions;
 use refspread::system::{System, perturbed_state};
 use refspread::transport::{
-    BundleVisitor, Endpoint, Identity, Limits, Pacing, Result, Role, Run, TickAllocations,
+    BundleVisitor, Endpoint, Identity, Limits, LoopCpu, Pacing, Result, Role, Run, TickAllocations,
     TransportArgs, TransportError, default_out_dir, pin_or_say, process_usage, set_timer_slack_ns,
     with_bundle,
 };
@@ -260,6 +260,7 @@ where
     let mut outcome: Result<()> = Ok(());
     let mut perturbations = vec![];
     let mut allocs = TickAllocations::default();
+    let mut loop_cpu = LoopCpu::default();
     for ep in 1..=args.episodes {
         let x0 = match args.perturb_seed {
             Some(seed) => {
@@ -287,7 +288,9 @@ where
             allocs.start();
         }
         let published = lp.c.samples;
+        loop_cpu.open();
         let r = lp.episode(&mut plant, &mut k_global);
+        loop_cpu.close();
         allocs.ticks(lp.c.samples - published);
         held += plant.held;
         fallback += plant.fallbacks;
@@ -341,6 +344,7 @@ where
         wake_lateness_us: Micros::of(&lp.lateness),
         digest: format!("{:016x}", lp.c.digest),
         cpu_s: process_usage().0,
+        loop_cpu_s: loop_cpu.seconds(),
         max_rss_kib: process_usage().1,
         allocations_per_tick: allocs,
         bundle: bundle.path().to_owned(),

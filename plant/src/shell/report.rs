@@ -94,6 +94,11 @@ pub struct PlantReport {
     pub digest: String,
     /// CPU time of the process (user + system) [s].
     pub cpu_s: f64,
+    /// CPU time of the tick loop [s]: each episode from tick 0 to its last
+    /// sample, the trace files between episodes left out ([`LoopCpu`]).
+    ///
+    /// [`LoopCpu`]: refspread::transport::LoopCpu
+    pub loop_cpu_s: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
     /// Heap allocations per tick of the tick loop from episode 2 on; null

@@ -40,6 +40,7 @@ mod error;
 mod futex_event;
 mod handshake;
 mod link;
+mod loop_cpu;
 mod plain;
 mod pooled_rc;
 pub mod ports;
@@ -63,6 +64,7 @@ pub use handshake::{Handshake, HelloBus, Identity, Peers, compare};
 pub use link::{
     AnalyzerLink, ControllerLink, Endpoint, PlantLink, TransportArgs, TransportKind, parse_locator,
 };
+pub use loop_cpu::{LoopCpu, process_cpu_s};
 pub use plain::{Plain, bytes_of, from_bytes};
 pub use ports::{
     AnalyzerPorts, Connections, ControllerPorts, Limits, Pacing, PlantPorts, Wake,
