@@ -35,13 +35,39 @@ impl Drop for RunFiles {
 /// correction, so at least one per answered tick), moved the
 /// scenario's payload bytes, reports its CPU per round trip for every
 /// process, and the pipeline's ratios to it are the quotients they name.
+/// Every row's CPU per round trip is its processes' tick-loop CPU
+/// (`loop_cpu_s`) over its round trips, the same window for the rings and the
+/// pipeline; that window lies inside the whole process (`cpu_s`: start-up,
+/// the Bundle and the files too).
+fn assert_cpu_window(j: &Value, sys: &str) {
+    let r = &j[sys];
+    let count = r["count"].as_f64().unwrap();
+    for p in ["plant", "controller", "analyzer"] {
+        let per = r["cpu_us_per_round_trip"][p].as_f64().unwrap();
+        let window = r["loop_cpu_s"][p]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{sys}.loop_cpu_s.{p}: {r}"));
+        let whole = r["cpu_s"][p].as_f64().unwrap();
+        assert!(
+            (per * count - window * 1e6).abs() <= 1e-9 * window * 1e6,
+            "{sys}.{p}: {per} us x {count} round trips is not the loop's {window} s"
+        );
+        assert!(
+            window > 0.0 && window < whole,
+            "{sys}.{p}: loop {window} s, whole process {whole} s"
+        );
+    }
+}
+
 fn assert_rings(j: &Value, ticks: u64) {
     let (sample, command) = (
         j["payload"]["sample_bytes"].as_f64().unwrap(),
         j["payload"]["command_bytes"].as_f64().unwrap(),
     );
+    assert_cpu_window(j, "pipeline");
     for ring in RINGS {
         assert_system(j, ring);
+        assert_cpu_window(j, ring);
         let r = &j[ring];
         assert_eq!(r["ticks"], ticks, "{ring}: {r}");
         let count = r["count"].as_u64().unwrap();

@@ -31,9 +31,12 @@ pub trait Link {
 
 /// The plant's side of the ring.
 pub trait PlantLink<const NX: usize, const NU: usize>: Link {
-    /// Send sample `s` to the controller; with `analyzer`, also hand the
-    /// analyzer everything since the last time (its batch wake-up).
-    fn send_sample(&mut self, s: &StateSample<NX, NU>, analyzer: bool) -> Result<()>;
+    /// Send sample `s` to the controller.
+    fn send_sample(&mut self, s: &StateSample<NX, NU>) -> Result<()>;
+    /// Give the analyzer sample `s` (sent before, once its command came, as
+    /// the pipeline's plant does: off the round trip); with `wake`, hand it
+    /// everything since the last time (its batch wake-up).
+    fn to_analyzer(&mut self, s: &StateSample<NX, NU>, wake: bool) -> Result<()>;
     /// The next command: one already queued, or the first within `timeout`
     /// (`deadline`: honour the timeout to the microsecond, for realtime's
     /// bound; lockstep has none). `None`: nothing came.
@@ -95,10 +98,15 @@ impl<const NX: usize, const NU: usize> Link for PlantPorts<NX, NU> {
 }
 
 impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for PlantPorts<NX, NU> {
-    fn send_sample(&mut self, s: &StateSample<NX, NU>, analyzer: bool) -> Result<()> {
+    fn send_sample(&mut self, s: &StateSample<NX, NU>) -> Result<()> {
         self.publish(s)?;
         self.notify_controller()?;
-        if analyzer {
+        Ok(())
+    }
+
+    fn to_analyzer(&mut self, _: &StateSample<NX, NU>, wake: bool) -> Result<()> {
+        // The analyzer's subscriber got the sample with the controller's.
+        if wake {
             self.notify_analyzer()?;
         }
         Ok(())

@@ -9,7 +9,8 @@
 //! system, from its Bundle: [`with_payload_of`]), the same buffer sizes
 //! ([`Limits`]) and the same event waits ([`refspread::transport::wait_on`],
 //! including its spin budget). Per tick the plant publishes sample k and
-//! notifies the controller (and the analyzer every `wake_every` ticks); the
+//! notifies the controller (and, once command k came, the analyzer every
+//! `wake_every` ticks); the
 //! controller answers with command k and notifies the plant; the analyzer
 //! drains both streams on its batch events and reports its progress (lockstep
 //! flow control, as in the pipeline). In realtime the plant waits for the
@@ -303,9 +304,11 @@ fn plant<const NX: usize, const NU: usize>(
         sample.tick = k;
         sample.flags = if last { flags::FINAL } else { 0 };
         sample.sent_ns = monotonic_ns();
-        link.send_sample(&sample, k.is_multiple_of(limits.wake_every) || last)?;
+        link.send_sample(&sample)?;
+        let wake_analyzer = k.is_multiple_of(limits.wake_every) || last;
         r.ticks += 1;
         if last {
+            link.to_analyzer(&sample, wake_analyzer)?;
             break;
         }
         // Command k: lockstep waits for it, realtime until one period after the publication.
@@ -331,6 +334,8 @@ fn plant<const NX: usize, const NU: usize>(
                 None => {}
             }
         };
+        // As the pipeline's plant: the analyzer's part once the command came.
+        link.to_analyzer(&sample, wake_analyzer)?;
         match got {
             Some((c, received)) => {
                 let v = received.saturating_sub(sample.sent_ns).max(1);

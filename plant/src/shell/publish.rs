@@ -1,5 +1,6 @@
 //! Publishing sample k: flow control on a lagging analyzer (lockstep), the
-//! test-only injection of bad samples, the run digest and the trace record.
+//! test-only injection of bad samples, and, once its command came (off the
+//! round trip), the run digest, the trace record and the analyzer's wake-up.
 
 use super::report::fold_digest;
 use super::tick::Loop;
@@ -64,6 +65,10 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
         Ok(())
     }
 
+    /// Publish sample k and wake the controller: only what stands between
+    /// the sample and its command. The rest of the sample's bookkeeping is
+    /// [`Self::record`], after the command came (on one CPU with the
+    /// controller, whatever the plant does before it blocks is round trip).
     pub(super) fn publish(
         &mut self,
         sample: &mut StateSample<NX, NU>,
@@ -80,27 +85,40 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             self.inject(sample)?;
         }
         self.c.samples += 1;
-        self.c.digest = fold_digest(self.c.digest, sample.science_digest());
-        if self.trace.len() < self.trace.capacity() {
-            self.trace.push(*sample);
-        }
         if reached < 2 {
             self.c.short += 1;
         }
         let listeners = self.ports.notify_controller()?;
-        if (k_global.is_multiple_of(self.limits.wake_every) || last)
-            && let Some(pid) = self.analyzer
-            && self.ports.notify_analyzer()? == 0
-            && !self.analyzer_alive(pid)
-        {
-            self.analyzer_died(pid, sample.tick);
-        }
         if listeners == 0
             && !last
             && let Some(pid) = self.controller
             && self.controller_dead(pid)
         {
             self.controller_died(pid, sample.tick);
+        }
+        Ok(())
+    }
+
+    /// The published sample's bookkeeping that its round trip need not wait
+    /// for: the run digest, the trace record, and (every
+    /// [`refspread::transport::Limits::wake_every`] ticks and at the last) the
+    /// analyzer's wake-up. Called once per published sample, in order.
+    pub(super) fn record(
+        &mut self,
+        sample: &StateSample<NX, NU>,
+        k_global: u64,
+        last: bool,
+    ) -> Result<()> {
+        self.c.digest = fold_digest(self.c.digest, sample.science_digest());
+        if self.trace.len() < self.trace.capacity() {
+            self.trace.push(*sample);
+        }
+        if (k_global.is_multiple_of(self.limits.wake_every) || last)
+            && let Some(pid) = self.analyzer
+            && self.ports.notify_analyzer()? == 0
+            && !self.analyzer_alive(pid)
+        {
+            self.analyzer_died(pid, sample.tick);
         }
         Ok(())
     }

@@ -112,12 +112,17 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 self.await_deadline(&mut base, k);
             }
             let last = plant.finished();
-            self.publish(&mut sample, *k_global, last)?;
+            let kg = *k_global;
+            self.publish(&mut sample, kg, last)?;
             *k_global += 1;
             if last {
+                self.record(&sample, kg, last)?;
                 return Ok(None);
             }
-            let (got, mut extra) = self.await_command(k, sample.sent_ns, realtime)?;
+            let got = self.await_command(k, sample.sent_ns, realtime);
+            // Recorded also when the wait failed: the trace keeps every published sample.
+            self.record(&sample, kg, last)?;
+            let (got, mut extra) = got?;
             if let Got::Command(c, received) = &got {
                 let rt = received.saturating_sub(sample.sent_ns).max(1);
                 if realtime {

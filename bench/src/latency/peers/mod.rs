@@ -349,12 +349,15 @@ impl<const NX: usize, const NU: usize> Link for WireLink<NX, NU> {
 }
 
 impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for WireLink<NX, NU> {
-    fn send_sample(&mut self, s: &StateSample<NX, NU>, analyzer: bool) -> Result<()> {
-        let b = bytes_of(s);
-        if self.wire.send(Role::Controller, b)? == Sent::Refused {
+    fn send_sample(&mut self, s: &StateSample<NX, NU>) -> Result<()> {
+        if self.wire.send(Role::Controller, bytes_of(s))? == Sent::Refused {
             return Err(gone(Role::Controller));
         }
-        if self.batch.push(b) || analyzer {
+        Ok(())
+    }
+
+    fn to_analyzer(&mut self, s: &StateSample<NX, NU>, wake: bool) -> Result<()> {
+        if self.batch.push(bytes_of(s)) || wake {
             self.batch.flush_from_plant(self.wire.as_mut())?;
         }
         Ok(())
