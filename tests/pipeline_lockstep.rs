@@ -2,7 +2,7 @@
 
 use crate::pipeline_support::{
     Guard, assert_bit_identical, assert_latency_complete, assert_no_tick_allocations,
-    assert_run_gone, scenario_with_contact_gains,
+    assert_run_gone, plant_trace, scenario_with_contact_gains,
 };
 use crate::util::{nums, refspread};
 use serde_json::Value;
@@ -174,7 +174,29 @@ fn the_tick_loops_of_all_three_processes_allocate_nothing() {
     // grows the buffers), iceoryx2's loans and sends included: a single
     // allocation in 6000 ticks fails here.
     let mut g = Guard::new("allocs");
-    let (id, _, j) = run_json(&mut g, "allocs", &["--episodes", "3"]);
+    let (id, out, j) = run_json(&mut g, "allocs", &["--episodes", "3"]);
     assert_no_tick_allocations(&j);
+    assert_run_digest_folds_every_traced_sample(&out);
     assert_run_gone(&id);
+}
+
+/// `plant.json`'s `digest` is FNV-1a over the science digest of every sample
+/// of every episode, in order: recomputed here from `plant-trace.csv` (the
+/// plant folds it when it writes each episode's rows, not in its tick loop).
+fn assert_run_digest_folds_every_traced_sample(out: &Path) {
+    let rows = plant_trace(out);
+    assert_eq!(
+        rows.len(),
+        3 * 3001,
+        "every sample of the 3 episodes is traced"
+    );
+    let fold = rows.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, r| {
+        r.digest.to_le_bytes().iter().fold(h, |h, &b| {
+            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+    });
+    let plant: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).expect("plant.json"))
+            .expect("plant.json is JSON");
+    assert_eq!(plant["digest"], format!("{fold:016x}"), "{}", out.display());
 }

@@ -36,7 +36,7 @@
 //!
 //! Layout, one concern per module: `tick` (the loop of one episode),
 //! `pacing` (realtime deadlines, waiting for a command), `peers` (dead and
-//! restarted peers), `publish` (flow control, the digest and the trace
+//! restarted peers), `publish` (flow control and the trace
 //! record), `report` (`plant.json` and the trace rows).
 
 mod pacing;
@@ -297,7 +297,14 @@ where
         rejected += plant.rejected;
         saturated += plant.saturated;
         stale += plant.stale();
-        allocs.exclude(|| records.episode(ep, &lp.trace, plant.timing_log().unwrap_or(&[])))?;
+        allocs.exclude(|| {
+            records.episode(
+                ep,
+                &lp.trace,
+                plant.timing_log().unwrap_or(&[]),
+                &mut lp.c.digest,
+            )
+        })?;
         match r {
             Ok(None) => lp.c.completed += 1,
             Ok(Some(e)) => {

@@ -1,8 +1,7 @@
 //! Publishing sample k: flow control on a lagging analyzer (lockstep), the
 //! test-only injection of bad samples, and, once its command came (off the
-//! round trip), the run digest, the trace record and the analyzer's wake-up.
+//! round trip), the trace record and the analyzer's wake-up.
 
-use super::report::fold_digest;
 use super::tick::Loop;
 use refspread::transport::Result;
 use refspread::wire::inject::Inject;
@@ -100,7 +99,8 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     }
 
     /// The published sample's bookkeeping that its round trip need not wait
-    /// for: the run digest, the trace record, and (every
+    /// for: the trace record (the run digest is folded from it when the
+    /// episode's rows are written, [`super::report::Records::episode`]), and (every
     /// [`refspread::transport::Limits::wake_every`] ticks and at the last) the
     /// analyzer's wake-up. Called once per published sample, in order.
     pub(super) fn record(
@@ -109,7 +109,6 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
         k_global: u64,
         last: bool,
     ) -> Result<()> {
-        self.c.digest = fold_digest(self.c.digest, sample.science_digest());
         if self.trace.len() < self.trace.capacity() {
             self.trace.push(*sample);
         }

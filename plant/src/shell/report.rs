@@ -165,6 +165,15 @@ pub fn trace_row<const NX: usize, const NU: usize>(
     episode: u32,
     s: &StateSample<NX, NU>,
 ) -> String {
+    row_with_digest(episode, s, s.science_digest())
+}
+
+/// [`trace_row`] with the sample's science digest `d` computed once.
+fn row_with_digest<const NX: usize, const NU: usize>(
+    episode: u32,
+    s: &StateSample<NX, NU>,
+    d: u64,
+) -> String {
     let mut row = format!(
         "{episode},{},{:.9},{},{},{},{},{},{},{:016x},{},{}",
         s.tick,
@@ -175,7 +184,7 @@ pub fn trace_row<const NX: usize, const NU: usize>(
         s.micro_index,
         s.n_events,
         s.command_tick as i64,
-        s.science_digest(),
+        d,
         s.sent_ns,
         s.command_received_ns
     );
@@ -205,7 +214,7 @@ pub struct Fault {
 }
 
 /// FNV-1a step of the run digest: fold one sample's science digest into `h`.
-pub(super) fn fold_digest(h: u64, d: u64) -> u64 {
+fn fold_digest(h: u64, d: u64) -> u64 {
     d.to_le_bytes().iter().fold(h, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })
@@ -242,15 +251,20 @@ impl Records {
         TransportError::Other(format!("plant: {}: {e}", p.display()))
     }
 
-    /// Append episode `ep`'s samples and tick timings.
+    /// Append episode `ep`'s samples and tick timings, and fold the samples'
+    /// science digests into the run digest `digest`, in order (each computed
+    /// once, for its row and the run: not in the tick loop).
     pub(super) fn episode<const NX: usize, const NU: usize>(
         &mut self,
         ep: u32,
         samples: &[StateSample<NX, NU>],
         timing: &[TickTiming],
+        digest: &mut u64,
     ) -> Result<()> {
         for s in samples {
-            writeln!(self.trace, "{}", trace_row(ep, s))
+            let d = s.science_digest();
+            *digest = fold_digest(*digest, d);
+            writeln!(self.trace, "{}", row_with_digest(ep, s, d))
                 .map_err(|e| Self::error(&self.paths[0], e))?;
         }
         for (k, t) in timing.iter().enumerate() {
