@@ -368,9 +368,41 @@ fn plant<const NX: usize, const NU: usize>(
     r.plant_to_controller = Dist::of(&p2c, period_ns);
     r.controller_to_plant = Dist::of(&c2p, period_ns);
     r.wake_lateness = Dist::of(&wake, period_ns);
+    await_analyzer(link, analyzed, samples, timeout.min(ANALYZER_DRAIN_MAX))?;
     (r.cpu_s, r.max_rss_kib) = process_usage();
     Ok(r)
 }
+
+/// After the last sample: wait (bounded by `timeout`) until the analyzer has
+/// taken all `samples`. An iceoryx2 publisher that goes away takes the samples
+/// still queued for a reader with it, so a plant that exited at once lost the
+/// end of the run for an analyzer that drained late (a descheduled analyzer
+/// then waited for a last sample that never came). Past the bound it carries
+/// on: an analyzer that lost samples says so itself.
+fn await_analyzer<const NX: usize, const NU: usize>(
+    link: &mut impl PlantLink<NX, NU>,
+    mut analyzed: u64,
+    samples: u64,
+    timeout: Duration,
+) -> Result<(), CliError> {
+    let waited = Instant::now();
+    while analyzed < samples && waited.elapsed() < timeout {
+        link.wait_analyzer(Duration::from_millis(10))?;
+        if let Some(a) = link.analyzer_progress()? {
+            analyzed = analyzed.max(a);
+        }
+    }
+    Ok(())
+}
+
+/// The longest a ring plant waits for its analyzer after the last sample (a
+/// realtime run longer than the plant's report buffer, which it does not
+/// drain, may have discarded the last report: it then waits this long).
+const ANALYZER_DRAIN_MAX: Duration = Duration::from_secs(5);
+
+/// Test hook: the ring's analyzer sleeps this many milliseconds after it
+/// connected, so that it drains after the plant published its last sample.
+const PAUSE_ANALYZER_ENV: &str = "REFSPREAD_TEST_RING_ANALYZER_PAUSE_MS";
 
 fn controller<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
@@ -414,6 +446,12 @@ fn analyzer<const NX: usize, const NU: usize>(
     link: &mut impl AnalyzerLink<NX, NU>,
 ) -> Result<RingPeerReport, CliError> {
     connect(args, link)?;
+    if let Some(ms) = std::env::var(PAUSE_ANALYZER_ENV)
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        std::thread::sleep(Duration::from_millis(ms));
+    }
     let period_ns = (1e9 / args.rate).round() as u64;
     let mut lag = hist();
     let mut r = RingPeerReport::default();
@@ -430,17 +468,15 @@ fn analyzer<const NX: usize, const NU: usize>(
             }
             Item::Command(_) => r.commands += 1,
         })?;
+        // The last report also tells the plant it may go (it waits for it, bounded).
         if n > 0 {
             loop_cpu.open();
-        }
-        // After the last sample the plant has gone: no report is due.
-        if n > 0 && !done {
             link.send_report(&Report {
                 analyzed: r.samples,
                 ..report_zero()
             })?;
             quiet = Instant::now();
-        } else if n == 0 && quiet.elapsed().as_secs_f64() > args.connect_timeout {
+        } else if quiet.elapsed().as_secs_f64() > args.connect_timeout {
             return Err(silent("no sample from the plant", args));
         }
     }
