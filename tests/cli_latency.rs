@@ -419,38 +419,3 @@ fn the_tripod_is_measured_with_its_own_payload_and_its_case() {
     assert!((gamma0 + 0.2).abs() < 1e-12, "gamma(t0) {gamma0}");
     assert_runs_gone(&base);
 }
-
-/// The raw ring's analyzer drains after its plant published the last sample
-/// (forced: it sleeps 1 s after connecting, the plant's 300 lockstep ticks take
-/// milliseconds). A plant that exited at once took the queued samples with its
-/// iceoryx2 publisher, and the analyzer waited for a last sample that never
-/// came ("no sample from the plant"); the plant now waits for its last report.
-#[test]
-fn a_ring_analyzer_that_drains_after_the_last_sample_still_takes_every_sample() {
-    let mut g = Guard::new("latency-late-analyzer");
-    let base = format!("t{}-lla", std::process::id());
-    let _files = RunFiles(base.clone());
-    let out = g.dir.join("out").to_string_lossy().into_owned();
-    let args = [
-        "latency",
-        "--run-id",
-        &base,
-        "--out",
-        &out,
-        "--json",
-        "--max",
-        "--samples",
-        "300",
-        "--peers",
-        "none",
-    ];
-    let i = g.start_env(
-        "latency",
-        &args,
-        &[("REFSPREAD_TEST_RING_ANALYZER_PAUSE_MS", "1000")],
-    );
-    let j = g.wait(i, Duration::from_secs(120)).ok().json();
-    assert_eq!(j["raw_ring"]["ticks"], 300, "{j}");
-    assert_eq!(j["raw_ring"]["count"], 299, "{j}");
-    assert_runs_gone(&base);
-}

@@ -400,10 +400,6 @@ fn await_analyzer<const NX: usize, const NU: usize>(
 /// drain, may have discarded the last report: it then waits this long).
 const ANALYZER_DRAIN_MAX: Duration = Duration::from_secs(5);
 
-/// Test hook: the ring's analyzer sleeps this many milliseconds after it
-/// connected, so that it drains after the plant published its last sample.
-const PAUSE_ANALYZER_ENV: &str = "REFSPREAD_TEST_RING_ANALYZER_PAUSE_MS";
-
 fn controller<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
     link: &mut impl ControllerLink<NX, NU>,
@@ -446,12 +442,6 @@ fn analyzer<const NX: usize, const NU: usize>(
     link: &mut impl AnalyzerLink<NX, NU>,
 ) -> Result<RingPeerReport, CliError> {
     connect(args, link)?;
-    if let Some(ms) = std::env::var(PAUSE_ANALYZER_ENV)
-        .ok()
-        .and_then(|v| v.parse::<u64>().ok())
-    {
-        std::thread::sleep(Duration::from_millis(ms));
-    }
     let period_ns = (1e9 / args.rate).round() as u64;
     let mut lag = hist();
     let mut r = RingPeerReport::default();
