@@ -303,6 +303,8 @@ pub struct TraceRow {
     pub tick: u64,
     /// `wire::flags` of the step that produced this sample.
     pub flags: u32,
+    /// The tick of the command in force at the step's end (-1: none, FALLBACK).
+    pub command_tick: i64,
     pub digest: u64,
     pub sent_ns: u64,
 }
@@ -318,6 +320,7 @@ pub fn plant_trace(out: &Path) -> Vec<TraceRow> {
                 episode: f[0].parse().expect("episode"),
                 tick: f[1].parse().expect("tick"),
                 flags: f[3].parse().expect("flags"),
+                command_tick: f[8].parse().expect("command_tick"),
                 digest: u64::from_str_radix(f[9], 16).expect("digest"),
                 sent_ns: f[10].parse().expect("sent_ns"),
             }

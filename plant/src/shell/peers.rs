@@ -6,6 +6,14 @@ use super::tick::Loop;
 use refspread::transport::{Result, Role};
 use refspread::wire::{hello_state, monotonic_ns, role};
 
+/// Realtime: a live controller whose commands have not come for this many
+/// ticks is silent (a cut path: no socket closes, and zenoh declares the
+/// peer gone only after its lease, 10 s). The plant then stops holding the
+/// last command's feedback, computed from a state that many periods old,
+/// and runs on the extended feedforward (flag `FALLBACK`) until a command
+/// comes again, as for a dead controller (docs/reliability.md).
+pub(super) const SILENT_TICKS: u64 = 10;
+
 impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     pub(super) fn fault(&mut self, event: &str, pid: u32, tick: u64) {
         self.faults.push(Fault {
@@ -75,6 +83,29 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             }
         }
         Ok(())
+    }
+
+    /// Realtime: tick `k` passed without its command. After
+    /// [`SILENT_TICKS`] ticks without a command the controller is silent:
+    /// event `controller_silent`, feedforward from this tick on, and its
+    /// next command resumes closed loop (`closed_loop_resumed`).
+    pub(super) fn command_missed(&mut self, k: u64) {
+        let Some(pid) = self.controller else {
+            return;
+        };
+        let since = self.last_applied.map_or(k + 1, |l| k - l);
+        if self.resume_pending || since < SILENT_TICKS {
+            return;
+        }
+        self.resume_pending = true;
+        self.fault_said(
+            "controller_silent",
+            pid,
+            k,
+            "the controller",
+            &format!("sent no command for {since} ticks"),
+            "; running on the extended feedforward (flag FALLBACK) until its next command",
+        );
     }
 
     pub(super) fn controller_died(&mut self, pid: u32, k: u64) {

@@ -197,7 +197,7 @@ fn row_with_digest<const NX: usize, const NU: usize>(
 /// A fault the plant saw, or its end (`plant.json` `faults`).
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct Fault {
-    /// `controller_died`, `controller_rejoined`, `closed_loop_resumed`,
+    /// `controller_died`, `controller_silent`, `controller_rejoined`, `closed_loop_resumed`,
     /// `analyzer_died`, `analyzer_rejoined`.
     pub event: String,
     /// The peer's process id.

@@ -145,6 +145,9 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 }
             }
             self.deliver_late(plant);
+            if matches!(got, Got::Missed) {
+                self.command_missed(k);
+            }
             let next = match got {
                 Got::Command(c, received) if c.phase == phase::REFUSED => {
                     self.c.refused += 1;
@@ -156,8 +159,9 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                     self.forecast(plant);
                     plant.step_on_bus(received, extra)
                 }
-                // A rejoined controller has not answered yet: what the plant
-                // held is the dead controller's last command; stay on feedforward.
+                // A rejoined controller has not answered yet (what the plant
+                // held is the dead controller's last command), or a silent one
+                // (`command_missed`): stay on feedforward.
                 Got::Missed if self.resume_pending => {
                     self.c.missed += 1;
                     plant.step_fallback(0, flags::MISSED)
