@@ -407,6 +407,15 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
         closed.count() > after.len() / 2,
         "after the resume most steps have their command again: {p}"
     );
+    let ms = |ns: u64| ns as f64 / 1e6;
+    eprintln!(
+        "link cut {:.0} ms: missed {missed}, fallback {fallback} ({fallback_in_cut} in the cut), held {}, stale {stale}, overruns {}; silent {:.1} ms after down, closed loop {:.1} ms after up",
+        ms(up - down),
+        p["held"],
+        p["overruns"],
+        ms(silent["at_ns"].as_u64().unwrap() - down),
+        ms(resumed["at_ns"].as_u64().unwrap() - up)
+    );
     // The commands the controller sent: applied in their tick, or counted
     // (stale: came after their tick; refused by the plant's checks), or
     // still in flight when an episode ended (at most one per episode).
@@ -509,6 +518,20 @@ fn a_delaying_relay_on_the_path_grows_the_round_trip_by_its_delay_and_the_realti
         median(&db) / 1000,
         median(&dr) / 1000
     );
+    let pct = |d: &[u64], q: f64| d[((d.len() - 1) as f64 * q) as usize] as f64 / 1e3;
+    eprintln!(
+        "delay {D:?} each way: round trip p50/p90/p99 direct {:.0}/{:.0}/{:.0} us, relayed {:.0}/{:.0}/{:.0} us; missed direct {}, relayed {}; overruns direct {}, relayed {}",
+        pct(&db, 0.5),
+        pct(&db, 0.9),
+        pct(&db, 0.99),
+        pct(&dr, 0.5),
+        pct(&dr, 0.9),
+        pct(&dr, 0.99),
+        pb["missed"],
+        pr["missed"],
+        pb["overruns"],
+        pr["overruns"]
+    );
     // Over the 1 ms budget: the relayed run misses most ticks (counted),
     // and the loss hook's losses are counted in plant.json and timing.csv.
     let missed = |p: &Value| p["missed"].as_u64().unwrap();
@@ -534,5 +557,10 @@ fn a_delaying_relay_on_the_path_grows_the_round_trip_by_its_delay_and_the_realti
             .as_f64()
             .unwrap()
     };
+    eprintln!(
+        "lost (--loss 0.02) {hook}, skipped by the controller {skipped}; final |e_R| direct {:.6}, relayed {:.6}",
+        e(&base_out),
+        e(&relayed_out)
+    );
     assert_ne!(e(&base_out), e(&relayed_out), "the final tracking error");
 }
