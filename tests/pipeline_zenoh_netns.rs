@@ -535,8 +535,10 @@ fn a_delaying_relay_on_the_path_grows_the_round_trip_by_its_delay_and_the_realti
     // Over the 1 ms budget: the relayed run misses most ticks (counted),
     // and the loss hook's losses are counted in plant.json and timing.csv.
     let missed = |p: &Value| p["missed"].as_u64().unwrap();
+    // (All 3000 but those where the plant itself was descheduled between
+    // publishing and waiting long enough for the late command to be there.)
     assert!(
-        missed(&pr) > missed(&pb) + 1500,
+        missed(&pr) >= 2700 && missed(&pr) > missed(&pb),
         "missed ticks: direct {}, relayed {}",
         missed(&pb),
         missed(&pr)
