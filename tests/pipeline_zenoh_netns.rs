@@ -296,15 +296,29 @@ fn applied_own_command(r: &TraceRow) -> Option<bool> {
     (r.command_tick == step).then_some(true)
 }
 
-/// Issue 17 item 4: a link set down for 200 ms in a realtime run. A cut
-/// path closes no socket (zenoh's lease is 10 s), so the plant sees a live
-/// controller whose commands stop: it holds the last one for
-/// `SILENT_TICKS` - 1 missed ticks, then runs on the extended feedforward
-/// (`controller_silent`, FALLBACK) until a command for the current tick
-/// comes again (`closed_loop_resumed`; TCP retransmits after its backoff,
-/// up to about a second after the link is up). With `--apply-at
-/// tick-start` every command acts in its own tick or not at all: those
-/// that come after their tick are counted stale and dropped.
+/// Set the link down for `ms` milliseconds: (down, up), the monotonic ns
+/// after `ip` set it down and before it sets it up again.
+fn cut(net: &Netns, ms: u64) -> (u64, u64) {
+    net.set_link("down");
+    let down = monotonic_ns();
+    std::thread::sleep(Duration::from_millis(ms));
+    let up = monotonic_ns();
+    net.set_link("up");
+    (down, up)
+}
+
+/// Issue 17 item 4: a link set down for 200 ms in a realtime run, and later
+/// for 600 ms. A cut path closes no socket (zenoh's lease is 10 s), so the
+/// plant sees a live controller whose commands stop: it holds the last one
+/// for `SILENT_TICKS` - 1 missed ticks, then runs on the extended
+/// feedforward (`controller_silent`, FALLBACK) until a command for the
+/// current tick comes again (`closed_loop_resumed`; TCP retransmits after
+/// its backoff, up to about a second after the link is up). With
+/// `--apply-at tick-start` every command acts in its own tick or not at
+/// all: those that come after their tick are counted stale and dropped.
+/// The 600 ms cut outlasts zenoh's queue and TCP's send buffer: the
+/// realtime plant's samples must be dropped there, not block the plant
+/// (it keeps its rate: a sample per period through the cut).
 #[test]
 fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_acts_twice_or_late() {
     let net = Netns::new("cut");
@@ -326,14 +340,12 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
             "2",
         ],
     );
-    // ~2 packets per tick leave the plant's veth: cut ~0.5 s into the run.
+    // ~2 packets per tick leave the plant's veth: cut ~0.5 s into the run,
+    // and again 1 s after the first cut.
     net.wait_for_packets(1000, Duration::from_secs(60));
-    // `down`: the link is down (after `ip` returned); `up`: before it is up again.
-    net.set_link("down");
-    let down = monotonic_ns();
-    std::thread::sleep(Duration::from_millis(200));
-    let up = monotonic_ns();
-    net.set_link("up");
+    let first = cut(&net, 200);
+    std::thread::sleep(Duration::from_millis(1000));
+    let second = cut(&net, 600);
     let p = three.finish(&mut g);
     let c = json_file(&run.out.join("controller.json"));
     let rows = plant_trace(&run.out);
@@ -361,60 +373,71 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
         2 * 3000,
         "every step had its command or counted it missed: {p}"
     );
-    // No step whose sample went out while the link was down had its command.
-    let cut: Vec<&TraceRow> = rows
-        .iter()
-        .filter(|r| r.sent_ns > down && r.sent_ns < up)
-        .collect();
-    assert!(
-        cut.len() > 150,
-        "{} samples sent during the 200 ms cut",
-        cut.len()
-    );
-    assert!(
-        cut.iter().all(|r| r.flags & flags::MISSED != 0),
-        "a sample sent while the link was down got its command"
-    );
-    // Held, then the feedforward, then closed loop again.
-    let silent = fault_after(&p, "controller_silent", down);
-    let resumed = fault_after(&p, "closed_loop_resumed", silent["at_ns"].as_u64().unwrap());
-    assert!(
-        resumed["at_ns"].as_u64().unwrap() > up,
-        "closed loop resumed before the link came back: {resumed}"
-    );
-    let fallback_in_cut = cut
-        .iter()
-        .filter(|r| r.flags & flags::FALLBACK != 0)
-        .count();
-    assert!(
-        fallback_in_cut as i64 >= cut.len() as i64 - SILENT_TICKS,
-        "{fallback_in_cut} of {} steps in the cut ran on the feedforward",
-        cut.len()
-    );
     let fallback = rows
         .iter()
         .filter(|r| r.flags & flags::FALLBACK != 0)
         .count() as u64;
     assert_eq!(p["fallback"].as_u64(), Some(fallback), "{p}");
-    let after: Vec<&TraceRow> = rows
-        .iter()
-        .filter(|r| r.sent_ns > resumed["at_ns"].as_u64().unwrap())
-        .collect();
-    let closed = after
-        .iter()
-        .filter(|r| applied_own_command(r) == Some(true));
-    assert!(
-        closed.count() > after.len() / 2,
-        "after the resume most steps have their command again: {p}"
-    );
-    let ms = |ns: u64| ns as f64 / 1e6;
+    for (down, up) in [first, second] {
+        let ms = |ns: u64| ns as f64 / 1e6;
+        // The plant kept its rate through the cut, and no step whose sample
+        // went out while the link was down had its command. (Row r's flags
+        // say what step r.tick - 1 did: the step answering the sample before r.)
+        let in_cut: Vec<&TraceRow> = rows
+            .windows(2)
+            .filter(|w| w[0].episode == w[1].episode && w[0].sent_ns > down && w[0].sent_ns < up)
+            .map(|w| &w[1])
+            .collect();
+        assert!(
+            in_cut.len() as f64 > 0.8 * ms(up - down),
+            "{} samples sent during the {:.0} ms cut: the plant did not keep its rate",
+            in_cut.len(),
+            ms(up - down)
+        );
+        assert!(
+            in_cut.iter().all(|r| r.flags & flags::MISSED != 0),
+            "a sample sent while the link was down got its command"
+        );
+        // Held, then the feedforward, then closed loop again.
+        let silent = fault_after(&p, "controller_silent", down);
+        let resumed = fault_after(&p, "closed_loop_resumed", silent["at_ns"].as_u64().unwrap());
+        assert!(
+            resumed["at_ns"].as_u64().unwrap() > up,
+            "closed loop resumed before the link came back: {resumed}"
+        );
+        let fallback_in_cut = in_cut
+            .iter()
+            .filter(|r| r.flags & flags::FALLBACK != 0)
+            .count();
+        assert!(
+            fallback_in_cut as i64 >= in_cut.len() as i64 - SILENT_TICKS,
+            "{fallback_in_cut} of {} steps in the cut ran on the feedforward",
+            in_cut.len()
+        );
+        // The half second after the resume is mostly closed loop.
+        let resumed_ns = resumed["at_ns"].as_u64().unwrap();
+        let after: Vec<&TraceRow> = rows
+            .iter()
+            .filter(|r| r.sent_ns > resumed_ns && r.sent_ns < resumed_ns + 500_000_000)
+            .collect();
+        let closed = after
+            .iter()
+            .filter(|r| applied_own_command(r) == Some(true));
+        assert!(
+            closed.count() > after.len() / 2,
+            "after the resume most steps have their command again: {p}"
+        );
+        eprintln!(
+            "link cut {:.0} ms: {} samples in the cut, {fallback_in_cut} on the feedforward; silent {:.1} ms after down, closed loop {:.1} ms after up",
+            ms(up - down),
+            in_cut.len(),
+            ms(silent["at_ns"].as_u64().unwrap() - down),
+            ms(resumed["at_ns"].as_u64().unwrap() - up)
+        );
+    }
     eprintln!(
-        "link cut {:.0} ms: missed {missed}, fallback {fallback} ({fallback_in_cut} in the cut), held {}, stale {stale}, overruns {}; silent {:.1} ms after down, closed loop {:.1} ms after up",
-        ms(up - down),
-        p["held"],
-        p["overruns"],
-        ms(silent["at_ns"].as_u64().unwrap() - down),
-        ms(resumed["at_ns"].as_u64().unwrap() - up)
+        "both cuts: missed {missed}, fallback {fallback}, held {}, stale {stale}, overruns {}",
+        p["held"], p["overruns"]
     );
     // The commands the controller sent: applied in their tick, or counted
     // (stale: came after their tick; refused by the plant's checks), or

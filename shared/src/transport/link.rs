@@ -11,7 +11,7 @@
 //! whose link breaks loses its token).
 
 use super::handshake::Handshake;
-use super::ports::{AnalyzerPorts, ControllerPorts, Limits, PlantPorts, Wake};
+use super::ports::{AnalyzerPorts, ControllerPorts, Limits, Pacing, PlantPorts, Wake};
 use super::run::{PeerState, Role, Run};
 use super::service::Ipc;
 use super::zenoh_ports::ZenohEndpoint;
@@ -198,7 +198,9 @@ impl Endpoint {
     ) -> Result<Box<dyn PlantLink<NX, NU>>> {
         Ok(match self {
             Endpoint::Iceoryx2(node) => Box::new(PlantPorts::<NX, NU>::open(node, run, limits)?),
-            Endpoint::Zenoh(z) => Box::new(z.plant_ports::<NX, NU>()?),
+            Endpoint::Zenoh(z) => {
+                Box::new(z.plant_ports::<NX, NU>(limits.pacing == Pacing::Realtime)?)
+            }
         })
     }
 

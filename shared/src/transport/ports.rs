@@ -108,6 +108,8 @@ pub struct Limits {
     /// more than the buffer ahead of the analyzer's progress (checked every
     /// [`Limits::flow_check_every`] ticks), so the analyzer loses nothing.
     pub flow_control: bool,
+    /// The run's pacing (zenoh: a realtime plant's samples may be dropped).
+    pub pacing: Pacing,
 }
 
 /// Longest lockstep buffer (2 MiB of samples per reader); longer lockstep
@@ -143,6 +145,7 @@ impl Limits {
             link_buffer: 8,
             wake_every,
             flow_control: pacing == Pacing::Lockstep && samples > analyzer_buffer,
+            pacing,
         }
     }
 

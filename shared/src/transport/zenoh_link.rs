@@ -73,6 +73,13 @@ impl ZenohSession {
             "connect/retry",
             "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}",
         )?;
+        // A dropping publisher (a realtime plant's samples) waits at most
+        // 100 us for room in zenoh's queue (default 1 ms: a whole period at 1 kHz).
+        set(
+            &mut config,
+            "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+            "100",
+        )?;
         set(
             &mut config,
             "transport/shared_memory/enabled",
@@ -158,12 +165,24 @@ impl ZenohSession {
             .map_err(zenoh_error(keys))
     }
 
-    /// A publisher on `key`.
+    /// A reliable publisher on `key`: a put waits while zenoh's queue is
+    /// full (a cut path: until TCP moves again).
     pub fn publisher(&self, key: &str) -> Result<ZenohPublisher> {
+        self.publisher_with(key, CongestionControl::Block)
+    }
+
+    /// A publisher on `key` whose put drops the message when zenoh's queue
+    /// stays full for 100 us (a realtime plant keeps its rate over a cut
+    /// path; a sample lost there is a missed tick).
+    pub fn dropping_publisher(&self, key: &str) -> Result<ZenohPublisher> {
+        self.publisher_with(key, CongestionControl::Drop)
+    }
+
+    fn publisher_with(&self, key: &str, cc: CongestionControl) -> Result<ZenohPublisher> {
         let publisher = self
             .session
             .declare_publisher(key.to_owned())
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(cc)
             .express(true)
             .wait()
             .map_err(zenoh_error(key))?;

@@ -245,14 +245,24 @@ impl ZenohEndpoint {
         ))
     }
 
-    /// The plant's ports.
-    pub fn plant_ports<const NX: usize, const NU: usize>(&self) -> Result<ZenohPlantPorts<NX, NU>> {
+    /// The plant's ports; a `realtime` plant's samples are dropped rather
+    /// than wait when the path is stuck ([`ZenohSession::dropping_publisher`]),
+    /// a lockstep plant's are never lost.
+    pub fn plant_ports<const NX: usize, const NU: usize>(
+        &self,
+        realtime: bool,
+    ) -> Result<ZenohPlantPorts<NX, NU>> {
+        let state = self.key("state");
         Ok(ZenohPlantPorts {
             inbox: Mailbox::open(
                 &self.session,
                 &[(self.key("command"), COMMAND), (self.key("report"), REPORT)],
             )?,
-            state: self.session.publisher(&self.key("state"))?,
+            state: if realtime {
+                self.session.dropping_publisher(&state)?
+            } else {
+                self.session.publisher(&state)?
+            },
             session: self.session.clone(),
             alive: self.alive.clone(),
             _payload: std::marker::PhantomData,
