@@ -40,7 +40,7 @@
 //! * [`pipeline_zenoh`]     — `--transport zenoh` on this host: lockstep bit-identical, a killed controller
 //!   seen through its liveliness token and restarted, the handshake's refusals and bad locators/ports
 //! * [`pipeline_zenoh_netns`] — plant and controller+analyzer in two network namespaces joined by a veth:
-//!   lockstep over zenoh bit-identical; a link set down for 200 ms (fallback, resume, nothing applied
+//!   lockstep over zenoh bit-identical; a link set down for 200 and 600 ms (fallback, resume, the rate kept, nothing applied
 //!   twice or late); a delaying relay on the path (round trip +2D, missed ticks, the plant feels it)
 //!   (needs root and `ip`; fails, never skips, without them)
 //! * [`pipeline_zenoh_relay`] — the user-space TCP relay that delays each direction (no netem here)
