@@ -296,15 +296,17 @@ fn applied_own_command(r: &TraceRow) -> Option<bool> {
     (r.command_tick == step).then_some(true)
 }
 
-/// Set the link down for `ms` milliseconds: (down, up), the monotonic ns
-/// after `ip` set it down and before it sets it up again.
-fn cut(net: &Netns, ms: u64) -> (u64, u64) {
+/// Set the link down for `ms` milliseconds: (going, down, up), the
+/// monotonic ns before `ip` sets it down, after `ip` returned (it is down),
+/// and before `ip` sets it up again (under load `ip` takes tens of ms).
+fn cut(net: &Netns, ms: u64) -> (u64, u64, u64) {
+    let going = monotonic_ns();
     net.set_link("down");
     let down = monotonic_ns();
     std::thread::sleep(Duration::from_millis(ms));
     let up = monotonic_ns();
     net.set_link("up");
-    (down, up)
+    (going, down, up)
 }
 
 /// Issue 17 item 4: a link set down for 200 ms in a realtime run, and later
@@ -378,7 +380,7 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
         .filter(|r| r.flags & flags::FALLBACK != 0)
         .count() as u64;
     assert_eq!(p["fallback"].as_u64(), Some(fallback), "{p}");
-    for (down, up) in [first, second] {
+    for (going, down, up) in [first, second] {
         let ms = |ns: u64| ns as f64 / 1e6;
         // The plant kept its rate through the cut, and no step whose sample
         // went out while the link was down had its command. (Row r's flags
@@ -399,7 +401,7 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
             "a sample sent while the link was down got its command"
         );
         // Held, then the feedforward, then closed loop again.
-        let silent = fault_after(&p, "controller_silent", down);
+        let silent = fault_after(&p, "controller_silent", going);
         let resumed = fault_after(&p, "closed_loop_resumed", silent["at_ns"].as_u64().unwrap());
         assert!(
             resumed["at_ns"].as_u64().unwrap() > up,
@@ -428,10 +430,10 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
             "after the resume most steps have their command again: {p}"
         );
         eprintln!(
-            "link cut {:.0} ms: {} samples in the cut, {fallback_in_cut} on the feedforward; silent {:.1} ms after down, closed loop {:.1} ms after up",
+            "link cut {:.0} ms: {} samples in the cut, {fallback_in_cut} on the feedforward; silent {:.1} ms after `ip link set down` began, closed loop {:.1} ms after up",
             ms(up - down),
             in_cut.len(),
-            ms(silent["at_ns"].as_u64().unwrap() - down),
+            ms(silent["at_ns"].as_u64().unwrap() - going),
             ms(resumed["at_ns"].as_u64().unwrap() - up)
         );
     }
@@ -567,14 +569,16 @@ fn a_delaying_relay_on_the_path_grows_the_round_trip_by_its_delay_and_the_realti
         missed(&pr)
     );
     // A `lost` row is a command that never acted: the hook's, the samples
-    // the controller skipped (it answers the newest), and at most one per
-    // tick of the round trip still in flight when the episode ended.
+    // the controller skipped (it answers the newest) or never got (a
+    // realtime sample is dropped when zenoh's queue stays full: a stalled
+    // sender thread under load), and at most one per tick of the round trip
+    // still in flight when the episode ended.
     let hook = pr["lost_commands"].as_u64().unwrap();
     let c = json_file(&relayed_out.join("controller.json"));
-    let skipped = c["skipped"].as_u64().unwrap();
+    let unanswered = c["skipped"].as_u64().unwrap() + c["sample_gaps"].as_u64().unwrap();
     assert!(
-        hook > 0 && lost >= hook + skipped && lost <= hook + skipped + 3,
-        "{lost} lost rows, {skipped} samples skipped by the controller: {pr}"
+        hook > 0 && lost >= hook + unanswered && lost <= hook + unanswered + 3,
+        "{lost} lost rows, {unanswered} samples skipped or not received by the controller: {pr} {c}"
     );
     // The physics felt it: the commands act later, the trajectory differs.
     let e = |out: &Path| {
@@ -583,7 +587,7 @@ fn a_delaying_relay_on_the_path_grows_the_round_trip_by_its_delay_and_the_realti
             .unwrap()
     };
     eprintln!(
-        "lost (--loss 0.02) {hook}, skipped by the controller {skipped}; final |e_R| direct {:.6}, relayed {:.6}",
+        "lost (--loss 0.02) {hook}, unanswered samples {unanswered}; final |e_R| direct {:.6}, relayed {:.6}",
         e(&base_out),
         e(&relayed_out)
     );
