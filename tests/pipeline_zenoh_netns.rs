@@ -22,6 +22,15 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+/// One netns run at a time: two realtime runs side by side on this 2-core
+/// machine miss so many ticks that the latency-faithful plank-block can
+/// leave the plank (seen under the full suite: a domain exit ends the run).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// The plant's address on the veth (in its namespace); the other end has `.2`.
 const PLANT_ADDR: &str = "10.203.0.1";
 const PEER_ADDR: &str = "10.203.0.2";
@@ -236,6 +245,7 @@ impl Three {
 
 #[test]
 fn lockstep_across_two_network_namespaces_over_a_veth_is_bit_identical_to_the_in_process_run() {
+    let _serial = one_at_a_time();
     let net = Netns::new("ls");
     let mut g = Guard::new("netns-ls");
     let run = g.prepare("nls", &[]);
@@ -323,6 +333,7 @@ fn cut(net: &Netns, ms: u64) -> (u64, u64, u64) {
 /// (it keeps its rate: a sample per period through the cut).
 #[test]
 fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_acts_twice_or_late() {
+    let _serial = one_at_a_time();
     let net = Netns::new("cut");
     let mut g = Guard::new("netns-cut");
     let run = g.prepare("ncut", &[]);
@@ -488,6 +499,7 @@ fn applied_delays(out: &Path) -> (Vec<u64>, u64) {
 fn a_delaying_relay_on_the_path_grows_the_round_trip_by_its_delay_and_the_realtime_plant_feels_it()
 {
     const D: Duration = Duration::from_millis(1);
+    let _serial = one_at_a_time();
     let net = Netns::new("dly");
     let mut g = Guard::new("netns-dly");
     let run = g.prepare("ndly", &[]);
