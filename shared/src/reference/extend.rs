@@ -9,7 +9,7 @@
 use super::{ExtendedReference, NominalEvent, Segment, SegmentKey};
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::MechanicalSystem;
-use crate::sim::{DenseTrajectory, IntegrationError, Tolerances};
+use crate::sim::{DenseTrajectory, IntegrationError, MAX_STEPS, Tolerances};
 use nalgebra::SVector;
 use std::sync::Arc;
 
@@ -59,7 +59,8 @@ pub enum ExtensionDomain {
 /// forward to `t_hi` under the extended input of segment `input`, ignoring
 /// guards; where the flow fails (or, with [`ExtensionDomain::ValidStates`],
 /// leaves the validity domain) before the window's end, the segment ends
-/// short of it ([`TRUNCATION_KEEP`]) and is NaN beyond. The
+/// short of it ([`TRUNCATION_KEEP`]) and is NaN beyond (the steps up to
+/// there are kept, not taken again: [`DenseTrajectory::integrate_or_shorten`]). The
 /// two halves are independent and run on two threads (the machines have two
 /// cores; they are most of a Bundle's design time).
 pub fn extend_by_integration<
@@ -91,17 +92,18 @@ where
                 model.vector_field(mode, x, &input.input(t))
             }
         };
-        let mut end = t_end;
-        loop {
-            match DenseTrajectory::integrate(&mut f, tau, x_tau, end, tol, 0.01) {
-                Err(e) if (failure_time(&e) - tau).abs() > TRUNCATION_MIN => {
-                    // The flow does not exist that far (it reaches a
-                    // singularity of the model): keep the part that does.
-                    end = tau + TRUNCATION_KEEP * (failure_time(&e) - tau);
-                }
-                result => return result,
-            }
-        }
+        DenseTrajectory::integrate_or_shorten(
+            &mut f,
+            (tau, x_tau),
+            t_end,
+            (tol, 0.01, MAX_STEPS),
+            |e| {
+                // The flow does not exist that far (it reaches a singularity
+                // of the model): keep the part that does.
+                let reach = failure_time(e) - tau;
+                (reach.abs() > TRUNCATION_MIN).then(|| tau + TRUNCATION_KEEP * reach)
+            },
+        )
     };
     let (back, fwd) = std::thread::scope(|s| {
         let back = s.spawn(|| half(t_lo));

@@ -38,24 +38,73 @@ impl<const N: usize> DenseTrajectory<N> {
         h_max: f64,
         max_steps: u64,
     ) -> Result<Self, IntegrationError> {
+        Self::integrate_or_shorten(f, (t_from, x_from), t_to, (tol, h_max, max_steps), |_| None)
+    }
+
+    /// [`DenseTrajectory::integrate_capped`] of a flow that may fail before
+    /// `t_to`: when the integration towards its end fails with error `e`,
+    /// `shorten(e)` gives a nearer end to integrate to instead (`None`: give
+    /// up with `e`). The steps already taken that an integration from
+    /// `t_from` to the nearer end would take as well (every step up to the
+    /// first one that is shortened to land on it: the end enters a step only
+    /// there) are kept, with the step-size controller's state before each,
+    /// and the integration goes on from the first one that differs. So the
+    /// result is that of a fresh integration to the end finally reached, bit
+    /// for bit, at the cost of the steps after that point only. `f` must
+    /// depend on `(t, x)` only (the first stage the integrator caches is
+    /// evaluated again where it goes on).
+    pub fn integrate_or_shorten<F: Ode<N>>(
+        f: &mut F,
+        (t_from, x_from): (f64, &SVector<f64, N>),
+        t_to: f64,
+        (tol, h_max, max_steps): (Tolerances, f64, u64),
+        mut shorten: impl FnMut(&IntegrationError) -> Option<f64>,
+    ) -> Result<Self, IntegrationError> {
         let mut solver = Dopri5::new(tol);
         solver.h_max = h_max;
         let (mut t, mut x) = (t_from, *x_from);
+        let mut end = t_to;
+        if t != end {
+            solver.begin(f, t, &x, end);
+        }
         let mut steps = Vec::new();
-        while t != t_to {
-            if solver.stats.accepted >= max_steps {
-                return Err(IntegrationError::TooManySteps {
+        // `controls[k]`: the controller's state before `steps[k]`.
+        let mut controls = Vec::new();
+        while t != end {
+            let control = solver.control();
+            let failure = if solver.stats.accepted >= max_steps {
+                IntegrationError::TooManySteps {
                     t,
                     steps: solver.stats.accepted,
-                });
+                }
+            } else {
+                match solver.step(f, t, &x, end) {
+                    Ok(st) => {
+                        t = landed(st.dense.t1(), end);
+                        x = st.x1;
+                        steps.push(st.dense);
+                        controls.push(control);
+                        continue;
+                    }
+                    Err(e) => e,
+                }
+            };
+            end = shorten(&failure).ok_or(failure)?;
+            let kept = steps
+                .iter()
+                .zip(&controls)
+                .take_while(|(s, c)| c.repeats_towards(h_max, s.t0, end))
+                .count();
+            if kept < steps.len() {
+                t = steps[kept].t0;
+                x = *steps[kept].x0();
+                solver.restore(controls[kept]);
+                steps.truncate(kept);
+                controls.truncate(kept);
             }
-            let st = solver.step(f, t, &x, t_to)?;
-            t = st.dense.t1();
-            if (t - t_to).abs() <= 1e-15 * t_to.abs().max(1.0) {
-                t = t_to;
+            if !steps.is_empty() {
+                t = landed(t, end);
             }
-            x = st.x1;
-            steps.push(st.dense);
         }
         if t_to < t_from {
             steps.reverse();
@@ -96,6 +145,16 @@ impl<const N: usize> DenseTrajectory<N> {
     /// The time derivative at `t`.
     pub fn eval_rate(&self, t: f64) -> SVector<f64, N> {
         self.locate(t).eval_rate(t)
+    }
+}
+
+/// `t`, or `end` when the step that reached `t` was meant to land there and
+/// missed it by rounding.
+fn landed(t: f64, end: f64) -> f64 {
+    if (t - end).abs() <= 1e-15 * end.abs().max(1.0) {
+        end
+    } else {
+        t
     }
 }
 
@@ -144,5 +203,71 @@ mod explosion {
             0.01,
         );
         assert!(r.is_err(), "must stop");
+    }
+}
+
+#[cfg(test)]
+mod shortening {
+    use super::*;
+    use nalgebra::Vector1;
+    use std::cell::Cell;
+
+    #[test]
+    fn a_shortened_integration_is_the_fresh_one_to_its_end_and_keeps_the_steps_taken() {
+        // x' = x^2 from x(0) = s: x = s / (1 - s t), which does not exist at
+        // t = 1/s; its field is NaN beyond |x| = 50 (a validity domain), so
+        // the integration towards t = 2 s fails near t = 0.98 s, and is
+        // shortened to 0.9 of the way there, forward (s = 1) and backward (s = -1).
+        for s in [1.0, -1.0] {
+            let evaluations = Cell::new(0u32);
+            let mut f = |_t: f64, x: &Vector1<f64>| {
+                evaluations.set(evaluations.get() + 1);
+                if x[0].abs() > 50.0 {
+                    Vector1::new(f64::NAN)
+                } else {
+                    Vector1::new(x[0] * x[0])
+                }
+            };
+            let (x0, tol) = (Vector1::new(s), Tolerances::default());
+            let cost = |f: &mut dyn FnMut() -> Option<DenseTrajectory<1>>| {
+                let before = evaluations.get();
+                (f(), evaluations.get() - before)
+            };
+            let (failed, failing) = cost(&mut || {
+                DenseTrajectory::integrate(&mut f, 0.0, &x0, 2.0 * s, tol, 0.01).ok()
+            });
+            assert!(failed.is_none());
+            let mut end = None;
+            let (shortened, shortening) = cost(&mut || {
+                DenseTrajectory::integrate_or_shorten(
+                    &mut f,
+                    (0.0, &x0),
+                    2.0 * s,
+                    (tol, 0.01, MAX_STEPS),
+                    |e| match (e, end) {
+                        (&IntegrationError::NotFinite { t }, None) => {
+                            end = Some(0.9 * t);
+                            end
+                        }
+                        _ => None,
+                    },
+                )
+                .ok()
+            });
+            let end = end.expect("the flow failed");
+            assert!((0.85..0.9).contains(&(end * s)), "end {end}");
+            let (fresh, from_scratch) = cost(&mut || {
+                DenseTrajectory::integrate(&mut f, 0.0, &x0, end, tol, 0.01).ok()
+            });
+            let shortened = shortened.expect("the shortened integration succeeds");
+            assert_eq!(shortened.interval(), (end.min(0.0), end.max(0.0)));
+            assert_eq!(Some(shortened), fresh, "s = {s}");
+            // The shortened integration re-took one step (with its retries),
+            // not the `from_scratch` evaluations of the fresh one.
+            assert!(
+                shortening - failing < 30 && from_scratch > 300,
+                "s = {s}: {shortening} evaluations against {failing} + {from_scratch}"
+            );
+        }
     }
 }

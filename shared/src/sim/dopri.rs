@@ -100,6 +100,11 @@ impl<const N: usize> DenseStep<N> {
         self.t0 + self.h
     }
 
+    /// The state the step starts from, as given to it.
+    pub fn x0(&self) -> &SVector<f64, N> {
+        &self.r[0]
+    }
+
     /// The interpolated state at `t` (inside the step; extrapolates outside).
     pub fn eval(&self, t: f64) -> SVector<f64, N> {
         let th = (t - self.t0) / self.h;
@@ -176,6 +181,37 @@ const D5: f64 = 701980252875.0 / 199316789632.0;
 const D6: f64 = -1453857185.0 / 822651844.0;
 const D7: f64 = 69997945.0 / 29380423.0;
 
+/// What a step depends on besides its start point, the right-hand side and
+/// the end time: the proposed step size (`hnew` of dopri5.f, 0 before the
+/// first step), the previous error (`facold`) and the accepted step count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct StepControl {
+    h_next: f64,
+    fac_old: f64,
+    accepted: u64,
+}
+
+impl StepControl {
+    /// The first trial step size from `t` towards `t_end` (after the first
+    /// step's size is chosen), or `None` when the step is the last one,
+    /// shortened to land on `t_end`: the only way `t_end` enters a step.
+    fn first_trial(&self, h_max: f64, t: f64, t_end: f64) -> Option<f64> {
+        let h = self.h_next.min(h_max);
+        if h >= (t_end - t).abs() * (1.0 - 1e-12) {
+            None
+        } else {
+            Some(h)
+        }
+    }
+
+    /// Whether the step from `t` with this controller state, which ended
+    /// short of `t_end` before, is taken the same towards `t_end`: not the
+    /// first step and not shortened to land on `t_end`.
+    pub(super) fn repeats_towards(&self, h_max: f64, t: f64, t_end: f64) -> bool {
+        self.h_next > 0.0 && self.first_trial(h_max, t, t_end).is_some()
+    }
+}
+
 /// The integrator: tolerances, the proposed next step size and the FSAL stage.
 #[derive(Debug, Clone)]
 pub struct Dopri5<const N: usize> {
@@ -204,6 +240,26 @@ impl<const N: usize> Dopri5<N> {
         }
     }
 
+    /// The step-size controller's state before the next step.
+    pub(super) fn control(&self) -> StepControl {
+        StepControl {
+            h_next: self.h_next,
+            fac_old: self.fac_old,
+            accepted: self.stats.accepted,
+        }
+    }
+
+    /// Return to the controller state `c` taken by [`Dopri5::control`]
+    /// before an earlier step, to take that step again from its start. The
+    /// cached first stage is dropped: re-evaluated there, it is the same
+    /// value for a right-hand side that depends on `(t, x)` only.
+    pub(super) fn restore(&mut self, c: StepControl) {
+        self.h_next = c.h_next;
+        self.fac_old = c.fac_old;
+        self.stats.accepted = c.accepted;
+        self.fsal = None;
+    }
+
     /// Forget the cached first stage: the right-hand side changed
     /// discontinuously at the current point (a jump, a new input, ...).
     pub fn reset(&mut self) {
@@ -218,6 +274,19 @@ impl<const N: usize> Dopri5<N> {
         }
         self.stats.evaluations += 1;
         f.rhs(t, x)
+    }
+
+    /// Choose the first step's size from `(t, x)` towards `t_end` as
+    /// [`Dopri5::step`] would (it depends on the direction only), keeping the
+    /// first stage for it: the controller's state before the first step
+    /// then holds its size ([`StepControl`]).
+    pub(super) fn begin<F: Ode<N>>(&mut self, f: &mut F, t: f64, x: &SVector<f64, N>, t_end: f64) {
+        let k1 = self.stage1(f, t, x);
+        self.fsal = Some((t, k1));
+        if self.h_next <= 0.0 && k1.iter().all(|v| v.is_finite()) {
+            let dir = if t_end >= t { 1.0 } else { -1.0 };
+            self.h_next = self.initial_step(f, t, x, &k1, dir);
+        }
     }
 
     /// Hairer's starting step size (`hinit` in dopri5.f).
@@ -314,12 +383,10 @@ impl<const N: usize> Dopri5<N> {
         }
         let span = (t_end - t).abs();
         let h_min = 1e-14 * t.abs().max(1.0);
-        let mut h = self.h_next.min(self.h_max);
-        let mut last = false;
-        if h >= span * (1.0 - 1e-12) {
-            h = span;
-            last = true;
-        }
+        let (mut h, mut last) = match self.control().first_trial(self.h_max, t, t_end) {
+            Some(h) => (h, false),
+            None => (span, true),
+        };
         loop {
             if h < h_min && !last {
                 return Err(IntegrationError::StepUnderflow { t, h });
