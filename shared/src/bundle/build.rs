@@ -9,7 +9,7 @@ use crate::homogenization::{EventGains, TickTransition, grid_transitions, transi
 use crate::hybrid::{HybridModel, Mode};
 use crate::model::MechanicalSystem;
 use crate::reference::{ExtendedReference, SegmentKey};
-use nalgebra::SMatrix;
+use nalgebra::{SMatrix, SVector};
 
 /// What to build the Bundle for.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,6 +47,21 @@ impl LocalTable {
     }
 }
 
+/// One segment's feedforward as the Bundle tabulates it: `mubar` at the
+/// ticks, and `(mubar, d/dt mubar)` rows at the knots of the dense table.
+struct Feedforward<const NU: usize> {
+    at_ticks: Vec<SVector<f64, NU>>,
+    knots: Vec<f64>,
+}
+
+/// `mubar` at tick `k` from the dense table's `knots` when knot `k` is that
+/// tick: with one knot per tick (`per_ms = 1`, rates of 1 kHz and above)
+/// the knot spacing is the tick's and their times are the same numbers.
+fn knot_input<const NU: usize>(knots: &[f64], k: u32, per_ms: f64) -> Option<SVector<f64, NU>> {
+    let row = SegmentRecord::knot_row(NU);
+    (per_ms == 1.0).then(|| SVector::from_column_slice(&knots[k as usize * row..][..NU]))
+}
+
 /// The tick grid: `N` intervals of `1/rate` covering `[t0, tf]`.
 pub(crate) fn tick_count(t0: f64, tf: f64, rate_hz: f64) -> u32 {
     ((tf - t0) * rate_hz + 1e-9).floor() as u32
@@ -76,37 +91,55 @@ where
     // integrates the transitions (the same arithmetic either way, so the
     // Bundle is bit-identical; Bundle preparation 105 -> see BENCHMARKS.md).
     let build_segments = || -> Vec<SegmentRecord> {
-        reference
-            .keys()
-            .into_iter()
+        let keys = reference.keys();
+        let segment = |key| reference.segment(key).expect("listed key");
+        // The feedforward rows of every segment that has its own
+        // (`Segment::input_source`: the others' are the same values).
+        let feedforwards: Vec<(SegmentKey, Feedforward<NU>)> = keys
+            .iter()
+            .filter(|&&key| segment(key).input_source().is_none())
+            .map(|&key| {
+                let seg = segment(key);
+                let mut knots = Vec::with_capacity((m as usize + 1) * SegmentRecord::knot_row(NU));
+                for j in 0..=m {
+                    let t = t0 + j as f64 * ff_dt;
+                    knots.extend(seg.input(t).iter());
+                    knots.extend(seg.input_rate(t).iter());
+                }
+                let at_ticks = (0..=n)
+                    .map(|k| knot_input(&knots, k, per_ms).unwrap_or_else(|| seg.input(tick(k))))
+                    .collect();
+                (key, Feedforward { at_ticks, knots })
+            })
+            .collect();
+        keys.into_iter()
             .map(|key| {
-                let seg = reference.segment(key).expect("listed key");
-                let (ticks, knots) = (n as usize + 1, m as usize + 1);
+                let seg = segment(key);
+                let source = seg.input_source().unwrap_or(key);
+                let (_, ff) = feedforwards
+                    .iter()
+                    .find(|(k, _)| *k == source)
+                    .expect("the source of a shared feedforward is a segment of the reference");
                 let has_gain = gains.gain(key, t0, &seg.state(t0)).is_some();
                 let row = SegmentRecord::tick_row(NX, NU, has_gain);
                 let mut rec = SegmentRecord {
                     macro_index: key.macro_index,
                     mode: key.mode.0,
                     has_gain,
-                    ticks: Vec::with_capacity(ticks * row),
-                    ff: Vec::with_capacity(knots * SegmentRecord::knot_row(NU)),
+                    ticks: Vec::with_capacity((n as usize + 1) * row),
+                    ff: ff.knots.clone(),
                 };
-                for k in 0..=n {
+                for (k, u) in (0..=n).zip(&ff.at_ticks) {
                     let t = tick(k);
                     let a = seg.state(t);
                     rec.ticks.extend(a.iter());
-                    rec.ticks.extend(seg.input(t).iter());
+                    rec.ticks.extend(u.iter());
                     if has_gain {
                         let g = gains
                             .gain(key, t, &a)
                             .expect("a feedback segment has a gain at every tick");
                         flat(&g, &mut rec.ticks);
                     }
-                }
-                for j in 0..=m {
-                    let t = t0 + j as f64 * ff_dt;
-                    rec.ff.extend(seg.input(t).iter());
-                    rec.ff.extend(seg.input_rate(t).iter());
                 }
                 rec
             })

@@ -15,10 +15,10 @@ use std::sync::Arc;
 
 /// A segment obtained by integration, with the segment whose input it was
 /// integrated under (the ante-event segment: its extended feedforward and
-/// that feedforward's rate).
+/// that feedforward's rate) and that segment's key.
 pub struct NumericSegment<const NX: usize, const NU: usize> {
     trajectory: DenseTrajectory<NX>,
-    input: Arc<dyn Segment<NX, NU>>,
+    input: (SegmentKey, Arc<dyn Segment<NX, NU>>),
 }
 
 impl<const NX: usize, const NU: usize> Segment<NX, NU> for NumericSegment<NX, NU> {
@@ -33,10 +33,13 @@ impl<const NX: usize, const NU: usize> Segment<NX, NU> for NumericSegment<NX, NU
         }
     }
     fn input(&self, t: f64) -> SVector<f64, NU> {
-        self.input.input(t)
+        self.input.1.input(t)
     }
     fn input_rate(&self, t: f64) -> SVector<f64, NU> {
-        self.input.input_rate(t)
+        self.input.1.input_rate(t)
+    }
+    fn input_source(&self) -> Option<SegmentKey> {
+        Some(self.input.0)
     }
 }
 
@@ -56,7 +59,7 @@ pub enum ExtensionDomain {
 }
 
 /// Integrate `mode`'s vector field from `(tau, x_tau)` backward to `t_lo` and
-/// forward to `t_hi` under the extended input of segment `input`, ignoring
+/// forward to `t_hi` under the extended input of segment `input` (with its key), ignoring
 /// guards; where the flow fails (or, with [`ExtensionDomain::ValidStates`],
 /// leaves the validity domain) before the window's end, the segment ends
 /// short of it ([`TRUNCATION_KEEP`]) and is NaN beyond (the steps up to
@@ -74,7 +77,7 @@ pub fn extend_by_integration<
     mode: Mode,
     (tau, x_tau): (f64, &SVector<f64, NX>),
     (t_lo, t_hi): (f64, f64),
-    input: Arc<dyn Segment<NX, NU>>,
+    input: (SegmentKey, Arc<dyn Segment<NX, NU>>),
     tol: Tolerances,
     domain: ExtensionDomain,
 ) -> Result<NumericSegment<NX, NU>, IntegrationError>
@@ -89,7 +92,7 @@ where
             {
                 SVector::from_element(f64::NAN)
             } else {
-                model.vector_field(mode, x, &input.input(t))
+                model.vector_field(mode, x, &input.1.input(t))
             }
         };
         DenseTrajectory::integrate_or_shorten(
@@ -201,7 +204,8 @@ where
 /// `event` (1-based): each mode strictly between the event's ante- and
 /// post-event modes starts at `g^{sigma <- sigma_0}(alpha(tau-))` (unique by
 /// associativity, Assumption 4.1) and flows under the ante-event feedforward
-/// of segment `ante` (B.28) on `tau +- UNSPECIFIED_WINDOW`. Works for any number of guards;
+/// of segment `ante` (B.28), the reference's segment `(event - 1, sigma_0)`,
+/// on `tau +- UNSPECIFIED_WINDOW`. Works for any number of guards;
 /// the modes' integrations run on one thread each.
 pub fn insert_unspecified_segments<
     S,
@@ -231,6 +235,10 @@ where
         .lattice(e.after)
         .filter(|m| *m != e.before && *m != e.after)
         .collect();
+    let ante_key = SegmentKey {
+        macro_index: (event - 1) as u32,
+        mode: e.before,
+    };
     let extend = |mode: Mode| {
         let x_tau = model.jump_map(mode, &pre);
         extend_by_integration(
@@ -238,7 +246,7 @@ where
             mode,
             (e.tau, &x_tau),
             window,
-            ante.clone(),
+            (ante_key, ante.clone()),
             tol,
             domain,
         )

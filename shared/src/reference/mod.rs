@@ -67,6 +67,13 @@ pub trait Segment<const NX: usize, const NU: usize>: Send + Sync {
             - self.input(t + 2.0 * d))
             / (12.0 * d)
     }
+    /// The segment whose feedforward this one's is, if it is another's (an
+    /// unspecified mode's extended segment flows under the ante-event
+    /// feedforward, (B.28)): `input` and `input_rate` are then that
+    /// segment's, value for value, and the Bundle tabulates them once.
+    fn input_source(&self) -> Option<SegmentKey> {
+        None
+    }
 }
 
 impl<const NX: usize, const NU: usize, T: Segment<NX, NU> + ?Sized> Segment<NX, NU>
@@ -80,6 +87,9 @@ impl<const NX: usize, const NU: usize, T: Segment<NX, NU> + ?Sized> Segment<NX, 
     }
     fn input_rate(&self, t: f64) -> SVector<f64, NU> {
         (**self).input_rate(t)
+    }
+    fn input_source(&self) -> Option<SegmentKey> {
+        (**self).input_source()
     }
 }
 
