@@ -233,9 +233,8 @@ mod shortening {
                 let before = evaluations.get();
                 (f(), evaluations.get() - before)
             };
-            let (failed, failing) = cost(&mut || {
-                DenseTrajectory::integrate(&mut f, 0.0, &x0, 2.0 * s, tol, 0.01).ok()
-            });
+            let (failed, failing) =
+                cost(&mut || DenseTrajectory::integrate(&mut f, 0.0, &x0, 2.0 * s, tol, 0.01).ok());
             assert!(failed.is_none());
             let mut end = None;
             let (shortened, shortening) = cost(&mut || {
@@ -256,9 +255,8 @@ mod shortening {
             });
             let end = end.expect("the flow failed");
             assert!((0.85..0.9).contains(&(end * s)), "end {end}");
-            let (fresh, from_scratch) = cost(&mut || {
-                DenseTrajectory::integrate(&mut f, 0.0, &x0, end, tol, 0.01).ok()
-            });
+            let (fresh, from_scratch) =
+                cost(&mut || DenseTrajectory::integrate(&mut f, 0.0, &x0, end, tol, 0.01).ok());
             let shortened = shortened.expect("the shortened integration succeeds");
             assert_eq!(shortened.interval(), (end.min(0.0), end.max(0.0)));
             assert_eq!(Some(shortened), fresh, "s = {s}");
