@@ -104,7 +104,7 @@ where
                 // The flow does not exist that far (it reaches a singularity
                 // of the model): keep the part that does.
                 let reach = failure_time(e) - tau;
-                (reach.abs() > TRUNCATION_MIN).then(|| tau + TRUNCATION_KEEP * reach)
+                (reach.abs() > TRUNCATION_MIN).then_some(tau + TRUNCATION_KEEP * reach)
             },
         )
     };
