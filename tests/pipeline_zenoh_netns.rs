@@ -232,6 +232,26 @@ fn start_three(
     }
 }
 
+/// [`start_three`] on the direct path: the plant listens on its veth
+/// address, the controller and the analyzer connect to it there.
+fn start_direct(
+    g: &mut Guard,
+    net: &Netns,
+    run: &Prepared,
+    out: &Path,
+    plant_extra: &[&str],
+) -> Three {
+    let plant_at = format!("tcp/{PLANT_ADDR}:7447");
+    start_three(
+        g,
+        net,
+        run,
+        out,
+        [&plant_at, &plant_at, "tcp/127.0.0.1:7448"],
+        plant_extra,
+    )
+}
+
 impl Three {
     /// Wait for all three; each must exit 0. Returns plant.json.
     fn finish(&self, g: &mut Guard) -> Value {
@@ -249,15 +269,7 @@ fn lockstep_across_two_network_namespaces_over_a_veth_is_bit_identical_to_the_in
     let net = Netns::new("ls");
     let mut g = Guard::new("netns-ls");
     let run = g.prepare("nls", &[]);
-    let plant_at = format!("tcp/{PLANT_ADDR}:7447");
-    let three = start_three(
-        &mut g,
-        &net,
-        &run,
-        &run.out,
-        [&plant_at, &plant_at, "tcp/127.0.0.1:7448"],
-        &[],
-    );
+    let three = start_direct(&mut g, &net, &run, &run.out, &[]);
     let p = three.finish(&mut g);
     assert_bit_identical(&run.out, 1);
     assert_eq!(p["samples"], 3001, "{p}");
@@ -337,13 +349,11 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
     let net = Netns::new("cut");
     let mut g = Guard::new("netns-cut");
     let run = g.prepare("ncut", &[]);
-    let plant_at = format!("tcp/{PLANT_ADDR}:7447");
-    let three = start_three(
+    let three = start_direct(
         &mut g,
         &net,
         &run,
         &run.out,
-        [&plant_at, &plant_at, "tcp/127.0.0.1:7448"],
         &[
             "--pacing",
             "realtime",
@@ -504,16 +514,8 @@ fn a_delaying_relay_on_the_path_grows_the_round_trip_by_its_delay_and_the_realti
     let mut g = Guard::new("netns-dly");
     let run = g.prepare("ndly", &[]);
     let realtime = ["--pacing", "realtime"];
-    let direct = format!("tcp/{PLANT_ADDR}:7447");
     let base_out = run.out.join("direct");
-    let base = start_three(
-        &mut g,
-        &net,
-        &run,
-        &base_out,
-        [&direct, &direct, "tcp/127.0.0.1:7448"],
-        &realtime,
-    );
+    let base = start_direct(&mut g, &net, &run, &base_out, &realtime);
     let pb = base.finish(&mut g);
     let relay_at = format!("{PLANT_ADDR}:7459");
     let relay = Relay::start(Some(&net.plant), &relay_at, "127.0.0.1:7457", D);
