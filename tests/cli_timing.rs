@@ -236,29 +236,27 @@ fn the_tripods_zero_delay_cells_are_its_sampled_runs_and_a_delay_moves_them() {
         );
     }
     // The tripod's six limits, checked against its own feedforward.
-    refspread(&[
-        "timing",
-        "--scenario",
-        "tripod",
-        "--rates",
-        "1000",
-        "--saturation",
-        "inf,inf,1,inf,inf,inf",
-    ])
-    .refused(&[
-        "--saturation: U3 = 1",
-        "the reference itself is not feasible",
-    ]);
-    refspread(&[
-        "timing",
-        "--scenario",
-        "tripod",
-        "--rates",
-        "1000",
-        "--saturation",
-        "inf,inf,inf",
-    ])
-    .refused(&["--saturation", "expected 6 limits"]);
+    for (limits, says) in [
+        (
+            "inf,inf,1,inf,inf,inf",
+            &[
+                "--saturation: U3 = 1",
+                "the reference itself is not feasible",
+            ][..],
+        ),
+        ("inf,inf,inf", &["--saturation", "expected 6 limits"][..]),
+    ] {
+        refspread(&[
+            "timing",
+            "--scenario",
+            "tripod",
+            "--rates",
+            "1000",
+            "--saturation",
+            limits,
+        ])
+        .refused(says);
+    }
 }
 
 /// `--gains FILE`: every cell runs the designed table, as `simulate --gains`

@@ -177,21 +177,22 @@ fn over_zenoh_a_peer_with_another_scenario_or_schema_is_refused_naming_both_valu
     };
     g.start("plant", &process("plant", &ours, "--listen"));
 
+    // Each refused controller exits 2 naming both sides.
+    let refused = |g: &mut Guard, i: usize, says: String| {
+        let f = g.wait(i, Duration::from_secs(40));
+        assert_eq!(f.code, 2, "{}", f.stderr);
+        assert!(f.stderr.contains(&says), "{}", f.stderr);
+    };
     // A controller with the other scenario's Bundle.
     let i = g.start(
         "controller-other",
         &process("controller", &other, "--connect"),
     );
-    let f = g.wait(i, Duration::from_secs(40));
-    assert_eq!(f.code, 2, "{}", f.stderr);
-    assert!(
-        f.stderr.contains(&format!(
-            "scenario hash differs: plant {own_hash}, controller {other_hash}"
-        )),
-        "{}",
-        f.stderr
+    refused(
+        &mut g,
+        i,
+        format!("scenario hash differs: plant {own_hash}, controller {other_hash}"),
     );
-
     // A controller of another wire schema (the test hook of the Hello).
     let schema = refspread::wire::SCHEMA_VERSION;
     let i = g.start_env(
@@ -199,13 +200,9 @@ fn over_zenoh_a_peer_with_another_scenario_or_schema_is_refused_naming_both_valu
         &process("controller", &ours, "--connect"),
         &[("REFSPREAD_TEST_SCHEMA", "99")],
     );
-    let f = g.wait(i, Duration::from_secs(40));
-    assert_eq!(f.code, 2, "{}", f.stderr);
-    assert!(
-        f.stderr.contains(&format!(
-            "wire schema version differs: plant {schema}, controller 99"
-        )),
-        "{}",
-        f.stderr
+    refused(
+        &mut g,
+        i,
+        format!("wire schema version differs: plant {schema}, controller 99"),
     );
 }

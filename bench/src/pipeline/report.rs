@@ -271,7 +271,8 @@ pub fn run_json(
         })
         .unwrap_or_default();
     let counters = a.get("counters").cloned().unwrap_or(Value::Null);
-    // The tick loops' CPU (`LoopCpu`), the window `refspread latency` divides by.
+    // The tick loops' CPU (`LoopCpu`), the window `refspread latency` divides
+    // by; set after the `json!` below, which is at serde_json's recursion limit.
     let loop_cpu_s = json!({
         "plant": p["loop_cpu_s"],
         "controller": files.controller["loop_cpu_s"],
