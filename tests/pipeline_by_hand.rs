@@ -146,7 +146,10 @@ fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples()
         "analyzer",
         &run.args("analyzer", &["--quiet", "--out", out_s]),
     );
-    let c = g.start("controller", &run.args("controller", &["--quiet"]));
+    let c = g.start(
+        "controller",
+        &run.args("controller", &["--quiet", "--out", out_s]),
+    );
     let p = g.start(
         "plant",
         &run.args("plant", &["--quiet", "--out", out_s, "--episodes", "20"]),
@@ -178,6 +181,12 @@ fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples()
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(plant["samples"], 20 * 3001);
     assert!(plant["flow_waits"].as_u64().unwrap() >= 1, "{plant}");
+    // Started without --wait-spin-us: lockstep's budget, the controller's from the plant's Hello.
+    let controller: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+            .unwrap();
+    assert_eq!(plant["wait_spin_us"], 20.0, "{plant}");
+    assert_eq!(controller["wait_spin_us"], 20.0, "{controller}");
     assert_eq!(summary["samples"], 20 * 3001, "{summary}");
     assert_eq!(summary["counters"]["sample_gaps"], 0, "{summary}");
     assert_eq!(summary["counters"]["command_gaps"], 0, "{summary}");
@@ -234,6 +243,13 @@ fn a_plant_gone_while_the_run_is_marked_stopping_is_the_stop_not_a_fault() {
             "{file}: {v}"
         );
     }
+    let controller: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        controller["wait_spin_us"], 0.0,
+        "a realtime plant's controller blocks at once: {controller}"
+    );
     g.wait(p, Duration::from_secs(10));
     assert_run_gone(id);
 }

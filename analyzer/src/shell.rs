@@ -398,7 +398,7 @@ fn serve<const NX: usize, const NU: usize>(
             eps.allocs.stop();
         }
         if n > 0 {
-            let _ = ports.notify_report();
+            let _ = ports.end_batch(eps.taken);
         }
         if done {
             break Ok(());

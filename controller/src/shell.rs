@@ -59,10 +59,11 @@ pub struct ControllerArgs {
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
-    /// Poll the event for up to this many microseconds before blocking on it (bounded
-    /// spin-then-block; 0: block at once).
-    #[arg(long, default_value_t = 0.0)]
-    pub wait_spin_us: f64,
+    /// Poll the event (yielding between polls) for up to this many microseconds before
+    /// blocking on it (bounded spin-then-block; 0: block at once). Default: by the plant's
+    /// pacing, 20 in lockstep, 0 in realtime (`Pacing::default_wait_spin_us`).
+    #[arg(long, value_name = "US")]
+    pub wait_spin_us: Option<f64>,
     /// Print nothing on success.
     #[arg(long)]
     pub quiet: bool,
@@ -103,6 +104,9 @@ pub struct ControllerReport {
     /// CPU time of the tick loop [s]: from the first sample taken to the end
     /// of the last episode (start-up and the report left out).
     pub loop_cpu_s: LoopCpu,
+    /// The spin budget of its event waits [us] (`--wait-spin-us`, or by the
+    /// plant's pacing: [`Pacing::default_wait_spin_us`]).
+    pub wait_spin_us: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
     /// Heap allocations per command from episode 2 on, episode ends and
@@ -313,7 +317,6 @@ fn serve<'b, const NX: usize, const NU: usize>(
 /// Run the controller process.
 pub fn main(args: &ControllerArgs) -> Result<ControllerReport> {
     refspread::transport::init();
-    refspread::transport::set_wait_spin_us(args.wait_spin_us);
     pin_or_say("controller", args.cpu);
     let run = Run::new(&args.run_id)?;
     with_bundle(&args.bundle, Serve { args, run })
@@ -371,12 +374,17 @@ fn session<const NX: usize, const NU: usize>(
     )?;
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
+    let wait_spin_us = args
+        .wait_spin_us
+        .unwrap_or(pacing.default_wait_spin_us(Role::Controller));
+    refspread::transport::set_wait_spin_us(wait_spin_us);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
     let ports = endpoint.controller_ports::<NX, NU>(run, &limits)?;
     hs.announce(hello_state::READY)?;
 
     let mut report = ControllerReport {
         run_id: run.id().to_owned(),
+        wait_spin_us,
         ..ControllerReport::default()
     };
     let outcome = serve(

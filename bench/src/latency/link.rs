@@ -6,12 +6,13 @@
 //!
 //! The topology is the pipeline's: sample k goes plant -> controller, command
 //! k controller -> plant, and the analyzer is fed both streams in batches
-//! (every [`Limits::wake_every`] ticks) and answers each batch with a
-//! [`Report`] of its progress (the plant's lockstep flow control).
+//! (every [`Limits::wake_every`] ticks) and answers each batch with its
+//! progress, the samples it has taken (the plant's lockstep flow control), as
+//! the pipeline's analyzer does.
 
 use crate::error::CliError;
 use refspread::transport::{AnalyzerPorts, ControllerPorts, Limits, PlantPorts, Wake};
-use refspread::wire::{Command, Report, StateSample};
+use refspread::wire::{Command, StateSample};
 use std::time::Duration;
 
 /// Result of the links.
@@ -45,11 +46,11 @@ pub trait PlantLink<const NX: usize, const NU: usize>: Link {
         timeout: Duration,
         deadline: bool,
     ) -> Result<Option<Command<NX, NU>>>;
-    /// The analyzer's progress: the largest [`Report::analyzed`] received so far.
+    /// The analyzer's progress: the largest it sent so far (samples taken).
     fn analyzer_progress(&mut self) -> Result<Option<u64>>;
     /// Hand the analyzer what it has not been given yet (before waiting for it).
     fn flush_analyzer(&mut self) -> Result<()>;
-    /// Wait at most `timeout` for the analyzer's next report.
+    /// Wait at most `timeout` for the analyzer's next progress message.
     fn wait_analyzer(&mut self, timeout: Duration) -> Result<()>;
     /// How far the plant may run ahead of the analyzer in lockstep [samples]
     /// before it waits (what the analyzer's buffer holds without a loss).
@@ -83,7 +84,7 @@ pub trait AnalyzerLink<const NX: usize, const NU: usize>: Link {
     /// if nothing is there; `f` sees every item in order. Returns the items taken.
     fn next_batch(&mut self, timeout: Duration, f: &mut dyn FnMut(Item<NX, NU>)) -> Result<usize>;
     /// Tell the plant how far the analysis is.
-    fn send_report(&mut self, r: &Report) -> Result<()>;
+    fn send_progress(&mut self, analyzed: u64) -> Result<()>;
 }
 
 impl<const NX: usize, const NU: usize> Link for PlantPorts<NX, NU> {
@@ -193,9 +194,8 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for AnalyzerPorts<NX
         drain(self)
     }
 
-    fn send_report(&mut self, r: &Report) -> Result<()> {
-        self.publish_report(r)?;
-        let _ = self.notify_report();
+    fn send_progress(&mut self, analyzed: u64) -> Result<()> {
+        self.end_batch(analyzed)?;
         Ok(())
     }
 }

@@ -30,7 +30,7 @@ use refspread::transport::{
     AnalyzerPorts, ControllerPorts, Limits, LoopCpu, Pacing, PlantPorts, Role, Run, TransportError,
     pin_or_say, process_usage, set_timer_slack_ns, set_wait_spin_us, stop_requested, wait_until_ns,
 };
-use refspread::wire::{Command, Report, SCHEMA_VERSION, StateSample, flags, monotonic_ns, phase};
+use refspread::wire::{Command, StateSample, flags, monotonic_ns, phase};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -58,9 +58,10 @@ pub struct RingNodeArgs {
     /// Realtime: spin the last this many microseconds before each deadline.
     #[arg(long, default_value_t = 100.0)]
     pub spin_us: f64,
-    /// Spin budget of every event wait [us] (0: block at once).
-    #[arg(long, default_value_t = 0.0)]
-    pub wait_spin_us: f64,
+    /// Spin budget of every event wait [us] (0: block at once; default: the pacing's,
+    /// `Pacing::default_wait_spin_us`, as the pipeline's plant and controller).
+    #[arg(long)]
+    pub wait_spin_us: Option<f64>,
     /// Pin to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
@@ -150,8 +151,6 @@ fn silent(what: &str, args: &RingNodeArgs) -> CliError {
 /// `refspread latency-node`.
 pub fn main(args: &RingNodeArgs) -> Result<(), CliError> {
     refspread::transport::init();
-    set_wait_spin_us(args.wait_spin_us);
-    pin_or_say("latency-node", args.cpu);
     let role = match args.role.as_str() {
         "plant" => Role::Plant,
         "controller" => Role::Controller,
@@ -162,6 +161,11 @@ pub fn main(args: &RingNodeArgs) -> Result<(), CliError> {
             )));
         }
     };
+    set_wait_spin_us(
+        args.wait_spin_us
+            .unwrap_or(args.pacing.default_wait_spin_us(role)),
+    );
+    pin_or_say("latency-node", args.cpu);
     with_payload_of(&args.bundle, Node { args, role })
 }
 
@@ -458,13 +462,10 @@ fn analyzer<const NX: usize, const NU: usize>(
             }
             Item::Command(_) => r.commands += 1,
         })?;
-        // The last report also tells the plant it may go (it waits for it, bounded).
+        // The last progress message also tells the plant it may go (it waits for it, bounded).
         if n > 0 {
             loop_cpu.open();
-            link.send_report(&Report {
-                analyzed: r.samples,
-                ..report_zero()
-            })?;
+            link.send_progress(r.samples)?;
             quiet = Instant::now();
         } else if quiet.elapsed().as_secs_f64() > args.connect_timeout {
             return Err(silent("no sample from the plant", args));
@@ -478,19 +479,4 @@ fn analyzer<const NX: usize, const NU: usize>(
         .unwrap_or(r.samples * size_of::<StateSample<NX, NU>>() as u64);
     (r.cpu_s, r.max_rss_kib) = process_usage();
     Ok(r)
-}
-
-fn report_zero() -> Report {
-    Report {
-        schema: SCHEMA_VERSION,
-        mode: 0,
-        tick: 0,
-        t: 0.0,
-        e_r: 0.0,
-        e_euclid: 0.0,
-        eps_z: 0.0,
-        prediction_error: 0.0,
-        round_trip_ns: 0,
-        analyzed: 0,
-    }
 }

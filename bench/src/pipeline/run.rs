@@ -95,12 +95,16 @@ pub struct ProcessArgs {
     /// on the clock (capped at a quarter period; 0: sleep only).
     #[arg(long, default_value_t = 100.0)]
     pub spin_us: f64,
-    /// Plant and controller: poll the event for up to this many microseconds before blocking
-    /// on it (bounded spin-then-block; 0: block at once). Measured with `refspread latency`
-    /// (BENCHMARKS.md): 0 is best at 1 kHz; at 10 kHz realtime 50 cuts late ticks from
-    /// about 45 % to about 12 %, for about 1 s of CPU per 3 s.
-    #[arg(long, default_value_t = crate::latency::DEFAULT_WAIT_SPIN_US)]
-    pub wait_spin_us: f64,
+    /// Plant and controller: poll the event, yielding between polls, for up to this many
+    /// microseconds before blocking on it (bounded spin-then-block; 0: block at once).
+    /// Default: the plant 20, the controller 20 in lockstep and 0 in realtime: a waiter
+    /// whose answer is being computed on its CPU hands the CPU to its peer without a sleep
+    /// and wake-up (`--max` round trip p90 16 -> 10 us, and less CPU); the realtime
+    /// controller's next sample is a period away. At 10 kHz realtime 50 for both cuts late
+    /// ticks from about 45 % to about 12 %, for about 1 s of CPU per 3 s. Measured with
+    /// `refspread latency` (BENCHMARKS.md).
+    #[arg(long, value_name = "US")]
+    pub wait_spin_us: Option<f64>,
     /// Run every process with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an
     /// RLIMIT_RTPRIO; refused with exit code 2 when not permitted).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=99))]
@@ -112,16 +116,24 @@ impl ProcessArgs {
     /// starts) to SCHED_FIFO if asked, and return the CPU of plant,
     /// controller and analyzer.
     pub fn apply(&self) -> Result<[Option<usize>; 3], CliError> {
-        if !(self.wait_spin_us.is_finite() && (0.0..=1e6).contains(&self.wait_spin_us)) {
+        if let Some(us) = self.wait_spin_us
+            && !(us.is_finite() && (0.0..=1e6).contains(&us))
+        {
             return Err(CliError::bad(format!(
-                "--wait-spin-us {}: must be in [0, 1e6] microseconds",
-                self.wait_spin_us
+                "--wait-spin-us {us}: must be in [0, 1e6] microseconds"
             )));
         }
         if let Some(p) = self.rt_priority {
             crate::latency::set_rt_priority(p)?;
         }
         placement(&self.pin)
+    }
+
+    /// `role`'s spin budget [us]: `--wait-spin-us`, or its default under
+    /// `pacing` ([`Pacing::default_wait_spin_us`]).
+    pub fn wait_spin_us(&self, role: Role, pacing: Pacing) -> f64 {
+        self.wait_spin_us
+            .unwrap_or(pacing.default_wait_spin_us(role))
     }
 }
 
@@ -187,7 +199,7 @@ pub(crate) fn role_command(
     c.arg("--out").arg(out);
     if role != Role::Analyzer {
         c.arg("--wait-spin-us")
-            .arg(args.process.wait_spin_us.to_string());
+            .arg(args.process.wait_spin_us(role, args.pacing).to_string());
     }
     if role == Role::Plant {
         c.arg("--pacing")

@@ -155,7 +155,7 @@ where
             process: ProcessArgs {
                 pin: "auto".into(),
                 spin_us: 0.0,
-                wait_spin_us: 0.0,
+                wait_spin_us: None,
                 rt_priority: None,
             },
             connect_timeout: 30.0,

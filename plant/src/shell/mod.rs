@@ -99,10 +99,11 @@ pub struct PlantArgs {
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
-    /// Poll the event for up to this many microseconds before blocking on it (bounded
-    /// spin-then-block; 0: block at once).
-    #[arg(long, default_value_t = 0.0)]
-    pub wait_spin_us: f64,
+    /// Poll the event (yielding between polls) for up to this many microseconds before
+    /// blocking on it (bounded spin-then-block; 0: block at once). Default: 20
+    /// (`Pacing::default_wait_spin_us`).
+    #[arg(long, value_name = "US")]
+    pub wait_spin_us: Option<f64>,
     /// Print nothing on success.
     #[arg(long)]
     pub quiet: bool,
@@ -121,7 +122,10 @@ pub struct PlantArgs {
 /// Run the plant process; the report is also written to `plant.json`.
 pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     refspread::transport::init();
-    refspread::transport::set_wait_spin_us(args.wait_spin_us);
+    refspread::transport::set_wait_spin_us(
+        args.wait_spin_us
+            .unwrap_or(args.pacing.default_wait_spin_us(Role::Plant)),
+    );
     pin_or_say("plant", args.cpu);
     let run = Run::new(&args.run_id)?;
     let out = args
@@ -352,6 +356,7 @@ where
         digest: format!("{:016x}", lp.c.digest),
         cpu_s: process_usage().0,
         loop_cpu_s: loop_cpu.seconds(),
+        wait_spin_us: refspread::transport::wait_spin_ns() as f64 / 1e3,
         max_rss_kib: process_usage().1,
         allocations_per_tick: allocs,
         bundle: bundle.path().to_owned(),

@@ -99,6 +99,8 @@ pub struct PlantReport {
     ///
     /// [`LoopCpu`]: refspread::transport::LoopCpu
     pub loop_cpu_s: f64,
+    /// The spin budget of its event waits [us] (`--wait-spin-us`, or the pacing's default).
+    pub wait_spin_us: f64,
     /// Peak resident set of the process [KiB].
     pub max_rss_kib: u64,
     /// Heap allocations per tick of the tick loop from episode 2 on; null

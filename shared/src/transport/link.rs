@@ -34,7 +34,7 @@ pub trait PlantLink<const NX: usize, const NU: usize> {
     fn receive_command(&self) -> Result<Option<Command<NX, NU>>>;
     /// Wait for a command, at most `timeout`.
     fn wait_command(&self, timeout: Duration) -> Result<Wake>;
-    /// Drain the analyzer's reports; the largest [`Report::analyzed`], if any came.
+    /// Drain the analyzer's progress messages; the largest (samples it has taken), if any came.
     fn analyzer_progress(&self) -> Result<Option<u64>>;
     /// Wait for the analyzer's batch notification.
     fn wait_analyzer(&self, timeout: Duration) -> Result<Wake>;
@@ -58,10 +58,11 @@ pub trait AnalyzerLink<const NX: usize, const NU: usize> {
     fn receive_state(&self) -> Result<Option<StateSample<NX, NU>>>;
     /// The next command, if one is queued.
     fn receive_command(&self) -> Result<Option<Command<NX, NU>>>;
-    /// Publish a report.
+    /// Publish a tick's report for live viewers (none may be there).
     fn publish_report(&self, r: &Report) -> Result<usize>;
-    /// Wake report readers after a batch.
-    fn notify_report(&self) -> Result<usize>;
+    /// After a batch: publish the progress (`analyzed`, samples taken so far)
+    /// for the plant's flow control, and wake its readers.
+    fn end_batch(&self, analyzed: u64) -> Result<usize>;
     /// Wait for the plant's batch, at most `timeout`.
     fn wait_batch(&self, timeout: Duration) -> Result<Wake>;
 }

@@ -67,7 +67,7 @@ pub use link::{
 pub use loop_cpu::{LoopCpu, process_cpu_s};
 pub use plain::{Plain, bytes_of, from_bytes};
 pub use ports::{
-    AnalyzerPorts, Connections, ControllerPorts, Limits, Pacing, PlantPorts, Wake,
+    AnalyzerPorts, Connections, ControllerPorts, Limits, Pacing, PlantPorts, ViewerPorts, Wake,
     set_wait_spin_us, wait_on, wait_spin_ns,
 };
 pub use run::{

@@ -17,6 +17,8 @@ unsafe impl<const NX: usize, const NU: usize> Plain for Command<NX, NU> {}
 unsafe impl Plain for Report {}
 // SAFETY: as above.
 unsafe impl Plain for Hello {}
+// SAFETY: an integer (the analyzer's progress message).
+unsafe impl Plain for u64 {}
 
 /// The bytes of `v`.
 pub fn bytes_of<T: Plain>(v: &T) -> &[u8] {

@@ -4,11 +4,12 @@
 //! |---|---|---|---|
 //! | `state` | pub-sub [`StateSample`] | plant | controller (buffer 8), analyzer (buffer [`Limits::analyzer_buffer`]) |
 //! | `command` | pub-sub [`Command`] | controller | plant (buffer 8), analyzer (buffer [`Limits::analyzer_buffer`]) |
-//! | `report` | pub-sub [`Report`] | analyzer | plant (lockstep flow control), optional live viewers |
+//! | `report` | pub-sub [`Report`] | analyzer, every tick while a viewer is subscribed | optional live viewers |
+//! | `progress` | pub-sub `u64` (samples taken) | analyzer, after each batch | plant (lockstep flow control) |
 //! | `state` | event | plant, every tick | controller |
 //! | `command` | event | controller, every command | plant |
 //! | `analyzer` | event | plant, every [`Limits::wake_every`] ticks and at the last | analyzer |
-//! | `report` | event | analyzer, after each batch | plant, optional live viewers |
+//! | `report` | event | analyzer, after each batch (with its `progress`) | plant, optional live viewers |
 //!
 //! Settings, the same in every process (an opener asking for more than the
 //! creator allowed fails, so they are derived from the plant's Hello):
@@ -25,7 +26,7 @@
 //! waking it on every tick cost 20-48 % CPU and shifted the loop's median.
 
 use super::link::{AnalyzerLink, ControllerLink, PlantLink};
-use super::run::Run;
+use super::run::{Role, Run};
 use super::service::Ipc;
 use super::{Result, TransportError, stop_requested};
 use crate::wire::{Command, Report, StateSample};
@@ -64,6 +65,25 @@ impl Pacing {
         [Pacing::Lockstep, Pacing::Realtime]
             .into_iter()
             .find(|p| p.wire() == v)
+    }
+
+    /// The spin budget of [`set_wait_spin_us`] for `role` when its
+    /// `--wait-spin-us` is not given [us]: 20 for a wait whose answer is
+    /// being computed on its own CPU, 0 (block at once) for the others.
+    /// Under `--pin auto` plant and controller share a CPU, and a waiter that
+    /// polls and yields hands it to its peer without a futex sleep and
+    /// wake-up. The plant's command wait is always such a wait, the
+    /// controller's sample wait only in lockstep (in realtime the next sample
+    /// is a period away, and spinning for it cost the controller 20 us of CPU
+    /// per tick at 1 kHz); the analyzer, on its own CPU, blocks. Measured
+    /// (BENCHMARKS.md, session H): `--max` round trip p90 16 -> 10 us, p99
+    /// ~21 -> ~19 us and less CPU per round trip; at 1 kHz the controller's
+    /// CPU per round trip 15 -> 12 us. Budgets of 5 to 50 us gave the same.
+    pub fn default_wait_spin_us(self, role: Role) -> f64 {
+        match (role, self) {
+            (Role::Plant, _) | (Role::Controller, Pacing::Lockstep) => 20.0,
+            (Role::Controller, Pacing::Realtime) | (Role::Analyzer, _) => 0.0,
+        }
     }
 
     /// `"lockstep"` or `"realtime"`.
@@ -113,7 +133,8 @@ pub struct Limits {
 }
 
 /// Longest lockstep buffer (2 MiB of samples per reader); longer lockstep
-/// runs are paced by the plant on the analyzer's progress ([`Report::analyzed`]).
+/// runs are paced by the plant on the analyzer's progress (the `progress`
+/// stream: the samples it has taken).
 const LOCKSTEP_BUFFER_MAX: usize = 8192;
 
 impl Limits {
@@ -364,6 +385,7 @@ pub struct Services<const NX: usize, const NU: usize> {
     state: PubSub<StateSample<NX, NU>>,
     command: PubSub<Command<NX, NU>>,
     report: PubSub<Report>,
+    progress: PubSub<u64>,
     state_ev: EventService,
     command_ev: EventService,
     analyzer_ev: EventService,
@@ -378,6 +400,7 @@ impl<const NX: usize, const NU: usize> Services<NX, NU> {
             state: pubsub(node, run, "state", b)?,
             command: pubsub(node, run, "command", b)?,
             report: pubsub(node, run, "report", b)?,
+            progress: pubsub(node, run, "progress", b)?,
             state_ev: event_service(node, run, "state")?,
             command_ev: event_service(node, run, "command")?,
             analyzer_ev: event_service(node, run, "analyzer")?,
@@ -394,7 +417,7 @@ impl<const NX: usize, const NU: usize> Services<NX, NU> {
             state_listeners: self.state_ev.dynamic_config().number_of_listeners(),
             command_notifiers: self.command_ev.dynamic_config().number_of_notifiers(),
             analyzer_listeners: self.analyzer_ev.dynamic_config().number_of_listeners(),
-            report_publishers: self.report.dynamic_config().number_of_publishers(),
+            progress_publishers: self.progress.dynamic_config().number_of_publishers(),
         }
     }
 }
@@ -414,8 +437,8 @@ pub struct Connections {
     pub command_notifiers: usize,
     /// Listeners of the `analyzer` event (analyzer).
     pub analyzer_listeners: usize,
-    /// Publishers of `report` (analyzer).
-    pub report_publishers: usize,
+    /// Publishers of `progress` (analyzer).
+    pub progress_publishers: usize,
 }
 
 impl Connections {
@@ -440,8 +463,8 @@ impl Connections {
         if self.analyzer_listeners < 1 {
             m.push("analyzer listener (analyzer)");
         }
-        if self.report_publishers < 1 {
-            m.push("report publisher (analyzer)");
+        if self.progress_publishers < 1 {
+            m.push("progress publisher (analyzer)");
         }
         m
     }
@@ -455,7 +478,7 @@ pub struct PlantPorts<const NX: usize, const NU: usize> {
     to_controller: Notifier<Ipc>,
     to_analyzer: Notifier<Ipc>,
     from_controller: Listener<Ipc>,
-    reports: Subscriber<Ipc, Report, ()>,
+    progress: Subscriber<Ipc, u64, ()>,
     from_analyzer: Listener<Ipc>,
 }
 
@@ -469,7 +492,7 @@ impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
             to_controller: notifier(&services.state_ev, "state event")?,
             to_analyzer: notifier(&services.analyzer_ev, "analyzer event")?,
             from_controller: listener(&services.command_ev, "command event")?,
-            reports: subscriber(&services.report, limits.analyzer_buffer, "report")?,
+            progress: subscriber(&services.progress, limits.analyzer_buffer, "progress")?,
             from_analyzer: listener(&services.report_ev, "report event")?,
             services,
         })
@@ -480,12 +503,12 @@ impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
         self.services.connections()
     }
 
-    /// Drain the analyzer's reports; returns the largest
-    /// [`Report::analyzed`] among them (its progress), if any came.
+    /// Drain the analyzer's `progress` (one per batch); returns the largest
+    /// (the samples it has taken), if any came.
     pub fn analyzer_progress(&self) -> Result<Option<u64>> {
         let mut best = None;
-        while let Some(r) = take(&self.reports, "report")? {
-            best = Some(best.unwrap_or(0).max(r.analyzed));
+        while let Some(a) = take(&self.progress, "progress")? {
+            best = Some(best.unwrap_or(0).max(a));
         }
         Ok(best)
     }
@@ -577,6 +600,7 @@ pub struct AnalyzerPorts<const NX: usize, const NU: usize> {
     state: Subscriber<Ipc, StateSample<NX, NU>, ()>,
     command: Subscriber<Ipc, Command<NX, NU>, ()>,
     report: Publisher<Ipc, Report, ()>,
+    progress: Publisher<Ipc, u64, ()>,
     report_ev: Notifier<Ipc>,
     from_plant: Listener<Ipc>,
 }
@@ -589,6 +613,7 @@ impl<const NX: usize, const NU: usize> AnalyzerPorts<NX, NU> {
             state: subscriber(&services.state, limits.analyzer_buffer, "state")?,
             command: subscriber(&services.command, limits.analyzer_buffer, "command")?,
             report: publisher(&services.report, "report")?,
+            progress: publisher(&services.progress, "progress")?,
             report_ev: notifier(&services.report_ev, "report event")?,
             from_plant: listener(&services.analyzer_ev, "analyzer event")?,
             services,
@@ -610,19 +635,54 @@ impl<const NX: usize, const NU: usize> AnalyzerPorts<NX, NU> {
         take(&self.command, "command")
     }
 
-    /// Publish a report (zero-copy).
+    /// Publish a report (zero-copy) if a viewer is subscribed; returns the
+    /// readers it reached (0, without a loan, when none is: the plant reads
+    /// `progress`, and a report no one reads cost a loan and a send per tick).
     pub fn publish_report(&self, r: &Report) -> Result<usize> {
+        if self
+            .services
+            .report
+            .dynamic_config()
+            .number_of_subscribers()
+            == 0
+        {
+            return Ok(0);
+        }
         publish(&self.report, *r, "report")
     }
 
-    /// Wake report readers after a batch.
-    pub fn notify_report(&self) -> Result<usize> {
+    /// After a batch: publish the progress (`analyzed`, the samples taken so
+    /// far) and wake its readers; returns the listeners reached.
+    pub fn end_batch(&self, analyzed: u64) -> Result<usize> {
+        publish(&self.progress, analyzed, "progress")?;
         notify(&self.report_ev, "report event")
     }
 
     /// Wait for the plant's batch notification.
     pub fn wait_batch(&self, timeout: Duration) -> Result<Wake> {
         wait_on(&self.from_plant, timeout, "analyzer event")
+    }
+}
+
+/// A live viewer's port: the analyzer's per-tick [`Report`]s, which it
+/// publishes only while a viewer is subscribed ([`AnalyzerPorts::publish_report`]).
+pub struct ViewerPorts {
+    reports: Subscriber<Ipc, Report, ()>,
+}
+
+impl ViewerPorts {
+    /// Subscribe to `run`'s reports, keeping up to `buffer` unread ones (a
+    /// full buffer drops the newest for this viewer only).
+    pub fn open(node: &Node<Ipc>, run: &Run, limits: &Limits, buffer: usize) -> Result<Self> {
+        let service = pubsub::<Report>(node, run, "report", limits.analyzer_buffer)?;
+        Ok(Self {
+            reports: subscriber(&service, buffer, "report")?,
+        })
+    }
+
+    /// The next report, if one is queued.
+    pub fn receive_report(&self) -> Result<Option<Report>> {
+        take(&self.reports, "report")
     }
 }
 
@@ -678,8 +738,8 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for AnalyzerPorts<NX
     fn publish_report(&self, r: &Report) -> Result<usize> {
         AnalyzerPorts::publish_report(self, r)
     }
-    fn notify_report(&self) -> Result<usize> {
-        AnalyzerPorts::notify_report(self)
+    fn end_batch(&self, analyzed: u64) -> Result<usize> {
+        AnalyzerPorts::end_batch(self, analyzed)
     }
     fn wait_batch(&self, timeout: Duration) -> Result<Wake> {
         AnalyzerPorts::wait_batch(self, timeout)

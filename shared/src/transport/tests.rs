@@ -1,5 +1,5 @@
 use super::*;
-use crate::wire::{Command, Hello, SCHEMA_VERSION, StateSample, hello_state, phase};
+use crate::wire::{Command, Hello, Report, SCHEMA_VERSION, StateSample, hello_state, phase};
 use std::time::Duration;
 
 fn unique(tag: &str) -> String {
@@ -222,6 +222,66 @@ fn samples_and_commands_cross_between_nodes_and_the_runs_files_then_go_away() {
     assert_eq!(run.peer(Role::Controller), PeerState::Absent);
     assert!(run.remove_files_if_unused());
     assert!(run_files(&id).is_empty(), "{:?}", run_files(&id));
+}
+
+#[test]
+fn the_plant_paces_on_the_progress_of_each_batch_and_reports_go_to_viewers_only() {
+    let (_files, id) = Files::fresh("progress");
+    let run = Run::new(&id).unwrap();
+    let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
+    let np = run.node(Role::Plant).unwrap();
+    let na = run.node(Role::Analyzer).unwrap();
+    let plant = PlantPorts::<8, 3>::open(&np, &run, &limits).unwrap();
+    assert!(
+        plant
+            .connections()
+            .missing_for_plant()
+            .contains(&"progress publisher (analyzer)")
+    );
+    let an = AnalyzerPorts::<8, 3>::open(&na, &run, &limits).unwrap();
+    assert!(
+        !plant
+            .connections()
+            .missing_for_plant()
+            .contains(&"progress publisher (analyzer)")
+    );
+    let report = |tick: u64| Report {
+        schema: SCHEMA_VERSION,
+        mode: 3,
+        tick,
+        t: tick as f64 * 1e-3,
+        e_r: 0.25,
+        e_euclid: 0.5,
+        eps_z: 0.125,
+        prediction_error: 0.0,
+        round_trip_ns: 9000,
+        analyzed: tick + 1,
+    };
+    // No viewer: a report reaches no one, and the plant (which reads
+    // progress, not reports) sees nothing until the batch ends.
+    assert_eq!(an.publish_report(&report(0)).unwrap(), 0);
+    assert_eq!(plant.analyzer_progress().unwrap(), None);
+    let nv = run.node(Role::Analyzer).unwrap();
+    let viewer = ViewerPorts::open(&nv, &run, &limits, 16).unwrap();
+    assert_eq!(an.publish_report(&report(1)).unwrap(), 1);
+    assert_eq!(an.publish_report(&report(2)).unwrap(), 1);
+    assert_eq!(viewer.receive_report().unwrap(), Some(report(1)));
+    assert_eq!(viewer.receive_report().unwrap(), Some(report(2)));
+    assert_eq!(viewer.receive_report().unwrap(), None);
+    // Two batches: one progress message each, the plant takes the largest.
+    assert_eq!(an.end_batch(2).unwrap(), 1);
+    assert_eq!(an.end_batch(3).unwrap(), 1);
+    assert_eq!(
+        plant.wait_analyzer(Duration::from_secs(5)).unwrap(),
+        Wake::Notified
+    );
+    assert_eq!(plant.analyzer_progress().unwrap(), Some(3));
+    assert_eq!(plant.analyzer_progress().unwrap(), None, "drained");
+    assert_eq!(
+        viewer.receive_report().unwrap(),
+        None,
+        "progress is not a report"
+    );
 }
 
 fn handshake_thread(

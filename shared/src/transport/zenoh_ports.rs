@@ -5,7 +5,8 @@
 //! |---|---|---|
 //! | `z/state` | plant | controller, analyzer |
 //! | `z/command` | controller | plant, analyzer |
-//! | `z/report` | analyzer | plant (lockstep flow control) |
+//! | `z/report` | analyzer, every tick | optional live viewers |
+//! | `z/progress` | analyzer, after each batch | plant (lockstep flow control) |
 //! | `z/hello` | everyone | everyone |
 //! | `alive/<role>/<pid>` | a liveliness token per process | everyone |
 //!
@@ -45,7 +46,7 @@ fn read<T: Plain>(b: &[u8]) -> Option<T> {
 
 const STATE: u8 = 0;
 const COMMAND: u8 = 1;
-const REPORT: u8 = 2;
+const PROGRESS: u8 = 2;
 const HELLO: u8 = 3;
 
 /// Longest a sample waits at the analyzer for the command before it.
@@ -256,7 +257,10 @@ impl ZenohEndpoint {
         Ok(ZenohPlantPorts {
             inbox: Mailbox::open(
                 &self.session,
-                &[(self.key("command"), COMMAND), (self.key("report"), REPORT)],
+                &[
+                    (self.key("command"), COMMAND),
+                    (self.key("progress"), PROGRESS),
+                ],
             )?,
             state: if realtime {
                 self.session.dropping_publisher(&state)?
@@ -293,6 +297,7 @@ impl ZenohEndpoint {
             )?
             .ordering_commands(size_of::<Command<NX, NU>>()),
             report: self.session.publisher(&self.key("report"))?,
+            progress: self.session.publisher(&self.key("progress"))?,
             session: self.session.clone(),
             _payload: std::marker::PhantomData,
         })
@@ -397,14 +402,15 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for ZenohPlantPorts<NX,
 
     fn analyzer_progress(&self) -> Result<Option<u64>> {
         let mut best = None;
-        while let Some(r) = take::<Report>(&self.inbox, REPORT) {
-            best = Some(best.unwrap_or(0).max(r.analyzed));
+        while let Some(a) = take::<u64>(&self.inbox, PROGRESS) {
+            best = Some(best.unwrap_or(0).max(a));
         }
         Ok(best)
     }
 
     fn wait_analyzer(&self, timeout: Duration) -> Result<Wake> {
-        self.inbox.wait(timeout, timeout, || self.inbox.has(REPORT))
+        self.inbox
+            .wait(timeout, timeout, || self.inbox.has(PROGRESS))
     }
 }
 
@@ -489,6 +495,7 @@ impl CommandOrder {
 pub struct ZenohAnalyzerPorts<const NX: usize, const NU: usize> {
     session: Rc<ZenohSession>,
     report: ZenohPublisher,
+    progress: ZenohPublisher,
     inbox: Mailbox,
     _payload: std::marker::PhantomData<Command<NX, NU>>,
 }
@@ -527,7 +534,8 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for ZenohAnalyzerPor
         Ok(1)
     }
 
-    fn notify_report(&self) -> Result<usize> {
+    fn end_batch(&self, analyzed: u64) -> Result<usize> {
+        self.session.put(&self.progress, bytes_of(&analyzed))?;
         Ok(1)
     }
 

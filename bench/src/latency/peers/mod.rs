@@ -13,10 +13,10 @@
 //! | command k | controller -> plant | one `Command<NX, NU>`, as is |
 //! | sample batch | plant -> analyzer, every [`Limits::wake_every`] ticks and at the last | 8-byte header (`S`, count), then the samples |
 //! | command batch | controller -> analyzer, every `wake_every` commands and at the end | 8-byte header (`C`, count), then the commands |
-//! | report | analyzer -> plant, after each batch | one [`Report`] (its progress, for lockstep flow control) |
+//! | progress | analyzer -> plant, after each batch | the samples it has taken, a `u64` (for lockstep flow control) |
 //!
-//! The plant tells a command from a report by its length (they differ for
-//! every system; checked when the link opens).
+//! The plant tells a command from a progress message by its length (a
+//! command is longer than 8 bytes for every system).
 
 mod socket;
 mod zenoh;
@@ -27,7 +27,7 @@ pub use zenoh::ZenohWire;
 use super::link::{AnalyzerLink, ControllerLink, Item, Link, PlantLink, Result};
 use crate::error::CliError;
 use refspread::transport::{Limits, Plain, Role, bytes_of, from_bytes, run_root};
-use refspread::wire::{Command, Report, StateSample};
+use refspread::wire::{Command, StateSample};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -238,7 +238,7 @@ pub struct WireLink<const NX: usize, const NU: usize> {
     buf: Vec<u8>,
     /// Plant: samples for the analyzer; controller: commands for it.
     batch: Batch,
-    /// Plant: commands that came while it looked for reports.
+    /// Plant: commands that came while it looked for progress messages.
     commands: VecDeque<Command<NX, NU>>,
     /// Plant: the analyzer's progress.
     progress: Option<u64>,
@@ -257,11 +257,6 @@ impl<const NX: usize, const NU: usize> WireLink<NX, NU> {
         limits: &Limits,
         timeout: Duration,
     ) -> Result<Self> {
-        if size_of::<Command<NX, NU>>() == size_of::<Report>() {
-            return Err(CliError::internal(
-                "latency: a command is as long as a report; the plant could not tell them apart",
-            ));
-        }
         let dir = address_dir(run_id)?;
         let wire: Box<dyn Wire> = match transport {
             Transport::Uds | Transport::Udp => Box::new(SocketWire::open(transport, role, &dir)?),
@@ -294,7 +289,7 @@ impl<const NX: usize, const NU: usize> WireLink<NX, NU> {
         })
     }
 
-    /// Plant: take one message (command or report) within `wait`; false if none came.
+    /// Plant: take one message (command or progress) within `wait`; false if none came.
     fn take_plant_message(&mut self, wait: Wait) -> Result<bool> {
         let Some(n) = self.wire.recv(&mut self.buf, wait)? else {
             return Ok(false);
@@ -303,9 +298,9 @@ impl<const NX: usize, const NU: usize> WireLink<NX, NU> {
         if n == size_of::<Command<NX, NU>>() {
             // Its bytes count when the plant takes it (`next_command`).
             self.commands.push_back(read(m));
-        } else if n == size_of::<Report>() {
-            let r: Report = read(m);
-            self.progress = Some(self.progress.unwrap_or(0).max(r.analyzed));
+        } else if n == size_of::<u64>() {
+            let a: u64 = read(m);
+            self.progress = Some(self.progress.unwrap_or(0).max(a));
         }
         Ok(true)
     }
@@ -467,11 +462,11 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for WireLink<NX, NU>
         Ok(count)
     }
 
-    fn send_report(&mut self, r: &Report) -> Result<()> {
-        // The plant ends at its last sample without waiting for reports, so
-        // a report of a batch before the last may find it gone; the iceoryx2
-        // ring likewise ignores a report notification that reaches no one.
-        let _lost_if_refused = self.wire.send(Role::Plant, bytes_of(r))?;
+    fn send_progress(&mut self, analyzed: u64) -> Result<()> {
+        // The plant may have ended (it waits, bounded, only for the last
+        // batch's), so a progress message may find it gone; the iceoryx2
+        // ring likewise ignores a notification that reaches no one.
+        let _lost_if_refused = self.wire.send(Role::Plant, bytes_of(&analyzed))?;
         Ok(())
     }
 }
