@@ -17,6 +17,8 @@
 //! same bytes iceoryx2 moves.
 
 use super::{Result, TransportError};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::Duration;
 use zenoh::Wait;
@@ -189,7 +191,26 @@ impl ZenohSession {
         Ok(ZenohPublisher {
             key: key.to_owned(),
             publisher,
+            readers: None,
         })
+    }
+
+    /// A reliable publisher on `key` that knows whether any subscriber of
+    /// it is there without asking zenoh per message
+    /// ([`ZenohPublisher::has_readers`]): a matching listener on zenoh's
+    /// thread keeps the answer.
+    pub fn watched_publisher(&self, key: &str) -> Result<ZenohPublisher> {
+        let mut p = self.publisher(key)?;
+        let readers = Arc::new(AtomicBool::new(false));
+        let flag = readers.clone();
+        p.publisher
+            .matching_listener()
+            .callback(move |status| flag.store(status.matching(), Ordering::Relaxed))
+            .background()
+            .wait()
+            .map_err(zenoh_error(key))?;
+        p.readers = Some(readers);
+        Ok(p)
     }
 
     /// The next message of the inbox, waiting at most `wait` (`None`: not at all).
@@ -224,9 +245,19 @@ impl ZenohSession {
 pub struct ZenohPublisher {
     key: String,
     publisher: zenoh::pubsub::Publisher<'static>,
+    /// Whether a subscriber is there ([`ZenohSession::watched_publisher`]).
+    readers: Option<Arc<AtomicBool>>,
 }
 
 impl ZenohPublisher {
+    /// A watched publisher: has a subscriber of its key been seen (and not
+    /// gone)? Any other: true (it does not know, so it sends).
+    pub fn has_readers(&self) -> bool {
+        self.readers
+            .as_ref()
+            .is_none_or(|r| r.load(Ordering::Relaxed))
+    }
+
     /// True once a subscriber of the key is known (a message would reach it).
     pub fn matched(&self) -> Result<bool> {
         self.publisher
@@ -234,5 +265,39 @@ impl ZenohPublisher {
             .wait()
             .map(|s| s.matching())
             .map_err(zenoh_error(&self.key))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_watched_publisher_knows_when_a_subscriber_of_its_key_comes() {
+        let s = ZenohSession::open(&ZenohConfig {
+            listen: vec![],
+            connect: vec![],
+            shm: false,
+        })
+        .unwrap();
+        let key = format!("refspread/u{}-watch/z/report", std::process::id());
+        let watched = s.watched_publisher(&key).unwrap();
+        let plain = s.publisher(&key).unwrap();
+        assert!(!watched.has_readers(), "no subscriber yet");
+        assert!(plain.has_readers(), "an unwatched publisher always sends");
+        s.subscribe(&key).unwrap();
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        while !watched.has_readers() {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the subscriber was not seen within 5 s"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        s.put(&watched, b"report").unwrap();
+        assert_eq!(
+            s.recv(Some(Duration::from_secs(5))).as_deref(),
+            Some(&b"report"[..])
+        );
     }
 }

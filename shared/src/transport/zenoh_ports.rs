@@ -5,7 +5,7 @@
 //! |---|---|---|
 //! | `z/state` | plant | controller, analyzer |
 //! | `z/command` | controller | plant, analyzer |
-//! | `z/report` | analyzer, every tick | optional live viewers |
+//! | `z/report` | analyzer, every tick while a viewer subscribes | optional live viewers |
 //! | `z/progress` | analyzer, after each batch | plant (lockstep flow control) |
 //! | `z/hello` | everyone | everyone |
 //! | `alive/<role>/<pid>` | a liveliness token per process | everyone |
@@ -296,7 +296,7 @@ impl ZenohEndpoint {
                 &[(self.key("state"), STATE), (self.key("command"), COMMAND)],
             )?
             .ordering_commands(size_of::<Command<NX, NU>>()),
-            report: self.session.publisher(&self.key("report"))?,
+            report: self.session.watched_publisher(&self.key("report"))?,
             progress: self.session.publisher(&self.key("progress"))?,
             session: self.session.clone(),
             _payload: std::marker::PhantomData,
@@ -530,6 +530,10 @@ impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for ZenohAnalyzerPor
     }
 
     fn publish_report(&self, r: &Report) -> Result<usize> {
+        // As over iceoryx2: a report goes out only while a viewer is there.
+        if !self.report.has_readers() {
+            return Ok(0);
+        }
         self.session.put(&self.report, bytes_of(r))?;
         Ok(1)
     }
