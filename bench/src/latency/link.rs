@@ -2,7 +2,10 @@
 //! and analyzer loop ([`super::ring`]) measures every system of `refspread
 //! latency` with the same pacing, counting and flow control: the pipeline's
 //! iceoryx2 port sets (the `raw_ring` row, implemented here) and the peers
-//! (Unix and UDP sockets, zenoh: [`super::peers`]).
+//! (Unix and UDP sockets, zenoh: [`super::peers`]). The traits are named
+//! `Ring*` to keep them apart from the pipeline's port traits
+//! (`refspread::transport::{PlantLink, ControllerLink, AnalyzerLink}`), which
+//! the raw ring's port sets implement too.
 //!
 //! The topology is the pipeline's: sample k goes plant -> controller, command
 //! k controller -> plant, and the analyzer is fed both streams in batches
@@ -19,7 +22,7 @@ use std::time::Duration;
 pub type Result<T> = std::result::Result<T, CliError>;
 
 /// What every node's link has.
-pub trait Link {
+pub trait NodeLink {
     /// The peers (or ports) this node still lacks before it may send (empty: connected).
     fn missing(&mut self) -> Result<Vec<String>>;
     /// Bytes of the samples or commands this node has taken off the wire, or
@@ -31,7 +34,7 @@ pub trait Link {
 }
 
 /// The plant's side of the ring.
-pub trait PlantLink<const NX: usize, const NU: usize>: Link {
+pub trait RingPlant<const NX: usize, const NU: usize>: NodeLink {
     /// Send sample `s` to the controller.
     fn send_sample(&mut self, s: &StateSample<NX, NU>) -> Result<()>;
     /// Give the analyzer sample `s` (sent before, once its command came, as
@@ -60,7 +63,7 @@ pub trait PlantLink<const NX: usize, const NU: usize>: Link {
 }
 
 /// The controller's side of the ring.
-pub trait ControllerLink<const NX: usize, const NU: usize>: Link {
+pub trait RingController<const NX: usize, const NU: usize>: NodeLink {
     /// The next sample, waiting at most `timeout`. `None`: nothing came.
     fn next_sample(&mut self, timeout: Duration) -> Result<Option<StateSample<NX, NU>>>;
     /// Send command `c` to the plant (and, in batches, to the analyzer).
@@ -79,7 +82,7 @@ pub enum Item<const NX: usize, const NU: usize> {
 }
 
 /// The analyzer's side of the ring.
-pub trait AnalyzerLink<const NX: usize, const NU: usize>: Link {
+pub trait RingAnalyzer<const NX: usize, const NU: usize>: NodeLink {
     /// Take what has been handed over, waiting at most `timeout` for a batch
     /// if nothing is there; `f` sees every item in order. Returns the items taken.
     fn next_batch(&mut self, timeout: Duration, f: &mut dyn FnMut(Item<NX, NU>)) -> Result<usize>;
@@ -87,7 +90,7 @@ pub trait AnalyzerLink<const NX: usize, const NU: usize>: Link {
     fn send_progress(&mut self, analyzed: u64) -> Result<()>;
 }
 
-impl<const NX: usize, const NU: usize> Link for PlantPorts<NX, NU> {
+impl<const NX: usize, const NU: usize> NodeLink for PlantPorts<NX, NU> {
     fn missing(&mut self) -> Result<Vec<String>> {
         Ok(self
             .connections()
@@ -98,7 +101,7 @@ impl<const NX: usize, const NU: usize> Link for PlantPorts<NX, NU> {
     }
 }
 
-impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for PlantPorts<NX, NU> {
+impl<const NX: usize, const NU: usize> RingPlant<NX, NU> for PlantPorts<NX, NU> {
     fn send_sample(&mut self, s: &StateSample<NX, NU>) -> Result<()> {
         self.publish(s)?;
         self.notify_controller()?;
@@ -141,13 +144,13 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for PlantPorts<NX, NU> 
     }
 }
 
-impl<const NX: usize, const NU: usize> Link for ControllerPorts<NX, NU> {
+impl<const NX: usize, const NU: usize> NodeLink for ControllerPorts<NX, NU> {
     fn missing(&mut self) -> Result<Vec<String>> {
         Ok(vec![])
     }
 }
 
-impl<const NX: usize, const NU: usize> ControllerLink<NX, NU> for ControllerPorts<NX, NU> {
+impl<const NX: usize, const NU: usize> RingController<NX, NU> for ControllerPorts<NX, NU> {
     fn next_sample(&mut self, timeout: Duration) -> Result<Option<StateSample<NX, NU>>> {
         if let Some(s) = self.receive_state()? {
             return Ok(Some(s));
@@ -167,13 +170,13 @@ impl<const NX: usize, const NU: usize> ControllerLink<NX, NU> for ControllerPort
     }
 }
 
-impl<const NX: usize, const NU: usize> Link for AnalyzerPorts<NX, NU> {
+impl<const NX: usize, const NU: usize> NodeLink for AnalyzerPorts<NX, NU> {
     fn missing(&mut self) -> Result<Vec<String>> {
         Ok(vec![])
     }
 }
 
-impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for AnalyzerPorts<NX, NU> {
+impl<const NX: usize, const NU: usize> RingAnalyzer<NX, NU> for AnalyzerPorts<NX, NU> {
     fn next_batch(&mut self, timeout: Duration, f: &mut dyn FnMut(Item<NX, NU>)) -> Result<usize> {
         let mut drain = |ports: &Self| -> Result<usize> {
             let mut n = 0;

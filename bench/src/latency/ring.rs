@@ -22,7 +22,7 @@
 //! the two hops and the tick counters, the analyzer its lag.
 
 use super::dist::{Dist, hist};
-use super::link::{AnalyzerLink, ControllerLink, Item, Link, PlantLink};
+use super::link::{Item, NodeLink, RingAnalyzer, RingController, RingPlant};
 use super::payload::{Payload, WithPayload, with_payload_of};
 use super::peers::{Transport, WireLink};
 use crate::error::CliError;
@@ -219,7 +219,7 @@ impl WithPayload for Node<'_> {
 }
 
 /// Wait until `link` has every peer it sends to (bounded by `--connect-timeout`).
-fn connect(args: &RingNodeArgs, link: &mut dyn Link) -> Result<(), CliError> {
+fn connect(args: &RingNodeArgs, link: &mut dyn NodeLink) -> Result<(), CliError> {
     let started = Instant::now();
     loop {
         let missing = link.missing()?;
@@ -244,7 +244,7 @@ fn connect(args: &RingNodeArgs, link: &mut dyn Link) -> Result<(), CliError> {
 
 fn plant<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
-    link: &mut impl PlantLink<NX, NU>,
+    link: &mut impl RingPlant<NX, NU>,
     limits: &Limits,
     samples: u64,
 ) -> Result<RingPlantReport, CliError> {
@@ -384,7 +384,7 @@ fn plant<const NX: usize, const NU: usize>(
 /// then waited for a last sample that never came). Past the bound it carries
 /// on: an analyzer that lost samples says so itself.
 fn await_analyzer<const NX: usize, const NU: usize>(
-    link: &mut impl PlantLink<NX, NU>,
+    link: &mut impl RingPlant<NX, NU>,
     mut analyzed: u64,
     samples: u64,
     timeout: Duration,
@@ -406,7 +406,7 @@ const ANALYZER_DRAIN_MAX: Duration = Duration::from_secs(5);
 
 fn controller<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
-    link: &mut impl ControllerLink<NX, NU>,
+    link: &mut impl RingController<NX, NU>,
 ) -> Result<RingPeerReport, CliError> {
     connect(args, link)?;
     let mut r = RingPeerReport::default();
@@ -443,7 +443,7 @@ fn controller<const NX: usize, const NU: usize>(
 
 fn analyzer<const NX: usize, const NU: usize>(
     args: &RingNodeArgs,
-    link: &mut impl AnalyzerLink<NX, NU>,
+    link: &mut impl RingAnalyzer<NX, NU>,
 ) -> Result<RingPeerReport, CliError> {
     connect(args, link)?;
     let period_ns = (1e9 / args.rate).round() as u64;

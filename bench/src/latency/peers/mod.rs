@@ -24,7 +24,7 @@ mod zenoh;
 pub use socket::SocketWire;
 pub use zenoh::ZenohWire;
 
-use super::link::{AnalyzerLink, ControllerLink, Item, Link, PlantLink, Result};
+use super::link::{Item, NodeLink, Result, RingAnalyzer, RingController, RingPlant};
 use crate::error::CliError;
 use refspread::transport::{Limits, Plain, Role, bytes_of, from_bytes, run_root};
 use refspread::wire::{Command, StateSample};
@@ -333,7 +333,7 @@ impl Waits {
     }
 }
 
-impl<const NX: usize, const NU: usize> Link for WireLink<NX, NU> {
+impl<const NX: usize, const NU: usize> NodeLink for WireLink<NX, NU> {
     fn missing(&mut self) -> Result<Vec<String>> {
         self.wire.missing()
     }
@@ -343,7 +343,7 @@ impl<const NX: usize, const NU: usize> Link for WireLink<NX, NU> {
     }
 }
 
-impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for WireLink<NX, NU> {
+impl<const NX: usize, const NU: usize> RingPlant<NX, NU> for WireLink<NX, NU> {
     fn send_sample(&mut self, s: &StateSample<NX, NU>) -> Result<()> {
         if self.wire.send(Role::Controller, bytes_of(s))? == Sent::Refused {
             return Err(gone(Role::Controller));
@@ -402,7 +402,7 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for WireLink<NX, NU> {
     }
 }
 
-impl<const NX: usize, const NU: usize> ControllerLink<NX, NU> for WireLink<NX, NU> {
+impl<const NX: usize, const NU: usize> RingController<NX, NU> for WireLink<NX, NU> {
     fn next_sample(&mut self, timeout: Duration) -> Result<Option<StateSample<NX, NU>>> {
         let waits = Waits::new(timeout, false);
         while let Some(wait) = waits.next() {
@@ -436,7 +436,7 @@ impl<const NX: usize, const NU: usize> ControllerLink<NX, NU> for WireLink<NX, N
     }
 }
 
-impl<const NX: usize, const NU: usize> AnalyzerLink<NX, NU> for WireLink<NX, NU> {
+impl<const NX: usize, const NU: usize> RingAnalyzer<NX, NU> for WireLink<NX, NU> {
     fn next_batch(&mut self, timeout: Duration, f: &mut dyn FnMut(Item<NX, NU>)) -> Result<usize> {
         let Some(n) = self.wire.recv(&mut self.buf, Wait::For(timeout))? else {
             return Ok(0);
