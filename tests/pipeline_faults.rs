@@ -201,6 +201,43 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
 }
 
 #[test]
+fn a_stopped_controller_in_realtime_leaves_the_plant_on_its_deadline_grid_until_the_loop_closes_again()
+ {
+    let mut g = Guard::new("fault-stop-rt");
+    let run = g.start_run("fstop", &["--pacing", "realtime", "--json"]);
+    let pid = role_pid(&run.id, "controller", &run.out);
+    std::thread::sleep(Duration::from_millis(800));
+    // SAFETY: kill has no memory effects (the Guard kills a stopped process too).
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let f = g.wait(run.index, Duration::from_secs(60)).ok();
+    let j = f.json();
+    assert_eq!(j["ticks"], 3001, "{j}");
+    assert_eq!(j["lost"], 0, "{j}");
+    let p = json_file(&run.out.join("plant.json"));
+    let silent = fault(&p, "controller_silent")["tick"].as_u64().unwrap();
+    let resumed = fault(&p, "closed_loop_resumed")["tick"].as_u64().unwrap();
+    let missed = p["missed"].as_u64().unwrap();
+    assert!(
+        resumed > silent && missed >= 200,
+        "silent at {silent}, resumed at {resumed}, missed {missed}: {p}"
+    );
+    // Every tick of the silence waited until the next deadline and no
+    // longer. Waits bounded one period after each send drifted the plant
+    // off its grid by the integration and the wake-up, tick after tick:
+    // 15-20 overruns (re-anchorings) in 300 ms.
+    let overruns = p["overruns"].as_u64().unwrap();
+    let slip_ms = p["slip_ms"].as_f64().unwrap();
+    assert!(
+        overruns <= 3 && slip_ms < 10.0,
+        "{overruns} overruns, {slip_ms} ms slip over {missed} missed ticks: {p}"
+    );
+    assert_run_gone(&run.id);
+}
+
+#[test]
 fn a_killed_controller_in_lockstep_is_noticed_without_a_liveness_poll_and_untouched_episodes_stay_bit_identical()
  {
     killed_controller_in_lockstep("fault-ctl-ls", 40, &[]);

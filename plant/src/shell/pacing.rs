@@ -141,12 +141,21 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     /// Wait for command `k` of the sample published at `sent_ns`; returns
     /// what came and the flags it adds to the next sample (`MISSED` when a
     /// realtime deadline passed with the controller dead).
+    ///
+    /// Realtime (`deadline_ns`, tick k's deadline): the waits end on the
+    /// deadline grid, not one period after the send. A send is late by the
+    /// wake-up and a missed tick's integration follows the wait, so a bound
+    /// of `sent_ns + h` made every missed tick start the next one later
+    /// still: with the controller silent the plant drifted ~1 ms per 15-20
+    /// ticks and counted an overrun each time (48-53 in 1 s of a SIGSTOPped
+    /// controller).
     pub(super) fn await_command(
         &mut self,
         k: u64,
         sent_ns: u64,
-        realtime: bool,
+        deadline_ns: Option<u64>,
     ) -> Result<(Got<NX, NU>, u32)> {
+        let realtime = deadline_ns.is_some();
         let mut extra = 0;
         let got = match self.controller {
             // No controller: wait for a restarted one's answer, else
@@ -158,12 +167,10 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             // integration time and the plant would fall behind its rate.
             None => match self.wait_any_command(
                 k,
-                sent_ns
-                    + if realtime {
-                        self.period_ns / 2
-                    } else {
-                        self.period_ns
-                    },
+                match deadline_ns {
+                    Some(d) => d + self.period_ns / 2,
+                    None => sent_ns + self.period_ns,
+                },
             )? {
                 Some((c, received)) => {
                     self.watch_for_peers(k)?;
@@ -172,7 +179,7 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 None => Got::ControllerDead,
             },
             Some(pid) => {
-                let bound = realtime.then_some(sent_ns + self.period_ns);
+                let bound = deadline_ns.map(|d| d + self.period_ns);
                 let g = self.wait_command(k, pid, bound)?;
                 if matches!(g, Got::ControllerDead) {
                     self.controller_died(pid, k);

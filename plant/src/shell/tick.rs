@@ -119,7 +119,8 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 self.record(&sample, kg, last)?;
                 return Ok(None);
             }
-            let got = self.await_command(k, sample.sent_ns, realtime);
+            let deadline = realtime.then(|| base + k * self.period_ns);
+            let got = self.await_command(k, sample.sent_ns, deadline);
             // Recorded also when the wait failed: the trace keeps every published sample.
             self.record(&sample, kg, last)?;
             let (got, mut extra) = got?;
