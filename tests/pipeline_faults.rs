@@ -225,14 +225,26 @@ fn a_stopped_controller_in_realtime_leaves_the_plant_on_its_deadline_grid_until_
         "silent at {silent}, resumed at {resumed}, missed {missed}: {p}"
     );
     // Every tick of the silence waited until the next deadline and no
-    // longer. Waits bounded one period after each send drifted the plant
-    // off its grid by the integration and the wake-up, tick after tick:
-    // 15-20 overruns (re-anchorings) in 300 ms.
-    let overruns = p["overruns"].as_u64().unwrap();
-    let slip_ms = p["slip_ms"].as_f64().unwrap();
+    // longer, so its samples went out a period apart. Waits bounded one
+    // period after each send drifted the plant off its grid by the
+    // integration and the wake-up, tick after tick: every period of the
+    // silence 1.065 ms, 18 overruns (re-anchorings) in 300 ms. The median
+    // leaves out what a loaded machine's stalls add to a few ticks.
+    let mut gaps: Vec<f64> = plant_trace(&run.out)
+        .windows(2)
+        .filter(|w| w[1].tick > silent + 1 && w[1].tick <= resumed)
+        .map(|w| (w[1].sent_ns - w[0].sent_ns) as f64 / 1e6)
+        .collect();
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
     assert!(
-        overruns <= 3 && slip_ms < 10.0,
-        "{overruns} overruns, {slip_ms} ms slip over {missed} missed ticks: {p}"
+        (median - 1.0).abs() < 0.02,
+        "median period {median} ms over the {} ticks of the silence (quartiles {} / {} ms); overruns {}, slip {} ms",
+        gaps.len(),
+        gaps[gaps.len() / 4],
+        gaps[3 * gaps.len() / 4],
+        p["overruns"],
+        p["slip_ms"]
     );
     assert_run_gone(&run.id);
 }
