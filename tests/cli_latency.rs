@@ -197,9 +197,8 @@ fn lockstep_reports_every_system_with_ordered_percentiles_and_leaves_nothing_beh
         assert_system(&j, sys);
     }
     assert_eq!(j["pacing"], "lockstep");
-    // The default spin budgets (plant, controller): both yield in lockstep.
+    // Lockstep's default spin budget (plant and controller).
     assert_eq!(j["wait_spin_us"], 20.0, "{j}");
-    assert_eq!(j["controller_wait_spin_us"], 20.0, "{j}");
     assert_eq!(j["scenario"], "thesis");
     assert_plank_block_payload(&j);
     // The ring runs exactly the ticks asked for; in-process and pipeline whole 3 s episodes.
@@ -259,10 +258,8 @@ fn realtime_counts_late_and_missed_ticks_against_the_timer_floor_of_a_scenario_f
         assert_system(&j, sys);
     }
     assert_eq!(j["pacing"], "realtime");
-    // The plant yields to the controller; the controller, whose next sample
-    // is a period away, blocks at once.
-    assert_eq!(j["wait_spin_us"], 20.0, "{j}");
-    assert_eq!(j["controller_wait_spin_us"], 0.0, "{j}");
+    // Realtime blocks at once by default.
+    assert_eq!(j["wait_spin_us"], 0.0, "{j}");
     assert_eq!(j["scenario"], "short");
     assert_eq!(j["rate_hz"], 500.0, "the scenario's rate: {j}");
     assert_plank_block_payload(&j);

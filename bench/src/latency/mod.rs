@@ -264,7 +264,7 @@ fn ring_row(
             .arg(if role == Role::Analyzer {
                 "0".to_owned()
             } else {
-                args.process.wait_spin_us(role, args.pacing).to_string()
+                args.process.wait_spin_us(args.pacing).to_string()
             })
             .arg("--report")
             .arg(report(role))
@@ -765,11 +765,11 @@ pub fn main(args: &LatencyArgs) -> Result<(), CliError> {
     let period_ns = (1e9 / rate).round() as u64;
 
     progress(&format!(
-        "scenario {}, {} at {rate} Hz, {samples} ticks per loop, pin {}, wait spin {}, {}; load average {}",
+        "scenario {}, {} at {rate} Hz, {samples} ticks per loop, pin {}, wait spin {} us, {}; load average {}",
         scenario.name(),
         args.pacing,
         args.process.pin,
-        wait_spin_text(args),
+        args.process.wait_spin_us(args.pacing),
         args.process
             .rt_priority
             .map_or("SCHED_OTHER".to_owned(), |p| format!("SCHED_FIFO {p}")),
@@ -860,8 +860,7 @@ fn report_json(
         "samples": samples,
         "pin": args.process.pin,
         "spin_us": args.process.spin_us,
-        "wait_spin_us": args.process.wait_spin_us(Role::Plant, args.pacing),
-        "controller_wait_spin_us": args.process.wait_spin_us(Role::Controller, args.pacing),
+        "wait_spin_us": args.process.wait_spin_us(args.pacing),
         "rt_priority": args.process.rt_priority,
         "load_average": load_average(),
         "cpus": refspread::transport::allowed_cpus().len(),
@@ -914,18 +913,9 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
 }
 
-/// The plant's and the controller's spin budgets, for the header lines.
-fn wait_spin_text(args: &LatencyArgs) -> String {
-    format!(
-        "{}/{} us (plant/controller)",
-        args.process.wait_spin_us(Role::Plant, args.pacing),
-        args.process.wait_spin_us(Role::Controller, args.pacing)
-    )
-}
-
 fn report_text(j: &Value, args: &LatencyArgs) -> String {
     let mut s = format!(
-        "refspread latency: scenario {} (system {}, {} + {} byte messages), {} at {} Hz, {} ticks per loop, pin {}, wait spin {}, {}, load average {}\n\n",
+        "refspread latency: scenario {} (system {}, {} + {} byte messages), {} at {} Hz, {} ticks per loop, pin {}, wait spin {} us, {}, load average {}\n\n",
         j["scenario"].as_str().unwrap_or("?"),
         j["system"].as_str().unwrap_or("?"),
         j["payload"]["sample_bytes"],
@@ -934,7 +924,7 @@ fn report_text(j: &Value, args: &LatencyArgs) -> String {
         j["rate_hz"],
         j["samples"],
         args.process.pin,
-        wait_spin_text(args),
+        args.process.wait_spin_us(args.pacing),
         args.process
             .rt_priority
             .map_or("SCHED_OTHER".to_owned(), |p| format!("SCHED_FIFO {p}")),

@@ -163,7 +163,7 @@ pub fn main(args: &RingNodeArgs) -> Result<(), CliError> {
     };
     set_wait_spin_us(
         args.wait_spin_us
-            .unwrap_or(args.pacing.default_wait_spin_us(role)),
+            .unwrap_or(args.pacing.default_wait_spin_us()),
     );
     pin_or_say("latency-node", args.cpu);
     with_payload_of(&args.bundle, Node { args, role })

@@ -97,12 +97,11 @@ pub struct ProcessArgs {
     pub spin_us: f64,
     /// Plant and controller: poll the event, yielding between polls, for up to this many
     /// microseconds before blocking on it (bounded spin-then-block; 0: block at once).
-    /// Default: the plant 20, the controller 20 in lockstep and 0 in realtime: a waiter
-    /// whose answer is being computed on its CPU hands the CPU to its peer without a sleep
-    /// and wake-up (`--max` round trip p90 16 -> 10 us, and less CPU); the realtime
-    /// controller's next sample is a period away. At 10 kHz realtime 50 for both cuts late
-    /// ticks from about 45 % to about 12 %, for about 1 s of CPU per 3 s. Measured with
-    /// `refspread latency` (BENCHMARKS.md).
+    /// Default: 20 in lockstep (plant and controller hand their shared CPU to each other
+    /// without a sleep and wake-up: `--max` round trip p90 16 -> 10 us, and less CPU), 0 in
+    /// realtime (a yield gives a busy process on the CPU a whole time slice; at 10 kHz 50
+    /// cuts late ticks from about 45 % to about 12 %, for about 1 s of CPU per 3 s on an idle
+    /// machine). Measured with `refspread latency` (BENCHMARKS.md).
     #[arg(long, value_name = "US")]
     pub wait_spin_us: Option<f64>,
     /// Run every process with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an
@@ -129,11 +128,10 @@ impl ProcessArgs {
         placement(&self.pin)
     }
 
-    /// `role`'s spin budget [us]: `--wait-spin-us`, or its default under
-    /// `pacing` ([`Pacing::default_wait_spin_us`]).
-    pub fn wait_spin_us(&self, role: Role, pacing: Pacing) -> f64 {
-        self.wait_spin_us
-            .unwrap_or(pacing.default_wait_spin_us(role))
+    /// The plant's and the controller's spin budget [us]: `--wait-spin-us`,
+    /// or the pacing's default ([`Pacing::default_wait_spin_us`]).
+    pub fn wait_spin_us(&self, pacing: Pacing) -> f64 {
+        self.wait_spin_us.unwrap_or(pacing.default_wait_spin_us())
     }
 }
 
@@ -199,7 +197,7 @@ pub(crate) fn role_command(
     c.arg("--out").arg(out);
     if role != Role::Analyzer {
         c.arg("--wait-spin-us")
-            .arg(args.process.wait_spin_us(role, args.pacing).to_string());
+            .arg(args.process.wait_spin_us(args.pacing).to_string());
     }
     if role == Role::Plant {
         c.arg("--pacing")

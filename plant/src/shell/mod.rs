@@ -100,8 +100,8 @@ pub struct PlantArgs {
     #[arg(long)]
     pub cpu: Option<usize>,
     /// Poll the event (yielding between polls) for up to this many microseconds before
-    /// blocking on it (bounded spin-then-block; 0: block at once). Default: 20
-    /// (`Pacing::default_wait_spin_us`).
+    /// blocking on it (bounded spin-then-block; 0: block at once). Default: 20 in lockstep,
+    /// 0 in realtime (`Pacing::default_wait_spin_us`).
     #[arg(long, value_name = "US")]
     pub wait_spin_us: Option<f64>,
     /// Print nothing on success.
@@ -124,7 +124,7 @@ pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     refspread::transport::init();
     refspread::transport::set_wait_spin_us(
         args.wait_spin_us
-            .unwrap_or(args.pacing.default_wait_spin_us(Role::Plant)),
+            .unwrap_or(args.pacing.default_wait_spin_us()),
     );
     pin_or_say("plant", args.cpu);
     let run = Run::new(&args.run_id)?;

@@ -26,7 +26,7 @@
 //! waking it on every tick cost 20-48 % CPU and shifted the loop's median.
 
 use super::link::{AnalyzerLink, ControllerLink, PlantLink};
-use super::run::{Role, Run};
+use super::run::Run;
 use super::service::Ipc;
 use super::{Result, TransportError, stop_requested};
 use crate::wire::{Command, Report, StateSample};
@@ -67,22 +67,23 @@ impl Pacing {
             .find(|p| p.wire() == v)
     }
 
-    /// The spin budget of [`set_wait_spin_us`] for `role` when its
-    /// `--wait-spin-us` is not given [us]: 20 for a wait whose answer is
-    /// being computed on its own CPU, 0 (block at once) for the others.
-    /// Under `--pin auto` plant and controller share a CPU, and a waiter that
-    /// polls and yields hands it to its peer without a futex sleep and
-    /// wake-up. The plant's command wait is always such a wait, the
-    /// controller's sample wait only in lockstep (in realtime the next sample
-    /// is a period away, and spinning for it cost the controller 20 us of CPU
-    /// per tick at 1 kHz); the analyzer, on its own CPU, blocks. Measured
-    /// (BENCHMARKS.md, session H): `--max` round trip p90 16 -> 10 us, p99
-    /// ~21 -> ~19 us and less CPU per round trip; at 1 kHz the controller's
-    /// CPU per round trip 15 -> 12 us. Budgets of 5 to 50 us gave the same.
-    pub fn default_wait_spin_us(self, role: Role) -> f64 {
-        match (role, self) {
-            (Role::Plant, _) | (Role::Controller, Pacing::Lockstep) => 20.0,
-            (Role::Controller, Pacing::Realtime) | (Role::Analyzer, _) => 0.0,
+    /// The spin budget of [`set_wait_spin_us`] for a plant or controller
+    /// whose `--wait-spin-us` is not given [us]. Lockstep: 20. The plant
+    /// waits for a command the controller is computing, the controller for a
+    /// sample the plant is integrating, and under `--pin auto` they share a
+    /// CPU: a waiter that polls and yields hands it to its peer without a
+    /// futex sleep and wake-up. Measured (BENCHMARKS.md, session H): `--max`
+    /// round trip p90 16 -> 10 us, p99 ~21 -> ~19 us, and less CPU per round
+    /// trip; budgets of 5 to 50 us gave the same. Realtime: 0 (block at
+    /// once). A yield on a CPU shared with a busy process gives that process
+    /// a whole time slice: with three busy loops beside it, a realtime plant
+    /// without a controller that yielded while it waited for a restarted
+    /// one's command ticked every 2.7-4.8 ms instead of every 1 ms; and the
+    /// controller's next sample is a period away.
+    pub fn default_wait_spin_us(self) -> f64 {
+        match self {
+            Pacing::Lockstep => 20.0,
+            Pacing::Realtime => 0.0,
         }
     }
 
