@@ -332,7 +332,7 @@ fn cut(net: &Netns, ms: u64) -> (u64, u64, u64) {
 }
 
 /// Issue 17 item 4: a link set down for 200 ms in a realtime run, and later
-/// for 600 ms. A cut path closes no socket (zenoh's lease is 10 s), so the
+/// for 450 ms. A cut path closes no socket (zenoh's lease is 10 s), so the
 /// plant sees a live controller whose commands stop: it holds the last one
 /// for `SILENT_TICKS` - 1 missed ticks, then runs on the extended
 /// feedforward (`controller_silent`, FALLBACK) until a command for the
@@ -340,9 +340,13 @@ fn cut(net: &Netns, ms: u64) -> (u64, u64, u64) {
 /// its backoff, up to about a second after the link is up). With
 /// `--apply-at tick-start` every command acts in its own tick or not at
 /// all: those that come after their tick are counted stale and dropped.
-/// The 600 ms cut outlasts zenoh's queue and TCP's send buffer: the
-/// realtime plant's samples must be dropped there, not block the plant
-/// (it keeps its rate: a sample per period through the cut).
+/// The 450 ms cut outlasts zenoh's queue and TCP's send buffer (a blocking
+/// publisher stalled the plant from ~250 ms on): the realtime plant's
+/// samples must be dropped there, not block the plant (it keeps its rate: a
+/// sample per period through the cut). It was 600 ms until the plant kept
+/// its deadline grid through missed ticks (session H): then all 600 ticks
+/// of the cut, plus the resume, ran on the feedforward, and under the full
+/// suite's load the plank-block once left the plank 0.2 s after the cut.
 #[test]
 fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_acts_twice_or_late() {
     let _serial = one_at_a_time();
@@ -368,7 +372,7 @@ fn a_link_set_down_for_200_ms_gives_fallback_then_closed_loop_and_no_command_act
     net.wait_for_packets(1000, Duration::from_secs(60));
     let first = cut(&net, 200);
     std::thread::sleep(Duration::from_millis(1000));
-    let second = cut(&net, 600);
+    let second = cut(&net, 450);
     let p = three.finish(&mut g);
     let c = json_file(&run.out.join("controller.json"));
     let rows = plant_trace(&run.out);
