@@ -122,6 +122,44 @@ fn assert_fallback_between(r: &[TraceRow], out: &Path, t0: u64, t1: u64) -> u64 
     prefix
 }
 
+/// The periods between the samples of ticks `(t0, t1]` and those before
+/// them [ms], sorted.
+struct Periods(Vec<f64>);
+
+impl Periods {
+    fn of(r: &[TraceRow], t0: u64, t1: u64) -> Periods {
+        let mut gaps: Vec<f64> = r
+            .windows(2)
+            .filter(|w| w[1].tick > t0 && w[1].tick <= t1)
+            .map(|w| (w[1].sent_ns - w[0].sent_ns) as f64 / 1e6)
+            .collect();
+        gaps.sort_by(f64::total_cmp);
+        assert!(!gaps.is_empty(), "no tick in ({t0}, {t1}]");
+        Periods(gaps)
+    }
+
+    /// The median: a VM stall delays a few ticks, which the schedule then re-anchors.
+    fn median(&self) -> f64 {
+        self.0[self.0.len() / 2]
+    }
+}
+
+impl std::fmt::Display for Periods {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let g = &self.0;
+        write!(
+            f,
+            "median period {} ms over {} ticks (quartiles {} / {} ms, min {} max {} ms)",
+            self.median(),
+            g.len(),
+            g[g.len() / 4],
+            g[3 * g.len() / 4],
+            g[0],
+            g[g.len() - 1]
+        )
+    }
+}
+
 fn fault<'a>(j: &'a Value, event: &str) -> &'a Value {
     j["faults"]
         .as_array()
@@ -176,21 +214,10 @@ fn a_killed_controller_is_noticed_at_once_the_plant_keeps_its_rate_on_feedforwar
     assert_eq!(j["fallback"].as_u64().unwrap(), t1 - t0 + prefix);
     // The rate is kept: the feedforward ticks are a period apart (the median:
     // a VM stall delays a few ticks, which the schedule then re-anchors).
-    let mut gaps: Vec<f64> = r
-        .windows(2)
-        .filter(|w| w[1].tick > t0 && w[1].tick <= t1)
-        .map(|w| (w[1].sent_ns - w[0].sent_ns) as f64 / 1e6)
-        .collect();
-    gaps.sort_by(f64::total_cmp);
-    let median = gaps[gaps.len() / 2];
+    let periods = Periods::of(&r, t0, t1);
     assert!(
-        (median - 1.0).abs() < 0.1,
-        "median period {median} ms over {} feedforward ticks (quartiles {} / {} ms, min {} max {} ms)",
-        gaps.len(),
-        gaps[gaps.len() / 4],
-        gaps[3 * gaps.len() / 4],
-        gaps[0],
-        gaps[gaps.len() - 1]
+        (periods.median() - 1.0).abs() < 0.1,
+        "feedforward ticks: {periods}"
     );
     // The restarted controller rebuilt its (i, k) bookkeeping from the samples:
     // the run still tracks.
@@ -230,19 +257,10 @@ fn a_stopped_controller_in_realtime_leaves_the_plant_on_its_deadline_grid_until_
     // integration and the wake-up, tick after tick: every period of the
     // silence 1.065 ms, 18 overruns (re-anchorings) in 300 ms. The median
     // leaves out what a loaded machine's stalls add to a few ticks.
-    let mut gaps: Vec<f64> = plant_trace(&run.out)
-        .windows(2)
-        .filter(|w| w[1].tick > silent + 1 && w[1].tick <= resumed)
-        .map(|w| (w[1].sent_ns - w[0].sent_ns) as f64 / 1e6)
-        .collect();
-    gaps.sort_by(f64::total_cmp);
-    let median = gaps[gaps.len() / 2];
+    let periods = Periods::of(&plant_trace(&run.out), silent + 1, resumed);
     assert!(
-        (median - 1.0).abs() < 0.02,
-        "median period {median} ms over the {} ticks of the silence (quartiles {} / {} ms); overruns {}, slip {} ms",
-        gaps.len(),
-        gaps[gaps.len() / 4],
-        gaps[3 * gaps.len() / 4],
+        (periods.median() - 1.0).abs() < 0.02,
+        "the ticks of the silence: {periods}; overruns {}, slip {} ms",
         p["overruns"],
         p["slip_ms"]
     );
