@@ -374,7 +374,7 @@ fn session<const NX: usize, const NU: usize>(
     )?;
     let plant = hs.await_plant(Duration::from_secs_f64(args.connect_timeout))?;
     let pacing = Pacing::from_wire(plant.pacing).unwrap_or(Pacing::Lockstep);
-    let wait_spin_us = args.wait_spin_us.unwrap_or(pacing.default_wait_spin_us());
+    let wait_spin_us = pacing.wait_spin_us(args.wait_spin_us);
     refspread::transport::set_wait_spin_us(wait_spin_us);
     let limits = Limits::new(pacing, id.rate_hz, id.ticks, plant.episodes);
     let ports = endpoint.controller_ports::<NX, NU>(run, &limits)?;

@@ -161,10 +161,7 @@ pub fn main(args: &RingNodeArgs) -> Result<(), CliError> {
             )));
         }
     };
-    set_wait_spin_us(
-        args.wait_spin_us
-            .unwrap_or(args.pacing.default_wait_spin_us()),
-    );
+    set_wait_spin_us(args.pacing.wait_spin_us(args.wait_spin_us));
     pin_or_say("latency-node", args.cpu);
     with_payload_of(&args.bundle, Node { args, role })
 }
@@ -400,8 +397,8 @@ fn await_analyzer<const NX: usize, const NU: usize>(
 }
 
 /// The longest a ring plant waits for its analyzer after the last sample (a
-/// realtime run longer than the plant's report buffer, which it does not
-/// drain, may have discarded the last report: it then waits this long).
+/// realtime run longer than the plant's progress buffer, which it does not
+/// drain, may have discarded the last progress message: it then waits this long).
 const ANALYZER_DRAIN_MAX: Duration = Duration::from_secs(5);
 
 fn controller<const NX: usize, const NU: usize>(

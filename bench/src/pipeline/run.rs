@@ -131,7 +131,7 @@ impl ProcessArgs {
     /// The plant's and the controller's spin budget [us]: `--wait-spin-us`,
     /// or the pacing's default ([`Pacing::default_wait_spin_us`]).
     pub fn wait_spin_us(&self, pacing: Pacing) -> f64 {
-        self.wait_spin_us.unwrap_or(pacing.default_wait_spin_us())
+        pacing.wait_spin_us(self.wait_spin_us)
     }
 }
 

@@ -122,10 +122,7 @@ pub struct PlantArgs {
 /// Run the plant process; the report is also written to `plant.json`.
 pub fn main(args: &PlantArgs) -> Result<PlantReport> {
     refspread::transport::init();
-    refspread::transport::set_wait_spin_us(
-        args.wait_spin_us
-            .unwrap_or(args.pacing.default_wait_spin_us()),
-    );
+    refspread::transport::set_wait_spin_us(args.pacing.wait_spin_us(args.wait_spin_us));
     pin_or_say("plant", args.cpu);
     let run = Run::new(&args.run_id)?;
     let out = args

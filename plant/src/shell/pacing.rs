@@ -119,10 +119,11 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
         }
     }
 
-    /// Realtime: sleep (then spin) until tick `k`'s deadline `base + k h`.
-    /// A plant more than one period behind (a VM stall) re-anchors `base`
-    /// and counts an overrun instead of skipping ticks.
-    pub(super) fn await_deadline(&mut self, base: &mut u64, k: u64) {
+    /// Realtime: sleep (then spin) until tick `k`'s deadline `base + k h`;
+    /// returns it. A plant more than one period behind (a VM stall)
+    /// re-anchors `base` (the deadline is then now) and counts an overrun
+    /// instead of skipping ticks.
+    pub(super) fn await_deadline(&mut self, base: &mut u64, k: u64) -> u64 {
         let deadline = *base + k * self.period_ns;
         let now = monotonic_ns();
         if now > deadline + self.period_ns {
@@ -130,11 +131,13 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             self.c.slip_ns += now - deadline;
             *base += now - deadline;
             self.lateness.record(now - deadline).ok();
+            now
         } else {
             let woke = wait_until_ns(deadline, self.spin_ns, stop_requested);
             self.lateness
                 .record(woke.saturating_sub(deadline).max(1))
                 .ok();
+            deadline
         }
     }
 

@@ -108,9 +108,7 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 self.watch_for_peers(k)?;
             }
             self.bundle.release_pages_at(*k_global);
-            if realtime {
-                self.await_deadline(&mut base, k);
-            }
+            let deadline = realtime.then(|| self.await_deadline(&mut base, k));
             let last = plant.finished();
             let kg = *k_global;
             self.publish(&mut sample, kg, last)?;
@@ -119,7 +117,6 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 self.record(&sample, kg, last)?;
                 return Ok(None);
             }
-            let deadline = realtime.then(|| base + k * self.period_ns);
             let got = self.await_command(k, sample.sent_ns, deadline);
             // Recorded also when the wait failed: the trace keeps every published sample.
             self.record(&sample, kg, last)?;

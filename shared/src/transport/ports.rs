@@ -87,6 +87,12 @@ impl Pacing {
         }
     }
 
+    /// The spin budget of a process given `--wait-spin-us` `given` [us]: it,
+    /// or [`Pacing::default_wait_spin_us`].
+    pub fn wait_spin_us(self, given: Option<f64>) -> f64 {
+        given.unwrap_or(self.default_wait_spin_us())
+    }
+
     /// `"lockstep"` or `"realtime"`.
     pub fn as_str(self) -> &'static str {
         match self {
