@@ -181,6 +181,9 @@ fn a_stalled_analyzer_makes_a_long_lockstep_run_wait_instead_of_losing_samples()
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(plant["samples"], 20 * 3001);
     assert!(plant["flow_waits"].as_u64().unwrap() >= 1, "{plant}");
+    // Lockstep has no deadline: every integration at once, none in a spin window.
+    assert_eq!(plant["integration_us"]["count"], 20 * 3000, "{plant}");
+    assert_eq!(plant["integrated_in_spin_window"], 0, "{plant}");
     // Started without --wait-spin-us: lockstep's budget, the controller's from the plant's Hello.
     let controller: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())

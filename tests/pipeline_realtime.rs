@@ -35,6 +35,15 @@ fn realtime_1khz_for_3_s_has_every_tick_once_and_percentiles_for_every_hop() {
     assert_eq!(j["sample_gaps"], 0, "{j}");
     assert!(j["late"].as_u64().is_some() && j["missed"].as_u64().is_some());
     assert_latency_complete(&j);
+    // With the default 100 us clock spin each tick's integration runs in
+    // the next deadline's spin window (a sleep that wakes later than the
+    // window, under load, integrates after it opened but past the deadline).
+    assert_eq!(j["plant_integration_us"]["count"], 3000, "{j}");
+    let in_window = j["integrated_in_spin_window"].as_u64().expect("count");
+    assert!(
+        in_window >= 1500,
+        "{in_window} of 3000 in the spin window: {j}"
+    );
 
     // The HdrHistogram files and the plot.
     for hop in crate::pipeline_support::HOPS {

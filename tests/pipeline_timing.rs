@@ -108,6 +108,9 @@ fn a_realtime_tripod_run_replays_bit_for_bit() {
         "realtime",
         "--inject",
         "200us",
+        // A spin too short to integrate in: the plant integrates at once.
+        "--spin-us",
+        "50",
         "--run-id",
         &id,
         "--out",
@@ -120,6 +123,8 @@ fn a_realtime_tripod_run_replays_bit_for_bit() {
         .json();
     assert_eq!(j["system"], "tripod", "{j}");
     assert_eq!(j["apply_at"], "arrival", "{j}");
+    assert_eq!(j["integrated_in_spin_window"], 0, "{j}");
+    assert!(j["plant_integration_us"]["count"].as_u64() > Some(0), "{j}");
     let replay = |g: &mut Guard, tag: &str| {
         g.run(
             tag,

@@ -332,6 +332,12 @@ pub fn run_json(
         "out": out.display().to_string(),
     });
     j["loop_cpu_s"] = loop_cpu_s;
+    // The plant's integrations (realtime: inside the spin window?), also past that limit.
+    j["plant_integration_us"] = pick(
+        &p["integration_us"],
+        &["p50", "p90", "p99", "p999", "max", "count"],
+    );
+    j["integrated_in_spin_window"] = p["integrated_in_spin_window"].clone();
     j
 }
 
@@ -420,6 +426,7 @@ pub fn run_text(j: &Value) -> String {
     }
     if j["pacing"] == "realtime" {
         s.push_str(&row("plant_wake_lateness", &j["plant_wake_lateness_us"]));
+        s.push_str(&row("plant_integration", &j["plant_integration_us"]));
     }
     let at = |v: &Value| {
         v.as_object()

@@ -92,7 +92,9 @@ pub struct ProcessArgs {
     #[arg(long, alias = "cpu-affinity", default_value = "auto")]
     pub pin: String,
     /// Realtime: the plant sleeps until this many microseconds before each deadline, then spins
-    /// on the clock (capped at a quarter period; 0: sleep only).
+    /// on the clock (capped at a quarter period; 0: sleep only). With at least 75 us it
+    /// integrates the tick inside that window, in time it would otherwise spin
+    /// (`integrated_in_spin_window` in `run --json`).
     #[arg(long, default_value_t = 100.0)]
     pub spin_us: f64,
     /// Plant and controller: poll the event, yielding between polls, for up to this many

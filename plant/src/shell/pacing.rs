@@ -2,9 +2,28 @@
 //! long as the controller lives, realtime until the deadline).
 
 use super::tick::{Got, Loop};
-use refspread::transport::{Result, TransportError, Wake, stop_requested, wait_until_ns};
+use refspread::transport::{
+    Result, TransportError, Wake, sleep_until_ns, stop_requested, wait_until_ns,
+};
 use refspread::wire::{Command, WireError, flags, monotonic_ns, phase};
 use std::time::{Duration, Instant};
+
+/// The shortest clock spin that the plant integrates in
+/// ([`Loop::sleep_to_spin_window`]). A sleep here wakes 25-30 us late (p50),
+/// 36-59 us at p99 (`refspread latency --rate 1000 --pacing realtime
+/// --spin-us 0`, `timer_only`); a realtime tick's integration takes 4-8 us
+/// (p50) and 8-16 us (p99) on the plank-block, 19 / 26 us on the tripod
+/// (`plant_integration_us` of `refspread run --pacing realtime --json`):
+/// 75 us leaves room for it after most wake-ups.
+pub(super) const INTEGRATE_IN_SPIN_MIN_NS: u64 = 75_000;
+
+/// A realtime tick's spin window: from `spin_ns` before its deadline to
+/// the deadline [ns, `CLOCK_MONOTONIC`].
+#[derive(Clone, Copy)]
+pub(super) struct SpinWindow {
+    opens: u64,
+    deadline: u64,
+}
 
 impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     /// The queued command for tick `k`; refuses (and counts) malformed,
@@ -116,6 +135,42 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             }
             self.ports
                 .wait_command(Duration::from_nanos(bound_ns - now))?;
+        }
+    }
+
+    /// Realtime: sleep until tick `k`'s spin window opens (`spin_ns` before
+    /// its deadline `base + k h`), so that the integration of tick k-1 runs
+    /// in time the plant spins on the clock anyway: its CPU is no longer
+    /// added to the spin's, and sample k leaves with its data in the cache.
+    /// Only with a spin of at least [`INTEGRATE_IN_SPIN_MIN_NS`] (`None`
+    /// otherwise): a shorter one (at 4 kHz and above the spin is capped at a
+    /// quarter period) has no room after the sleep's wake-up, and the plant
+    /// integrates at once.
+    pub(super) fn sleep_to_spin_window(&self, base: u64, k: u64) -> Option<SpinWindow> {
+        if self.spin_ns < INTEGRATE_IN_SPIN_MIN_NS {
+            return None;
+        }
+        let deadline = base + k * self.period_ns;
+        let opens = deadline.saturating_sub(self.spin_ns);
+        if monotonic_ns() < opens {
+            sleep_until_ns(opens, stop_requested);
+        }
+        Some(SpinWindow { opens, deadline })
+    }
+
+    /// Book an integration that started at `started_ns`: its duration, and
+    /// whether it ran inside tick k's spin window (began after the window
+    /// opened, ended by the deadline).
+    pub(super) fn integrated(&mut self, started_ns: u64, window: Option<SpinWindow>) {
+        let ended = monotonic_ns();
+        self.integration
+            .record(ended.saturating_sub(started_ns).max(1))
+            .ok();
+        if let Some(w) = window
+            && started_ns >= w.opens
+            && ended <= w.deadline
+        {
+            self.c.in_spin_window += 1;
         }
     }
 

@@ -90,6 +90,12 @@ pub struct PlantReport {
     pub round_trip_us: Micros,
     /// Realtime: publication time minus deadline [us].
     pub wake_lateness_us: Micros,
+    /// Each tick's integration (`Plant::step_on_bus` / `step_fallback`) [us].
+    pub integration_us: Micros,
+    /// Realtime: integrations that ran inside their tick's spin window
+    /// (between `--spin-us` before the deadline and the deadline), in time
+    /// the plant would otherwise spin; 0 with a spin under 75 us.
+    pub integrated_in_spin_window: u64,
     /// FNV-1a over every sample's science digest, in order.
     pub digest: String,
     /// CPU time of the process (user + system) [s].

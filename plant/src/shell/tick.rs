@@ -1,6 +1,7 @@
 //! The tick loop of one episode: publish sample k, wait for command k,
-//! integrate tick k. What it waits with is in `pacing`, what it publishes
-//! in `publish`, how it watches its peers in `peers`.
+//! integrate tick k (realtime, with a long enough clock spin: inside the
+//! spin window before deadline k+1). What it waits with is in `pacing`,
+//! what it publishes in `publish`, how it watches its peers in `peers`.
 
 use super::PlantArgs;
 use super::report::Fault;
@@ -31,6 +32,8 @@ pub(super) struct Counters {
     pub(super) rejects: Rejects,
     /// Commands the simulated loss (--loss) dropped.
     pub(super) lost: u64,
+    /// Realtime: integrations that ran inside their tick's spin window.
+    pub(super) in_spin_window: u64,
 }
 
 /// What waiting for command k gave.
@@ -41,6 +44,33 @@ pub(super) enum Got<const NX: usize, const NU: usize> {
     Missed,
     /// The controller process is gone.
     ControllerDead,
+}
+
+/// How tick k is integrated, decided when its command came (or did not):
+/// on what the actuator bus brings, or on the extended feedforward alone.
+/// Each carries the command's arrival time and the flags of the next sample.
+#[derive(Clone, Copy)]
+enum Step {
+    OnBus(u64, u32),
+    Fallback(u64, u32),
+}
+
+impl Step {
+    fn run<
+        S: MechanicalSystem<NQ, NC, NU>,
+        const NQ: usize,
+        const NX: usize,
+        const NC: usize,
+        const NU: usize,
+    >(
+        self,
+        plant: &mut Plant<'_, S, NQ, NX, NC, NU>,
+    ) -> std::result::Result<StateSample<NX, NU>, PlantError> {
+        match self {
+            Step::OnBus(received, extra) => plant.step_on_bus(received, extra),
+            Step::Fallback(received, extra) => plant.step_fallback(received, extra),
+        }
+    }
 }
 
 /// Everything the tick loop needs.
@@ -67,6 +97,8 @@ pub(super) struct Loop<'a, const NX: usize, const NU: usize> {
     pub(super) c: Counters,
     pub(super) rt: Histogram<u64>,
     pub(super) lateness: Histogram<u64>,
+    /// How long each tick's integration took.
+    pub(super) integration: Histogram<u64>,
     pub(super) trace: Vec<StateSample<NX, NU>>,
     pub(super) faults: Vec<Fault>,
     /// A controller rejoined: the next command it sends resumes closed-loop control.
@@ -98,6 +130,8 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
         let mut base = monotonic_ns() + self.period_ns;
         let mut k = 0u64;
         self.last_applied = None;
+        // The integration of the tick before, decided when its command came.
+        let mut pending: Option<Step> = None;
         loop {
             if stop_requested() {
                 return Err(TransportError::Terminated);
@@ -108,6 +142,29 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
                 self.watch_for_peers(k)?;
             }
             self.bundle.release_pages_at(*k_global);
+            if let Some(step) = pending.take() {
+                let window = if realtime {
+                    self.sleep_to_spin_window(base, k)
+                } else {
+                    None
+                };
+                let started = monotonic_ns();
+                let next = step.run(plant);
+                self.integrated(started, window);
+                match next {
+                    Ok(s) => sample = s,
+                    Err(e) => {
+                        // Tell the others the episode (and the run) ended here.
+                        let mut end = sample;
+                        end.flags |= flags::FINAL | flags::DOMAIN_EXIT;
+                        end.sent_ns = monotonic_ns();
+                        self.ports.publish(&end)?;
+                        self.ports.notify_controller()?;
+                        self.ports.notify_analyzer()?;
+                        return Ok(Some(e));
+                    }
+                }
+            }
             let deadline = realtime.then(|| self.await_deadline(&mut base, k));
             let last = plant.finished();
             let kg = *k_global;
@@ -146,44 +203,31 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
             if matches!(got, Got::Missed) {
                 self.command_missed(k);
             }
-            let next = match got {
+            pending = Some(match got {
                 Got::Command(c, received) if c.phase == phase::REFUSED => {
                     self.c.refused += 1;
-                    plant.step_fallback(received, extra)
+                    Step::Fallback(received, extra)
                 }
                 Got::Command(c, received) => {
                     self.last_applied = Some(c.tick);
                     self.deliver(plant, &c, received);
                     self.forecast(plant);
-                    plant.step_on_bus(received, extra)
+                    Step::OnBus(received, extra)
                 }
                 // A rejoined controller has not answered yet (what the plant
                 // held is the dead controller's last command), or a silent one
                 // (`command_missed`): stay on feedforward.
                 Got::Missed if self.resume_pending => {
                     self.c.missed += 1;
-                    plant.step_fallback(0, flags::MISSED)
+                    Step::Fallback(0, flags::MISSED)
                 }
                 Got::Missed => {
                     self.c.missed += 1;
-                    plant.step_on_bus(0, flags::MISSED)
+                    Step::OnBus(0, flags::MISSED)
                 }
                 // No controller: the extended feedforward mubar alone.
-                Got::ControllerDead => plant.step_fallback(0, extra),
-            };
-            match next {
-                Ok(s) => sample = s,
-                Err(e) => {
-                    // Tell the others the episode (and the run) ended here.
-                    let mut end = sample;
-                    end.flags |= flags::FINAL | flags::DOMAIN_EXIT;
-                    end.sent_ns = monotonic_ns();
-                    self.ports.publish(&end)?;
-                    self.ports.notify_controller()?;
-                    self.ports.notify_analyzer()?;
-                    return Ok(Some(e));
-                }
-            }
+                Got::ControllerDead => Step::Fallback(0, extra),
+            });
             k += 1;
         }
     }
