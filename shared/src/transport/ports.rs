@@ -194,6 +194,13 @@ const MAX_PUBLISHERS: usize = 2;
 const MAX_SUBSCRIBERS: usize = 4;
 const MAX_NODES: usize = 8;
 const MAX_EVENT_PORTS: usize = 4;
+/// The largest event id of an event service. Every notification carries
+/// the default id 0, and a listener's every wait drains each id up to this
+/// one (`CountingBitSet::reset_all` of iceoryx2-cal, one atomic swap per
+/// id): with iceoryx2's default of 255 that was 256 swaps per wait, and
+/// per lockstep tick 6.8 k of the controller's 18.3 k instructions and
+/// 2.2 k of the plant's 18.3 k (callgrind over 6002 ticks; BENCHMARKS.md).
+const EVENT_ID_MAX: usize = 0;
 
 type PubSub<T> = publish_subscribe::PortFactory<Ipc, T, ()>;
 type EventService = event::PortFactory<Ipc>;
@@ -225,6 +232,7 @@ fn event_service(node: &Node<Ipc>, run: &Run, leaf: &str) -> Result<EventService
         .max_notifiers(MAX_EVENT_PORTS)
         .max_listeners(MAX_EVENT_PORTS)
         .max_nodes(MAX_NODES)
+        .event_id_max_value(EVENT_ID_MAX)
         .open_or_create()
         .map_err(|e| TransportError::iceoryx(format!("open event service {name}"), e))
 }

@@ -572,3 +572,24 @@ fn locators_are_tcp_host_port_and_anything_else_is_refused_naming_the_form() {
     let e = "shm".parse::<TransportKind>().expect_err("unknown");
     assert!(e.contains("iceoryx2 or zenoh"), "{e}");
 }
+
+#[test]
+fn every_event_service_has_the_one_event_id_it_uses_so_a_wait_drains_one_counter() {
+    // A listener's wait swaps every event id's counter up to the service's
+    // largest (iceoryx2's default: 255, so 256 atomic swaps per wait); all
+    // notifications carry id 0.
+    use iceoryx2::service::port_factory::PortFactory as _;
+    let (_files, id) = Files::fresh("evid");
+    let run = Run::new(&id).unwrap();
+    let limits = Limits::new(Pacing::Lockstep, 1000.0, 10, 1);
+    let np = run.node(Role::Plant).unwrap();
+    let _plant = PlantPorts::<8, 3>::open(&np, &run, &limits).unwrap();
+    for leaf in ["state", "command", "analyzer", "report"] {
+        let service = np
+            .service_builder(&run.service_name(leaf).unwrap())
+            .event()
+            .open()
+            .unwrap_or_else(|e| panic!("event service {leaf}: {e:?}"));
+        assert_eq!(service.static_config().event_id_max_value(), 0, "{leaf}");
+    }
+}
