@@ -141,7 +141,7 @@ impl<const NX: usize, const NU: usize> Loop<'_, NX, NU> {
     /// Realtime: sleep until tick `k`'s spin window opens (`spin_ns` before
     /// its deadline `base + k h`), so that the integration of tick k-1 runs
     /// in time the plant spins on the clock anyway: its CPU is no longer
-    /// added to the spin's, and sample k leaves with its data in the cache.
+    /// added to the spin's (BENCHMARKS.md, issue 17 session I).
     /// Only with a spin of at least [`INTEGRATE_IN_SPIN_MIN_NS`] (`None`
     /// otherwise): a shorter one (at 4 kHz and above the spin is capped at a
     /// quarter period) has no room after the sleep's wake-up, and the plant
