@@ -102,8 +102,9 @@ pub struct ProcessArgs {
     /// Default: 20 in lockstep (plant and controller hand their shared CPU to each other
     /// without a sleep and wake-up: `--max` round trip p90 16 -> 10 us, and less CPU), 0 in
     /// realtime (a yield gives a busy process on the CPU a whole time slice; at 10 kHz 50
-    /// cuts late ticks from about 45 % to about 12 %, for about 1 s of CPU per 3 s on an idle
-    /// machine). Measured with `refspread latency` (BENCHMARKS.md).
+    /// cut late ticks from about 45 % to about 12 % in issue 6's runs, for about 1 s of CPU
+    /// per 3 s; since the event services carry one id, 5-12 % are late without it).
+    /// Measured with `refspread latency` (BENCHMARKS.md).
     #[arg(long, value_name = "US")]
     pub wait_spin_us: Option<f64>,
     /// Run every process with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an

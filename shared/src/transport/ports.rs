@@ -523,7 +523,7 @@ impl<const NX: usize, const NU: usize> PlantPorts<NX, NU> {
     pub fn analyzer_progress(&self) -> Result<Option<u64>> {
         let mut best = None;
         while let Some(a) = take(&self.progress, "progress")? {
-            best = Some(best.unwrap_or(0).max(a));
+            best = best.max(Some(a));
         }
         Ok(best)
     }

@@ -403,7 +403,7 @@ impl<const NX: usize, const NU: usize> PlantLink<NX, NU> for ZenohPlantPorts<NX,
     fn analyzer_progress(&self) -> Result<Option<u64>> {
         let mut best = None;
         while let Some(a) = take::<u64>(&self.inbox, PROGRESS) {
-            best = Some(best.unwrap_or(0).max(a));
+            best = best.max(Some(a));
         }
         Ok(best)
     }

@@ -300,7 +300,7 @@ impl<const NX: usize, const NU: usize> WireLink<NX, NU> {
             self.commands.push_back(read(m));
         } else if n == size_of::<u64>() {
             let a: u64 = read(m);
-            self.progress = Some(self.progress.unwrap_or(0).max(a));
+            self.progress = self.progress.max(Some(a));
         }
         Ok(true)
     }
